@@ -76,8 +76,8 @@ def principal_moments(J: np.ndarray) -> np.ndarray:
     return np.linalg.eigvalsh(0.5 * (J + J.T))
 
 
-def inertia_violation(J: np.ndarray) -> str | None:
-    """Why ``J`` (3, 3) cannot be the inertia of a physical body, or None if it can."""
+def inertia_problem(J: np.ndarray) -> str | None:
+    """Why ``J`` (3, 3) is not a symmetric positive-definite inertia, or None."""
     J = np.asarray(J, dtype=float)
     if J.shape != (3, 3) or not np.all(np.isfinite(J)):
         return f"inertia must be a finite 3x3 matrix, got shape {J.shape}"
@@ -86,6 +86,12 @@ def inertia_violation(J: np.ndarray) -> str | None:
     a, b, c = principal_moments(J)
     if a <= 0:
         return f"principal moments {a:.6g}, {b:.6g}, {c:.6g} are not all positive"
+    return None
+
+
+def triangle_problem(J: np.ndarray) -> str | None:
+    """Why the principal moments of ``J`` violate A + B >= C (no rigid body), or None."""
+    a, b, c = principal_moments(np.asarray(J, dtype=float))
     if a + b < c * (1 - INERTIA_TRIANGLE_TOL):
         return f"principal moments {a:.6g} + {b:.6g} < {c:.6g} violate the triangle inequality A + B >= C"
     return None
@@ -120,11 +126,15 @@ def quat_to_dcm(q: np.ndarray) -> np.ndarray:
 
 
 def quat_angle(q1: np.ndarray, q2: np.ndarray) -> float:
-    """Angle [rad] of the rotation that takes attitude ``q1`` to ``q2``."""
-    d = abs(float(np.dot(q1, q2))) / (np.linalg.norm(q1) * np.linalg.norm(q2))
-    # 2*acos loses precision near 1; use the sine of the half angle instead.
-    s = np.sqrt(max(0.0, 1.0 - min(1.0, d) ** 2))
-    return 2.0 * float(np.arctan2(s, d))
+    """Angle [rad] of the rotation that takes attitude ``q1`` to ``q2`` (wxyz).
+
+    Uses atan2 of the vector and scalar parts of ``conj(q1) q2``, which keeps full
+    precision for tiny angles (an arccos of the dot product cannot resolve below ~1e-8).
+    """
+    q1 = np.asarray(q1, dtype=float) / np.linalg.norm(q1)
+    q2 = np.asarray(q2, dtype=float) / np.linalg.norm(q2)
+    dq = quat_mul(q1 * np.array([1.0, -1.0, -1.0, -1.0]), q2)
+    return 2.0 * float(np.arctan2(np.linalg.norm(dq[1:]), abs(dq[0])))
 
 
 def axis_angles_deg(G_hat_B: np.ndarray, G_B: np.ndarray) -> np.ndarray:

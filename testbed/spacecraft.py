@@ -1,0 +1,197 @@
+"""Spacecraft configuration: locked inertia, wheel axes and wheel properties, and presets.
+
+All quantities are SI and resolved in the bus frame B, whose origin is the system centre
+of mass. ``J_B`` is the *locked* (composite) inertia of bus plus wheels about that point,
+the ``J`` of the paper's eq. (1).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from testbed.geometry import check_wheel_set, inertia_problem, triangle_problem, unit_axes
+
+
+def _matrix(value, shape: tuple[int, ...], name: str) -> np.ndarray:
+    try:
+        a = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be numeric, got {value!r}") from None
+    if a.shape != shape:
+        raise ValueError(f"{name} must have shape {shape}, got {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"{name} contains NaN or inf: {value!r}")
+    return a
+
+
+def _positive(value, name: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+        raise ValueError(f"{name} must be a number, got {value!r}")
+    v = float(value)
+    if not np.isfinite(v) or v <= 0:
+        raise ValueError(f"{name} must be a positive finite number, got {value!r}")
+    return v
+
+
+@dataclass(frozen=True)
+class SpacecraftConfig:
+    """A free-floating bus with n >= 4 reaction wheels.
+
+    Parameters
+    ----------
+    name : str
+        Label carried into recordings and summaries.
+    J_B : (3, 3) nested tuple [kg m^2]
+        Locked inertia of bus plus wheels about the system centre of mass (eq. 1).
+    spin_axes_B : (n, 3) nested tuple
+        True wheel spin axes (the paper's theta); normalised on use.
+    I_spin : float [kg m^2]
+        Wheel inertia about its spin axis (the paper's I_w).
+    I_transverse : float [kg m^2]
+        Wheel inertia about any axis through its centre normal to the spin axis; a rigid
+        axisymmetric wheel has ``I_transverse >= I_spin / 2``.
+    wheel_mass : float [kg]
+    wheel_positions_B : (n, 3) nested tuple [m] or None
+        Wheel centres relative to the system centre of mass; None puts them all there.
+    bus_mass : float [kg]
+    allow_nonphysical_inertia : bool
+        Accept a ``J_B`` (or a bus remainder) whose principal moments violate A + B >= C.
+        No rigid body has such an inertia; the paper's does (see ``note``).
+    note : str
+        Where the numbers come from and anything unusual about them.
+    """
+
+    name: str
+    J_B: tuple
+    spin_axes_B: tuple
+    I_spin: float = 0.001
+    I_transverse: float = 0.0006
+    wheel_mass: float = 1.0
+    wheel_positions_B: tuple | None = None
+    bus_mass: float = 100.0
+    allow_nonphysical_inertia: bool = False
+    note: str = field(default="", compare=False)
+
+    def __post_init__(self) -> None:
+        J = _matrix(self.J_B, (3, 3), "J_B")
+        axes = np.array(self.spin_axes_B, dtype=float) if _is_numeric(self.spin_axes_B) else None
+        if axes is None or axes.ndim != 2 or axes.shape[1] != 3:
+            raise ValueError(f"spin_axes_B must be a list of 3-vectors, got {self.spin_axes_B!r}")
+        check_wheel_set(unit_axes(axes.T))
+        n = axes.shape[0]
+        for name in ("I_spin", "I_transverse", "wheel_mass", "bus_mass"):
+            _positive(getattr(self, name), name)
+        if self.I_transverse < 0.5 * self.I_spin:
+            raise ValueError(
+                f"I_transverse = {self.I_transverse} < I_spin / 2 = {0.5 * self.I_spin}: "
+                "no rigid axisymmetric wheel has that; raise I_transverse"
+            )
+        if self.wheel_positions_B is not None:
+            _matrix(self.wheel_positions_B, (n, 3), "wheel_positions_B")
+        if not isinstance(self.allow_nonphysical_inertia, bool):
+            raise ValueError(f"allow_nonphysical_inertia must be true or false, got {self.allow_nonphysical_inertia!r}")
+        for label, M in (("J_B", J), ("the bus (J_B minus the wheels)", self.bus_inertia_B())):
+            why = inertia_problem(M)
+            if why is not None:
+                raise ValueError(f"{label}: {why}; no physical body has this inertia")
+            why = triangle_problem(M)
+            if why is not None and not self.allow_nonphysical_inertia:
+                raise ValueError(
+                    f"{label}: {why}; no physical body has this inertia "
+                    "(set allow_nonphysical_inertia = true to simulate it anyway)"
+                )
+
+    # Derived arrays ------------------------------------------------------------------
+    @property
+    def n_wheels(self) -> int:
+        return len(self.spin_axes_B)
+
+    @property
+    def J_B_array(self) -> np.ndarray:
+        """Locked inertia (3, 3) [kg m^2]."""
+        return np.array(self.J_B, dtype=float)
+
+    @property
+    def G_B(self) -> np.ndarray:
+        """Unit spin axes as columns (3, n): the true theta reshaped."""
+        return unit_axes(np.array(self.spin_axes_B, dtype=float).T)
+
+    @property
+    def positions_B(self) -> np.ndarray:
+        """Wheel centres (n, 3) [m]."""
+        if self.wheel_positions_B is None:
+            return np.zeros((self.n_wheels, 3))
+        return np.array(self.wheel_positions_B, dtype=float)
+
+    @property
+    def is_physical(self) -> bool:
+        """True when both J_B and the bus remainder satisfy the triangle inequality."""
+        return triangle_problem(self.J_B_array) is None and triangle_problem(self.bus_inertia_B()) is None
+
+    def wheel_inertia_B(self, i: int) -> np.ndarray:
+        """Inertia (3, 3) of wheel i about its own centre, in the bus frame."""
+        a = self.G_B[:, i]
+        return self.I_transverse * np.eye(3) + (self.I_spin - self.I_transverse) * np.outer(a, a)
+
+    def bus_com_B(self) -> np.ndarray:
+        """Bus centre of mass (3,) that puts the system centre of mass at the origin."""
+        return -self.wheel_mass * self.positions_B.sum(axis=0) / self.bus_mass
+
+    def bus_inertia_B(self) -> np.ndarray:
+        """Bus inertia (3, 3) about its own centre of mass such that the locked total is J_B."""
+        def shift(m: float, r: np.ndarray) -> np.ndarray:  # parallel-axis term
+            return m * (r @ r * np.eye(3) - np.outer(r, r))
+
+        J = self.J_B_array.copy()
+        for i, r in enumerate(self.positions_B):
+            J -= self.wheel_inertia_B(i) + shift(self.wheel_mass, r)
+        return J - shift(self.bus_mass, self.bus_com_B())
+
+
+def _is_numeric(value) -> bool:
+    try:
+        np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        return False
+    return True
+
+
+PAPER_AXES = (
+    (0.7037, 0.0693, 0.7071),
+    (0.0693, 0.7037, 0.7071),
+    (0.9952, 0.0980, 0.0),
+    (0.0, -0.7071, 0.7071),
+)
+PAPER_AXES_ESTIMATE_0 = (
+    (0.7121, 0.0928, 0.6959),
+    (0.0928, 0.7121, 0.6959),
+    (0.6845, 0.7290, 0.0),
+    (0.9916, 0.1292, 0.0),
+)
+
+PAPER = SpacecraftConfig(
+    name="paper",
+    J_B=((10.0, 0.0, 0.0), (0.0, 20.0, 0.0), (0.0, 0.0, 60.0)),
+    spin_axes_B=PAPER_AXES,
+    wheel_positions_B=tuple(tuple(0.3 * np.array(a) / np.linalg.norm(a)) for a in PAPER_AXES),
+    allow_nonphysical_inertia=True,
+    note=(
+        "Weiss, Leve, Kolmanovsky, Jah (2015), Section 4. J = diag(10, 20, 60) kg m^2 violates "
+        "the triangle inequality (10 + 20 < 60): no rigid body has it. It is simulated exactly "
+        "anyway, by writing the bus inertia into the compiled MuJoCo model."
+    ),
+)
+
+# A physically realisable bus of the same size class: principal moments 30, 40, 60 satisfy
+# A + B >= C with margin, and the wheels sit 0.3 m from the centre of mass.
+REALIZABLE = SpacecraftConfig(
+    name="realizable",
+    J_B=((30.0, 0.0, 0.0), (0.0, 40.0, 0.0), (0.0, 0.0, 60.0)),
+    spin_axes_B=PAPER_AXES,
+    wheel_positions_B=PAPER.wheel_positions_B,
+    note="Paper's wheel axes on a bus whose inertia diag(30, 40, 60) kg m^2 a rigid body can have.",
+)
+
+PRESETS = {c.name: c for c in (PAPER, REALIZABLE)}
