@@ -83,3 +83,17 @@ def momentum_from_theta(nu: np.ndarray, theta: np.ndarray, I_w: float) -> np.nda
     nu = as_wheel_rates(nu)
     theta = as_theta(theta, nu.size)
     return require_positive("I_w", I_w) * (theta.reshape(-1, 3).T @ nu)
+
+
+def as_covariance(M: np.ndarray, size: int, name: str) -> np.ndarray:
+    """Return ``M`` as a symmetric positive definite (size, size) float array, or raise ValueError."""
+    M = np.asarray(M, dtype=float)
+    if M.shape != (size, size) or not np.all(np.isfinite(M)):
+        raise ValueError(f"{name} must be a finite ({size}, {size}) matrix, got shape {M.shape}")
+    if not np.allclose(M, M.T, rtol=1e-10, atol=0):
+        raise ValueError(f"{name} must be symmetric (max |{name} - {name}^T| = {np.abs(M - M.T).max():.3g})")
+    try:
+        np.linalg.cholesky(M)
+    except np.linalg.LinAlgError:
+        raise ValueError(f"{name} must be positive definite; smallest eigenvalue {np.linalg.eigvalsh(M)[0]:.3g}") from None
+    return M

@@ -1,0 +1,97 @@
+"""The identification measurement ``y = H_B - J omega`` and its noise covariance (eq. 8)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from estimators.regressor import require_positive
+
+
+def as_inertia(J_B: np.ndarray) -> np.ndarray:
+    """Return ``J_B`` as a finite (3, 3) float array, or raise ValueError."""
+    J_B = np.asarray(J_B, dtype=float)
+    if J_B.shape != (3, 3) or not np.all(np.isfinite(J_B)):
+        raise ValueError(f"J_B must be a finite (3, 3) inertia matrix [kg m^2], got shape {J_B.shape}")
+    return J_B
+
+
+def measurement(H_B: np.ndarray, J_B: np.ndarray, omega_meas_B: np.ndarray) -> np.ndarray:
+    """Measured wheel momentum ``y = H_B - J omega`` [N m s] (eq. 8).
+
+    By (1), ``H_B = J omega + h``, so ``y = Y_1(nu) theta + eps`` with the gyro noise
+    entering through ``omega``.
+
+    Parameters
+    ----------
+    H_B : (3,) array
+        Total angular momentum in the bus frame [N m s] (zero in the paper).
+    J_B : (3, 3) array
+        Locked inertia of bus plus wheels [kg m^2].
+    omega_meas_B : (3,) array
+        Measured bus angular rate relative to inertial space, bus frame [rad/s].
+
+    Returns
+    -------
+    y : (3,) array
+    """
+    H_B = np.asarray(H_B, dtype=float)
+    omega_meas_B = np.asarray(omega_meas_B, dtype=float)
+    for name, v in (("H_B", H_B), ("omega_meas_B", omega_meas_B)):
+        if v.shape != (3,):
+            raise ValueError(f"{name} must have shape (3,), got shape {v.shape}")
+    return H_B - as_inertia(J_B) @ omega_meas_B
+
+
+def measurement_covariance(
+    J_B: np.ndarray,
+    sigma_gyro: float | np.ndarray,
+    sigma_wheel: float,
+    I_w: float,
+    G_B: np.ndarray | None = None,
+) -> np.ndarray:
+    """Covariance ``R = E[eps eps^T]`` (3, 3) of the measurement error in (8).
+
+    ``R = J diag(sigma_gyro^2) J^T + I_w^2 sigma_wheel^2 W``.
+
+    The second term is the wheel-rate noise seen through the regressor: with measured rates
+    ``nu + dnu``, the momentum ``Y_1 theta`` is off by ``I_w sum_i a_i dnu_i``, whose exact
+    covariance is ``I_w^2 sigma_wheel^2 G_B G_B^T`` (``W = G_B G_B^T``). The paper's value
+    ``R = 1e-3 diag(0.0290, 0.1040, 0.9040)`` for ``J = diag(10, 20, 60)``,
+    ``sigma_gyro = 5e-4 rad/s``, ``sigma_wheel = 2 rad/s``, ``I_w = 1e-3`` is
+    ``diag(J_ii^2 sigma_gyro^2) + 4e-6 I_3``: every bus axis gets exactly one wheel's worth of
+    noise, ``I_w^2 sigma_wheel^2 = 4e-6``, so the paper uses ``W = I_3`` (as for one wheel per
+    axis; ``G_B G_B^T`` has trace n = 4 and off-diagonal terms). ``G_B=None`` reproduces it.
+
+    Parameters
+    ----------
+    J_B : (3, 3) array
+        Locked inertia [kg m^2].
+    sigma_gyro : float or (3,) array
+        Gyro noise standard deviation per bus axis [rad/s], >= 0.
+    sigma_wheel : float
+        Wheel-rate noise standard deviation per wheel [rad/s], >= 0.
+    I_w : float
+        Wheel spin inertia [kg m^2].
+    G_B : (3, n) array, optional
+        Spin axes (columns, bus frame) for the exact wheel term; None for the paper's
+        ``W = I_3``.
+
+    Returns
+    -------
+    R : (3, 3) array [(N m s)^2]
+    """
+    J_B = as_inertia(J_B)
+    sigma_gyro_B = np.asarray(sigma_gyro, dtype=float)
+    if sigma_gyro_B.shape not in ((), (3,)) or not np.all(np.isfinite(sigma_gyro_B)) or np.any(sigma_gyro_B < 0):
+        raise ValueError(f"sigma_gyro must be a finite number or (3,) array >= 0 [rad/s], got {sigma_gyro!r}")
+    if np.ndim(sigma_wheel) != 0 or not np.isfinite(sigma_wheel) or sigma_wheel < 0:
+        raise ValueError(f"sigma_wheel must be a finite number >= 0 [rad/s], got {sigma_wheel!r}")
+    I_w = require_positive("I_w", I_w)
+    if G_B is None:
+        W = np.eye(3)
+    else:
+        G_B = np.asarray(G_B, dtype=float)
+        if G_B.ndim != 2 or G_B.shape[0] != 3 or not np.all(np.isfinite(G_B)):
+            raise ValueError(f"G_B must be a finite (3, n) array of spin axes, got shape {G_B.shape}")
+        W = G_B @ G_B.T
+    return (J_B * np.broadcast_to(sigma_gyro_B, (3,)) ** 2) @ J_B.T + (I_w * sigma_wheel) ** 2 * W

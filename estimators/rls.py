@@ -1,0 +1,82 @@
+"""Recursive least squares for the wheel axes on filterpy's Kalman filter (eqs. 9-10)."""
+
+from __future__ import annotations
+
+import numpy as np
+from filterpy.kalman import KalmanFilter
+
+from estimators.regressor import as_covariance, regressor, require_positive
+
+
+class RecursiveLeastSquares:
+    """RLS estimate of ``theta`` from ``y = Y_1(nu) theta + eps`` (eqs. 8-10).
+
+    A Kalman filter with a constant state (``F = I``, ``Q = 0``) and measurement matrix
+    ``H = Y_1(nu)`` that changes each sample. filterpy's ``update`` computes the gain
+    ``K = P Y_1^T (Y_1 P Y_1^T + R)^-1``, the estimate update (10) and the covariance in
+    Joseph form (9). No predict step is needed: with ``F = I``, ``Q = 0`` it is the identity.
+
+    Parameters
+    ----------
+    theta0 : (3n,) array
+        Initial estimate ``[a_1; ...; a_n]`` of the spin axes (bus frame).
+    P0 : (3n, 3n) array
+        Initial error covariance (the paper: ``I_12 / 3``).
+    R : (3, 3) array
+        Measurement noise covariance [(N m s)^2], see
+        :func:`estimators.measurement.measurement_covariance`.
+    I_w : float
+        Wheel spin inertia [kg m^2].
+
+    Attributes
+    ----------
+    theta_ : (3n,) array
+        Current estimate (a copy).
+    P_ : (3n, 3n) array
+        Current error covariance (a copy).
+    n_updates_ : int
+        Number of measurements absorbed.
+    """
+
+    def __init__(self, theta0: np.ndarray, P0: np.ndarray, R: np.ndarray, I_w: float):
+        theta0 = np.asarray(theta0, dtype=float)
+        if theta0.ndim != 1 or theta0.size == 0 or theta0.size % 3 or not np.all(np.isfinite(theta0)):
+            raise ValueError(f"theta0 must be a finite (3n,) array, n >= 1, got shape {theta0.shape}")
+        self.R = as_covariance(R, 3, "R")
+        self.I_w = require_positive("I_w", I_w)
+        self._kf = KalmanFilter(dim_x=theta0.size, dim_z=3)
+        self._kf.x = theta0.reshape(-1, 1).copy()
+        self._kf.P = as_covariance(P0, theta0.size, "P0").copy()
+        self._kf.Q = np.zeros((theta0.size, theta0.size))
+        self._kf.R = self.R
+        self.n_updates_ = 0
+
+    @property
+    def theta_(self) -> np.ndarray:
+        return self._kf.x[:, 0].copy()
+
+    @property
+    def P_(self) -> np.ndarray:
+        return self._kf.P.copy()
+
+    def update(self, nu: np.ndarray, y: np.ndarray, dt: float | None = None) -> None:
+        """Absorb one measurement (eqs. 9-10).
+
+        Parameters
+        ----------
+        nu : (n,) array
+            Wheel rates used in the regressor (the measured ones) [rad/s].
+        y : (3,) array
+            Measurement ``H_B - J omega`` [N m s] (eq. 8).
+        dt : float, optional
+            Ignored; accepted so that RLS and :class:`GradientAdaptation` share one call.
+        """
+        y = np.asarray(y, dtype=float)
+        if y.shape != (3,) or not np.all(np.isfinite(y)):
+            raise ValueError(f"y must be a finite (3,) measurement [N m s], got {y!r}")
+        Y1 = regressor(nu, self.I_w)
+        if Y1.shape[1] != self._kf.dim_x:
+            raise ValueError(f"nu has {Y1.shape[1] // 3} wheel rates; the estimate has {self._kf.dim_x // 3} wheels")
+        # With H given, filterpy does not reshape z and a 1-D z would broadcast x to (3n, 3).
+        self._kf.update(y.reshape(3, 1), R=self.R, H=Y1)
+        self.n_updates_ += 1
