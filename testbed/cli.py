@@ -43,6 +43,17 @@ def _cmd_crosscheck(args: argparse.Namespace) -> int:
     return 0 if all(s["passes"] for s in summaries.values()) else 1
 
 
+def _cmd_export_model(args: argparse.Namespace) -> int:
+    from testbed.model import export_model
+    from testbed.spacecraft import PRESETS
+
+    if args.preset not in PRESETS:
+        raise UsageError(f"unknown spacecraft preset {args.preset!r}; choose from {sorted(PRESETS)}")
+    export_model(PRESETS[args.preset], args.path)
+    print(f"wrote {args.path}")
+    return 0
+
+
 def _fmt(v) -> str:
     return str(v) if isinstance(v, bool) else f"{v:.3e}"
 
@@ -56,6 +67,11 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--duration", type=_positive_seconds, default=5000.0, help="seconds to simulate (default 5000)")
     c.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     c.set_defaults(func=_cmd_crosscheck)
+
+    e = sub.add_parser("export-model", help="write a spacecraft preset as MJCF")
+    e.add_argument("preset", help="spacecraft preset name (paper, realizable)")
+    e.add_argument("path", help="output .xml path")
+    e.set_defaults(func=_cmd_export_model)
     return p
 
 

@@ -84,7 +84,7 @@ def run_start(start: str, duration: float, cfg: SpacecraftConfig = PAPER,
     scale = np.linalg.norm(H0) if np.linalg.norm(H0) > 0 else cfg.I_spin * np.abs(tr.nu_mj).max()
     max_omega = float(np.linalg.norm(tr.omega_mj, axis=1).max())
     summary = {
-        "duration_s": float(tr.t[-1]),
+        "duration_s": float(duration),
         "max_omega_err": float(np.linalg.norm(tr.omega_mj - tr.omega_an, axis=1).max()),
         "max_omega": max_omega,
         "max_nu_err": float(np.abs(tr.nu_mj - tr.nu_an).max()),

@@ -1,0 +1,71 @@
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+
+from testbed.geometry import (axes_from_theta, axis_angles_deg, check_wheel_set, inertia_problem,
+                              nullspace_projector, quat_angle, quat_mul, quat_to_dcm, theta_from_axes,
+                              triangle_problem, unit_axes)
+
+finite = st.floats(-1, 1, allow_nan=False)
+
+
+@settings(max_examples=50, deadline=None)
+@given(arrays(float, (3, 5), elements=finite))
+def test_projector_is_symmetric_idempotent_and_annihilated(G):
+    if np.linalg.svd(G, compute_uv=False)[2] < 1e-3:
+        return  # axes must span R^3 for a 1..n-3 dimensional null space
+    Gam = nullspace_projector(G)
+    assert np.allclose(G @ Gam, 0, atol=1e-10)
+    assert np.allclose(Gam @ Gam, Gam, atol=1e-10)
+    assert np.allclose(Gam, Gam.T, atol=1e-12)
+    assert np.isclose(np.trace(Gam), 2.0)  # rank n - 3
+
+
+def test_theta_round_trip_and_order():
+    G = np.arange(12.0).reshape(4, 3).T  # columns a_i = (3i, 3i+1, 3i+2)
+    theta = theta_from_axes(G)
+    assert np.array_equal(theta, np.arange(12.0))  # [a1; a2; a3; a4]
+    assert np.array_equal(axes_from_theta(theta), G)
+
+
+@pytest.mark.parametrize("axes, match", [
+    (np.array([[1, 0, 0], [0, 1, 0], [0, 0, 1]]).T, "at least 4"),
+    (np.array([[1, 0, 0], [0, 1, 0], [1, 1, 0], [1, -1, 0]]).T, "span"),  # coplanar
+    (np.array([[1, 0, 0], [2, 0, 0], [-1, 0, 0], [3, 0, 0]]).T, "span"),  # parallel
+    (np.array([[1, 0, 0], [0, 1, 0], [0, 0, 1], [0, 0, 0]]).T, "zero length"),
+    (np.array([[1, 0, 0], [0, 1, 0], [0, 0, 1], [np.nan, 0, 0]]).T, "NaN"),
+])
+def test_degenerate_wheel_sets_refused(axes, match):
+    with pytest.raises(ValueError, match=match):
+        check_wheel_set(axes)
+
+
+def test_inertia_checks():
+    assert inertia_problem(np.diag([10.0, 20, 60])) is None
+    assert "triangle" in triangle_problem(np.diag([10.0, 20, 60]))
+    assert triangle_problem(np.diag([30.0, 40, 60])) is None
+    assert "positive" in inertia_problem(np.diag([-1.0, 20, 60]))
+    assert "symmetric" in inertia_problem(np.array([[1.0, 0.1, 0], [0, 1, 0], [0, 0, 1]]))
+
+
+def test_quaternion_helpers_against_rotation_matrices():
+    rng = np.random.default_rng(0)
+    p, q = rng.normal(size=4), rng.normal(size=4)
+    p, q = p / np.linalg.norm(p), q / np.linalg.norm(q)
+    assert np.allclose(quat_to_dcm(quat_mul(p, q)), quat_to_dcm(p) @ quat_to_dcm(q), atol=1e-14)
+    assert np.allclose(quat_to_dcm(p) @ quat_to_dcm(p).T, np.eye(3), atol=1e-14)
+    # A rotation by a tiny angle about z is resolved to full precision.
+    a = 1e-11
+    assert quat_angle(np.array([1.0, 0, 0, 0]), np.array([np.cos(a / 2), 0, 0, np.sin(a / 2)])) == pytest.approx(a, rel=1e-9)
+    assert quat_angle(p, -p) == pytest.approx(0.0, abs=1e-15)  # double cover
+
+
+def test_axis_angles():
+    G = unit_axes(np.array([[1.0, 0, 0], [0, 1, 0], [0, 0, 1], [1, 1, 1]]).T)
+    tilted = G.copy()
+    tilted[:, 0] = [np.cos(0.01), np.sin(0.01), 0]
+    ang = axis_angles_deg(3.0 * tilted, G)  # scale does not matter
+    assert ang[0] == pytest.approx(np.degrees(0.01), rel=1e-12)
+    assert np.allclose(ang[1:], 0, atol=1e-12)
