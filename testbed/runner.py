@@ -1,0 +1,155 @@
+"""One identification run: plant -> sensors -> estimator -> planner -> wheel command.
+
+The plant never sees the estimate; the estimator and the planner never see the true axes.
+Only the summary compares the two.
+
+At every control instant ``t_k = k control_dt`` (k = 0..N):
+1. the sensors measure the true state; for k >= 1 the estimator absorbs
+   ``y = C(q)^T H_N - J omega`` (eq. 8) with the measured wheel rates in the regressor
+   (the total momentum H_N is known from t = 0, the paper's assumption);
+2. for k < N the planner returns n_k and the plant holds ``nu_dot = D(t_k) - Gamma(theta_hat) n_k``
+   (eq. 5) until t_{k+1}.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from estimators.gradient_law import GradientAdaptation
+from estimators.measurement import measurement, measurement_covariance
+from estimators.regressor import regressor
+from estimators.rls import RecursiveLeastSquares
+from testbed.commands import paper_nominal
+from testbed.geometry import axes_from_theta, axis_angles_deg, nullspace_projector, quat_to_dcm, theta_from_axes, unit_axes
+from testbed.plant_analytic import AnalyticPlant
+from testbed.plant_mujoco import MujocoPlant
+from testbed.planners import LocalGradient, NoExcitation, RecedingHorizon, RhoSchedule
+from testbed.scenarios import PLANTS, Scenario
+from testbed.sensors import Sensors
+
+
+def make_plant(kind: str, scn: Scenario):
+    if kind not in PLANTS:
+        raise ValueError(f"--plant must be one of {', '.join(PLANTS)}; got {kind!r}")
+    return MujocoPlant(scn.spacecraft) if kind == "mujoco" else AnalyticPlant(scn.spacecraft)
+
+
+def true_axes(plant) -> np.ndarray:
+    """The truth's spin axes (3, n): as MuJoCo compiled them, or the configured unit axes."""
+    return plant.G_B if isinstance(plant, MujocoPlant) else plant.cfg.G_B
+
+
+def noise_covariance(scn: Scenario) -> np.ndarray:
+    """R of eq. (8) from the noise levels and J (see estimators.measurement)."""
+    sc, se = scn.spacecraft, scn.sensors
+    G = None if scn.estimator.R_wheel_model == "paper" else unit_axes(np.array(scn.estimator.theta0).T)
+    return measurement_covariance(sc.J_B_array, se.sigma_gyro, se.sigma_wheel, sc.I_spin, G_B=G)
+
+
+def make_estimator(scn: Scenario, R: np.ndarray):
+    e, I_w = scn.estimator, scn.spacecraft.I_spin
+    theta0 = theta_from_axes(np.array(e.theta0, dtype=float).T)
+    if e.kind == "rls":
+        return RecursiveLeastSquares(theta0, e.p0 * np.eye(theta0.size), R, I_w)
+    return GradientAdaptation(theta0, I_w, gamma=e.gamma)
+
+
+def make_planner(scn: Scenario, R: np.ndarray):
+    p, I_w = scn.planner, scn.spacecraft.I_spin
+    if p.kind == "none":
+        return NoExcitation()
+    if p.kind == "local-gradient":
+        return LocalGradient(I_w, gain=p.gain, window=p.window)
+    return RecedingHorizon(I_w, R, horizon=p.horizon, dT=scn.control_dt,
+                           rho=RhoSchedule(p.rho_start, p.rho_floor, p.rho_t_floor))
+
+
+@dataclass
+class RunResult:
+    """Summary (the ``testbed run --json`` object) and time series sampled at t_k.
+
+    ``series`` holds: t (N+1,) [s]; omega_BN_B (N+1, 3) [rad/s]; nu (N+1, n) [rad/s];
+    theta_hat (N+1, 3n); theta_error (N+1, 3n); axis_error_deg (N+1, n);
+    h_error (N+1, 3) [N m s]; trace_P, max_sigma (N+1,) (NaN without covariance);
+    n (N, n) [rad/s^2] applied on [t_k, t_k+1); rho (N,) (NaN unless RH-NME);
+    theta_true (3n,).
+    """
+
+    summary: dict
+    series: dict
+
+
+def run(scn: Scenario, plant_kind: str = "mujoco",
+        progress: Callable[[int, int], None] | None = None) -> RunResult:
+    """Run ``scn`` on the chosen plant and return summary and series."""
+    wall0 = time.perf_counter()
+    N = int(round(scn.duration / scn.control_dt))
+    if N < 1 or abs(N * scn.control_dt - scn.duration) > 1e-9 * scn.duration:
+        raise ValueError(f"duration = {scn.duration} s must be a whole number of control_dt = {scn.control_dt} s")
+    dt = scn.control_dt
+    sc = scn.spacecraft
+    plant = make_plant(plant_kind, scn)
+    R = noise_covariance(scn)
+    estimator, planner = make_estimator(scn, R), make_planner(scn, R)
+    sensors = Sensors(scn.sensors, np.random.default_rng(scn.seed))
+    J = sc.J_B_array
+    G_true = true_axes(plant)
+    theta_true = theta_from_axes(G_true)
+
+    state = plant.reset(scn.omega0_BN_B, scn.nu0)
+    H_N_known = state.H_N.copy()
+    n_w = sc.n_wheels
+    S = {
+        "t": np.empty(N + 1), "omega_BN_B": np.empty((N + 1, 3)), "nu": np.empty((N + 1, n_w)),
+        "theta_hat": np.empty((N + 1, 3 * n_w)), "trace_P": np.full(N + 1, np.nan),
+        "max_sigma": np.full(N + 1, np.nan), "n": np.zeros((N, n_w)), "rho": np.full(N, np.nan),
+    }
+    for k in range(N + 1):
+        meas = sensors.measure(state)
+        if k > 0:
+            y = measurement(quat_to_dcm(meas.q_BN).T @ H_N_known, J, meas.omega_BN_B)
+            estimator.update(meas.nu, y, dt)
+        theta_hat, P = estimator.theta_, estimator.P_
+        S["t"][k] = k * dt
+        S["omega_BN_B"][k], S["nu"][k], S["theta_hat"][k] = state.omega_BN_B, state.nu, theta_hat
+        if P is not None:
+            S["trace_P"][k] = np.trace(P)
+            S["max_sigma"][k] = np.sqrt(np.max(np.diag(P)))
+        if k == N:
+            break
+        t = k * dt
+        D = paper_nominal(t)
+        n = planner.plan(t, theta_hat, P, meas.nu, D)
+        S["n"][k] = n
+        if isinstance(planner, RecedingHorizon):
+            S["rho"][k] = planner.rho(t)
+        state = plant.step(D - nullspace_projector(axes_from_theta(theta_hat)) @ n, dt)
+        if progress is not None:
+            progress(k + 1, N)
+
+    S["theta_error"] = S["theta_hat"] - theta_true
+    S["axis_error_deg"] = np.array([axis_angles_deg(axes_from_theta(th), G_true) for th in S["theta_hat"]])
+    S["h_error"] = np.array([regressor(nu, sc.I_spin) @ e for nu, e in zip(S["nu"], S["theta_error"])])
+    S["theta_true"] = theta_true
+    summary = {
+        "scenario": scn.name,
+        "plant": plant_kind,
+        "duration_s": float(scn.duration),
+        "seed": scn.seed,
+        "estimator": scn.estimator.kind,
+        "planner": scn.planner.kind,
+        "param_error_norm": float(np.linalg.norm(S["theta_error"][-1])),
+        "axis_error_deg": [float(a) for a in S["axis_error_deg"][-1]],
+        "max_excitation_norm": float(np.linalg.norm(S["n"], axis=1).max()),
+        "max_bus_rate": float(np.linalg.norm(S["omega_BN_B"], axis=1).max()),
+        "momentum_error_norm": float(np.linalg.norm(S["h_error"][-1])),
+        "trace_P": None if np.isnan(S["trace_P"][-1]) else float(S["trace_P"][-1]),
+        "max_sigma": None if np.isnan(S["max_sigma"][-1]) else float(S["max_sigma"][-1]),
+        "max_wheel_rate": float(np.abs(S["nu"]).max()),
+        "wall_s": time.perf_counter() - wall0,
+    }
+    return RunResult(summary, S)
