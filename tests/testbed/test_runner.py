@@ -1,0 +1,105 @@
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from testbed.geometry import nullspace_projector, theta_from_axes
+from testbed.plant_mujoco import MujocoPlant
+from testbed.runner import noise_covariance, run
+from testbed.scenarios import SCENARIOS, get_scenario
+from testbed.spacecraft import PAPER, PAPER_AXES_ESTIMATE_0
+
+SUMMARY_KEYS = {"scenario", "plant", "duration_s", "seed", "param_error_norm", "axis_error_deg",
+                "max_excitation_norm", "max_bus_rate", "momentum_error_norm", "trace_P", "max_sigma", "wall_s"}
+
+
+@pytest.mark.parametrize("name", list(SCENARIOS))
+def test_every_registered_scenario_runs_short_with_finite_results(name):
+    scn = SCENARIOS[name]
+    r = run(scn.replace(duration=20.0))
+    s = r.summary
+    assert SUMMARY_KEYS <= set(s)
+    assert s["scenario"] == name and s["duration_s"] == 20.0
+    for key in ("param_error_norm", "max_excitation_norm", "max_bus_rate", "momentum_error_norm"):
+        assert np.isfinite(s[key]), key
+    assert len(s["axis_error_deg"]) == 4 and all(np.isfinite(s["axis_error_deg"]))
+    assert (s["trace_P"] is None) == (scn.estimator.kind == "gradient")
+    assert (s["max_excitation_norm"] == 0.0) == (scn.planner.kind == "none")
+    assert r.series["t"].shape == (21,) and r.series["n"].shape == (20, 4)
+
+
+def test_same_seed_gives_identical_summary_and_another_seed_differs():
+    scn = get_scenario("paper-case3").replace(duration=15.0, seed=3)
+    a, b = run(scn).summary, run(scn).summary
+    a.pop("wall_s"), b.pop("wall_s")
+    assert a == b
+    c = run(scn.replace(seed=4)).summary
+    assert c["param_error_norm"] != a["param_error_norm"]
+
+
+def test_analytic_plant_runs_the_same_loop():
+    scn = get_scenario("paper-fig18").replace(duration=30.0)
+    mj, an = run(scn, "mujoco"), run(scn, "analytic")
+    # Same noise, same commands: the estimates agree to the plants' agreement.
+    assert np.abs(mj.series["theta_hat"] - an.series["theta_hat"]).max() < 1e-8
+    assert an.summary["plant"] == "analytic"
+
+
+def test_noise_covariance_of_paper_scenarios_is_the_papers_R():
+    R = noise_covariance(get_scenario("paper-case3"))
+    assert np.allclose(R, 1e-3 * np.diag([0.0290, 0.1040, 0.9040]), rtol=0, atol=5e-8)
+
+
+def test_excitation_moves_bus_by_roundoff_with_true_axes_and_measurably_with_estimate():
+    n = np.array([0.3, -0.5, 0.8, 0.2])
+    moved = {}
+    for label, G in (("true", None), ("estimate", np.array(PAPER_AXES_ESTIMATE_0).T)):
+        plant = MujocoPlant(PAPER)
+        Gam = nullspace_projector(plant.G_B if G is None else G)
+        for _ in range(20):
+            s = plant.step(-Gam @ n, 1.0)
+        moved[label] = np.abs(s.omega_BN_B).max()
+        assert np.abs(s.nu).max() > 0.3  # the wheels did move
+    assert moved["true"] < 1e-15
+    assert moved["estimate"] > 1e-4
+
+
+def test_runner_truth_is_the_compiled_axes():
+    r = run(get_scenario("paper-fig18").replace(duration=2.0))
+    assert np.allclose(r.series["theta_true"], theta_from_axes(PAPER.G_B), atol=1e-15)
+
+
+def run_cli(*args):
+    return subprocess.run([sys.executable, "-m", "testbed", *args], capture_output=True, text=True, timeout=300)
+
+
+def test_cli_run_json_and_list():
+    r = run_cli("run", "paper-case2", "--duration", "10", "--seed", "2", "--json")
+    assert r.returncode == 0, r.stderr
+    s = json.loads(r.stdout)
+    assert SUMMARY_KEYS <= set(s) and s["seed"] == 2 and s["duration_s"] == 10.0
+    listing = run_cli("list").stdout
+    assert all(name in listing for name in SCENARIOS)
+
+
+def test_cli_figures(tmp_path):
+    r = run_cli("run", "paper-case3", "--duration", "8", "--figures", str(tmp_path))
+    assert r.returncode == 0, r.stderr
+    names = {p.name for p in tmp_path.glob("*.png")}
+    assert {f"paper-case3_{k}.png" for k in ("bus_rate", "wheel_rates", "param_error", "momentum_error",
+                                            "excitation", "rho", "max_sigma")} == names
+
+
+@pytest.mark.parametrize("args, needle", [
+    (("run", "no-such-scenario"), "unknown scenario"),
+    (("run", "paper-case1", "--seed", "-3"), "--seed"),
+    (("run", "paper-case1", "--seed", "1.5"), "--seed"),
+    (("run", "paper-case1", "--plant", "bullet"), "--plant"),
+    (("run", "paper-case1", "--duration", "nan"), "--duration"),
+])
+def test_cli_run_refuses_bad_input(args, needle):
+    r = run_cli(*args)
+    assert r.returncode == 2, r
+    assert needle in r.stderr and "Traceback" not in r.stderr
