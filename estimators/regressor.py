@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
+SYMMETRY_RTOL = 1e-10  # asymmetry allowed in a covariance, relative to its largest entry
+
 
 def require_positive(name: str, value: float) -> float:
     """Return ``value`` as a float, or raise ValueError unless it is finite and > 0."""
@@ -32,13 +34,15 @@ def as_wheel_rates(nu: np.ndarray, name: str = "nu") -> np.ndarray:
     return nu
 
 
-def as_theta(theta: np.ndarray, n_wheels: int, name: str = "theta") -> np.ndarray:
-    """Return ``theta`` as a finite float array of shape (3 n_wheels,), or raise ValueError."""
+def as_theta(theta: np.ndarray, n_wheels: int | None = None, name: str = "theta") -> np.ndarray:
+    """Return ``theta`` as a finite float array of shape (3n,), or raise ValueError.
+
+    ``n_wheels=None`` accepts any n >= 1; otherwise n must equal ``n_wheels``.
+    """
     theta = np.asarray(theta, dtype=float)
-    if theta.shape != (3 * n_wheels,):
-        raise ValueError(
-            f"{name} must have shape ({3 * n_wheels},) = 3 x {n_wheels} wheels, got shape {theta.shape}"
-        )
+    n = theta.size // 3 if n_wheels is None else n_wheels
+    if theta.shape != (3 * n,) or n == 0:
+        raise ValueError(f"{name} must have shape (3n,) for n >= 1 wheels (n = {n}), got shape {theta.shape}")
     if not np.all(np.isfinite(theta)):
         raise ValueError(f"{name} contains NaN or inf")
     return theta
@@ -90,8 +94,9 @@ def as_covariance(M: np.ndarray, size: int, name: str) -> np.ndarray:
     M = np.asarray(M, dtype=float)
     if M.shape != (size, size) or not np.all(np.isfinite(M)):
         raise ValueError(f"{name} must be a finite ({size}, {size}) matrix, got shape {M.shape}")
-    if not np.allclose(M, M.T, rtol=1e-10, atol=0):
-        raise ValueError(f"{name} must be symmetric (max |{name} - {name}^T| = {np.abs(M - M.T).max():.3g})")
+    asymmetry = np.abs(M - M.T).max()
+    if asymmetry > SYMMETRY_RTOL * np.abs(M).max():
+        raise ValueError(f"{name} must be symmetric (max |{name} - {name}^T| = {asymmetry:.3g})")
     try:
         np.linalg.cholesky(M)
     except np.linalg.LinAlgError:
