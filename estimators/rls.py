@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from filterpy.kalman import KalmanFilter
 
-from estimators.regressor import as_covariance, regressor, require_positive
+from estimators.regressor import as_covariance, as_theta, regressor, require_positive
 
 
 class RecursiveLeastSquares:
@@ -39,9 +39,7 @@ class RecursiveLeastSquares:
     """
 
     def __init__(self, theta0: np.ndarray, P0: np.ndarray, R: np.ndarray, I_w: float):
-        theta0 = np.asarray(theta0, dtype=float)
-        if theta0.ndim != 1 or theta0.size == 0 or theta0.size % 3 or not np.all(np.isfinite(theta0)):
-            raise ValueError(f"theta0 must be a finite (3n,) array, n >= 1, got shape {theta0.shape}")
+        theta0 = as_theta(theta0, name="theta0")
         self.R = as_covariance(R, 3, "R")
         self.I_w = require_positive("I_w", I_w)
         self._kf = KalmanFilter(dim_x=theta0.size, dim_z=3)
