@@ -126,7 +126,7 @@ class MujocoPlant:
 
     # ------------------------------------------------------------------ health
     def _warning_counts(self) -> np.ndarray:
-        return np.array([w.number for w in self.data.warning])
+        return self.data.warning.number.copy()
 
     def _check_warnings(self) -> None:
         counts = self._warning_counts()

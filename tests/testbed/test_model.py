@@ -42,7 +42,7 @@ def test_locked_inertia_equals_configured_J(cfg):
 def test_variants_from_configuration(n, seed):
     rng = np.random.default_rng(seed)
     Q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
-    moments = np.sort(rng.uniform(20, 60, 3))  # any three in [20, 60] satisfy A + B >= C
+    moments = np.sort(rng.uniform(30, 60, 3))  # any three in [30, 60] satisfy A + B >= C
     J = Q @ np.diag(moments) @ Q.T
     cfg = SpacecraftConfig(name="random", J_B=J.tolist(), spin_axes_B=rng.normal(size=(n, 3)).tolist(),
                            I_spin=float(rng.uniform(5e-4, 5e-3)), I_transverse=0.006,

@@ -60,7 +60,7 @@ def test_wheel_on_skew_axis_rotates_bus_about_fixed_axis(kind):
 def test_total_momentum_conserved_under_random_axes_inertias_commands(seed, n):
     rng = np.random.default_rng(seed)
     Q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
-    J = Q @ np.diag(rng.uniform(20, 60, 3)) @ Q.T
+    J = Q @ np.diag(rng.uniform(30, 60, 3)) @ Q.T
     cfg = SpacecraftConfig(name="random", J_B=J.tolist(), spin_axes_B=rng.normal(size=(n, 3)).tolist(),
                            wheel_positions_B=rng.uniform(-0.4, 0.4, (n, 3)).tolist())
     omega0, nu0 = rng.normal(scale=0.05, size=3), rng.normal(scale=50, size=n)
