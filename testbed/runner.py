@@ -26,7 +26,7 @@ from estimators.rls import RecursiveLeastSquares
 from testbed.commands import paper_nominal
 from testbed.geometry import axes_from_theta, axis_angles_deg, nullspace_projector, quat_to_dcm, theta_from_axes, unit_axes
 from testbed.plant_analytic import AnalyticPlant
-from testbed.plant_mujoco import MujocoPlant
+from testbed.plant_mujoco import MujocoPlant, PlantInstability
 from testbed.planners import LocalGradient, NoExcitation, RecedingHorizon, RhoSchedule
 from testbed.scenarios import PLANTS, Scenario
 from testbed.sensors import Sensors
@@ -85,7 +85,11 @@ class RunResult:
 
 def run(scn: Scenario, plant_kind: str = "mujoco",
         progress: Callable[[int, int], None] | None = None) -> RunResult:
-    """Run ``scn`` on the chosen plant and return summary and series."""
+    """Run ``scn`` on the chosen plant and return summary and series.
+
+    A run stopped by Ctrl-C (KeyboardInterrupt) or by a MuJoCo instability returns what it
+    completed, with ``summary["status"]`` saying why ("interrupted", "failed: ...").
+    """
     wall0 = time.perf_counter()
     N = int(round(scn.duration / scn.control_dt))
     if N < 1 or abs(N * scn.control_dt - scn.duration) > 1e-9 * scn.duration:
@@ -108,28 +112,38 @@ def run(scn: Scenario, plant_kind: str = "mujoco",
         "theta_hat": np.empty((N + 1, 3 * n_w)), "trace_P": np.full(N + 1, np.nan),
         "max_sigma": np.full(N + 1, np.nan), "n": np.zeros((N, n_w)), "rho": np.full(N, np.nan),
     }
-    for k in range(N + 1):
-        meas = sensors.measure(state)
-        if k > 0:
-            y = measurement(quat_to_dcm(meas.q_BN).T @ H_N_known, J, meas.omega_BN_B)
-            estimator.update(meas.nu, y, dt)
-        theta_hat, P = estimator.theta_, estimator.P_
-        S["t"][k] = k * dt
-        S["omega_BN_B"][k], S["nu"][k], S["theta_hat"][k] = state.omega_BN_B, state.nu, theta_hat
-        if P is not None:
-            S["trace_P"][k] = np.trace(P)
-            S["max_sigma"][k] = np.sqrt(np.max(np.diag(P)))
-        if k == N:
-            break
-        t = k * dt
-        D = paper_nominal(t)
-        n = planner.plan(t, theta_hat, P, meas.nu, D)
-        S["n"][k] = n
-        if isinstance(planner, RecedingHorizon):
-            S["rho"][k] = planner.rho(t)
-        state = plant.step(D - nullspace_projector(axes_from_theta(theta_hat)) @ n, dt)
-        if progress is not None:
-            progress(k + 1, N)
+    status, k_done = "completed", 0
+    try:
+        for k in range(N + 1):
+            meas = sensors.measure(state)
+            if k > 0:
+                y = measurement(quat_to_dcm(meas.q_BN).T @ H_N_known, J, meas.omega_BN_B)
+                estimator.update(meas.nu, y, dt)
+            theta_hat, P = estimator.theta_, estimator.P_
+            S["t"][k] = k * dt
+            S["omega_BN_B"][k], S["nu"][k], S["theta_hat"][k] = state.omega_BN_B, state.nu, theta_hat
+            if P is not None:
+                S["trace_P"][k] = np.trace(P)
+                S["max_sigma"][k] = np.sqrt(np.max(np.diag(P)))
+            k_done = k + 1
+            if k == N:
+                break
+            t = k * dt
+            D = paper_nominal(t)
+            n = planner.plan(t, theta_hat, P, meas.nu, D)
+            S["n"][k] = n
+            if isinstance(planner, RecedingHorizon):
+                S["rho"][k] = planner.rho(t)
+            state = plant.step(D - nullspace_projector(axes_from_theta(theta_hat)) @ n, dt)
+            if progress is not None:
+                progress(k + 1, N)
+    except KeyboardInterrupt:
+        status = "interrupted"
+    except PlantInstability as e:
+        status = f"failed: {e}"
+    # Keep what was completed: samples 0..k_done-1 and the commands between them.
+    for key in list(S):
+        S[key] = S[key][: k_done if key not in ("n", "rho") else max(k_done - 1, 0)]
 
     S["theta_error"] = S["theta_hat"] - theta_true
     S["axis_error_deg"] = np.array([axis_angles_deg(axes_from_theta(th), G_true) for th in S["theta_hat"]])
@@ -138,13 +152,15 @@ def run(scn: Scenario, plant_kind: str = "mujoco",
     summary = {
         "scenario": scn.name,
         "plant": plant_kind,
+        "status": status,
         "duration_s": float(scn.duration),
+        "completed_s": float(S["t"][-1]),
         "seed": scn.seed,
         "estimator": scn.estimator.kind,
         "planner": scn.planner.kind,
         "param_error_norm": float(np.linalg.norm(S["theta_error"][-1])),
         "axis_error_deg": [float(a) for a in S["axis_error_deg"][-1]],
-        "max_excitation_norm": float(np.linalg.norm(S["n"], axis=1).max()),
+        "max_excitation_norm": float(np.linalg.norm(S["n"], axis=1).max(initial=0.0)),
         "max_bus_rate": float(np.linalg.norm(S["omega_BN_B"], axis=1).max()),
         "momentum_error_norm": float(np.linalg.norm(S["h_error"][-1])),
         "trace_P": None if np.isnan(S["trace_P"][-1]) else float(S["trace_P"][-1]),

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from testbed.geometry import nullspace_projector, theta_from_axes
-from testbed.plant_mujoco import MujocoPlant
+from testbed.plant_mujoco import MujocoPlant, PlantInstability
 from testbed.runner import noise_covariance, run
 from testbed.scenarios import SCENARIOS, get_scenario
 from testbed.spacecraft import PAPER, PAPER_AXES_ESTIMATE_0
@@ -103,3 +103,21 @@ def test_cli_run_refuses_bad_input(args, needle):
     r = run_cli(*args)
     assert r.returncode == 2, r
     assert needle in r.stderr and "Traceback" not in r.stderr
+
+
+@pytest.mark.parametrize("exc, status", [(KeyboardInterrupt, "interrupted"),
+                                         (PlantInstability("MuJoCo warning at t = 5"), "failed: MuJoCo warning")])
+def test_stopped_run_keeps_what_it_completed(monkeypatch, exc, status):
+    real_step = MujocoPlant.step
+
+    def failing_step(self, u, duration):
+        if self.data.time >= 5.0 - 1e-9:
+            raise exc
+        return real_step(self, u, duration)
+
+    monkeypatch.setattr(MujocoPlant, "step", failing_step)
+    r = run(get_scenario("paper-case3").replace(duration=20.0))
+    assert r.summary["status"].startswith(status)
+    assert r.summary["completed_s"] == 5.0
+    assert r.series["t"].shape == (6,) and r.series["n"].shape == (5, 4)
+    assert r.series["theta_hat"].shape == (6, 12) and np.all(np.isfinite(r.series["theta_hat"]))
