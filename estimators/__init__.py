@@ -1,0 +1,13 @@
+"""Identification of reaction-wheel spin axes from momentum measurements.
+
+Usable on flight or lab data without the simulator (this package never imports ``testbed``):
+
+* :mod:`estimators.regressor` -- ``h_B = Y_1(nu) theta`` (eq. 4) and shared argument checks;
+* :mod:`estimators.measurement` -- ``y = H_B - J omega`` and its covariance ``R`` (eq. 8);
+* :mod:`estimators.rls` -- recursive least squares on filterpy (eqs. 9-10);
+* :mod:`estimators.gradient_law` -- the gradient adaptation law (eq. 12);
+* :mod:`estimators.covariance` -- covariance prediction over a horizon (eq. 9) for RH-NME.
+
+Both estimators expose ``theta_``, ``P_`` (None for the gradient law) and
+``update(nu, y, dt)``.
+"""
