@@ -18,11 +18,13 @@ import numpy as np
 from scipy.optimize import minimize
 
 from estimators.covariance import TraceHorizon, trace_horizon_fn, trace_horizon_kron
-from estimators.regressor import as_theta, as_wheel_rates, require_positive
+from estimators.regressor import as_covariance, as_theta, as_wheel_rates, require_positive
 from testbed.geometry import axes_from_theta, nullspace_projector
 
 
 class Planner(Protocol):
+    """What the runner calls: see the module docstring."""
+
     def plan(self, t: float, theta_hat: np.ndarray, P: np.ndarray | None, nu: np.ndarray, D: np.ndarray) -> np.ndarray: ...
 
     def reset(self) -> None: ...
@@ -260,7 +262,7 @@ class RecedingHorizon:
         ftol: float = 1e-13,
     ):
         self.I_w = require_positive("I_w", I_w)
-        self.R = np.asarray(R, dtype=float)
+        self.R = as_covariance(R, 3, "R")
         if not isinstance(horizon, (int, np.integer)) or horizon < 1:
             raise ValueError(f"horizon must be an integer >= 1 (steps), got {horizon!r}")
         self.horizon = int(horizon)
