@@ -83,12 +83,16 @@ def build_spec(cfg: SpacecraftConfig, dt: float = 0.01, integrator: str = "RK4")
         w.iquat = [1, 0, 0, 0]
         w.inertia = [cfg.I_transverse, cfg.I_transverse, cfg.I_spin]
         w.explicitinertial = True
-        w.add_joint(name=f"{wheel_name(i)}_hinge", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 0, 1])
+        w.add_joint(name=f"{wheel_name(i)}_hinge", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 0, 1],
+                    damping=cfg.wheel_viscous_friction, frictionloss=cfg.wheel_coulomb_friction)
         w.add_geom(type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[0.08, 0.02, 0], contype=0, conaffinity=0,
                    rgba=[0.2, 0.4, 0.9, 1])
         act = spec.add_actuator(name=f"{wheel_name(i)}_motor", target=f"{wheel_name(i)}_hinge",
                                 trntype=mujoco.mjtTrn.mjTRN_JOINT)
         act.set_to_motor()
+        if np.isfinite(cfg.max_wheel_torque):
+            act.ctrllimited = True
+            act.ctrlrange = [-cfg.max_wheel_torque, cfg.max_wheel_torque]
         spec.add_sensor(name=f"{wheel_name(i)}_rate", type=mujoco.mjtSensor.mjSENS_JOINTVEL,
                         objtype=mujoco.mjtObj.mjOBJ_JOINT, objname=f"{wheel_name(i)}_hinge")
 

@@ -17,7 +17,15 @@ correction of the wheel-rate error against the integral of the commands:
 
 When the total angular momentum is zero, ``omega x H_B = 0`` and the torque that gives a
 constant ``u`` is itself constant, so the plant holds it over the whole command with
-``mj_step(..., nstep)``. Otherwise the torque is recomputed every physics step.
+``mj_step(..., nstep)``. Otherwise (H != 0, or hinge friction) the torque is recomputed every
+physics step.
+
+Limits (beyond the paper, off in its presets): the drive compensates hinge friction
+(MuJoCo ``frictionloss``/``damping``: it is inside ``qacc_w``) as a real wheel controller
+would, lowers ``a_des`` so no wheel ends an update beyond ``max_wheel_speed``, and clips the
+torque to ``max_wheel_torque``. A clipped command is counted, its achieved acceleration
+differs from the commanded one (``last_drive_error_``), and the rate reference is reset to
+the achieved rate (anti-windup) so the drive does not chase the lost motion afterwards.
 """
 
 from __future__ import annotations
@@ -53,8 +61,6 @@ class MujocoPlant:
         self._passive = bool(np.any(self.model.dof_damping) or np.any(self.model.dof_frictionloss))
         #: True spin axes (3, n) as MuJoCo compiled them; the truth for the estimators.
         self.G_B = spin_axes_from_model(self.model)
-        #: Largest |achieved - commanded| mean wheel acceleration over one command [rad/s^2].
-        self.drive_error_max_ = 0.0
         self.reset()
 
     # ------------------------------------------------------------------ state
@@ -74,7 +80,12 @@ class MujocoPlant:
         self._W = np.linalg.inv(X[:, self._dofs])
         self._nu_ref = nu.copy()
         self._hold = (not self._passive) and np.linalg.norm(self._H_N()) <= ZERO_MOMENTUM
+        #: Largest |achieved - commanded| mean wheel acceleration over one command [rad/s^2].
         self.drive_error_max_ = 0.0
+        #: The same for the last command [rad/s^2].
+        self.last_drive_error_ = 0.0
+        #: Commands in which a speed or torque limit clipped the drive.
+        self.clipped_commands_ = 0
         self._warnings = self._warning_counts()
         return self.state
 
@@ -94,11 +105,19 @@ class MujocoPlant:
                           d.qpos[3:7].copy(), self._H_N())
 
     # ------------------------------------------------------------------ drive
-    def _set_torque(self, a_des: np.ndarray) -> None:
-        """Set hinge torques so that the instantaneous wheel acceleration is ``a_des``."""
+    def _set_torque(self, a_des: np.ndarray, h: float) -> bool:
+        """Set hinge torques for the instantaneous wheel acceleration ``a_des``, within limits.
+
+        ``h`` [s] is the time until the next update (for the speed limit). Returns whether a
+        limit clipped the command.
+        """
         self._forward()
-        d = self.data
-        d.ctrl[:] = d.ctrl + self._W @ (a_des - d.qacc[self._dofs])
+        cfg, d = self.cfg, self.data
+        nu = d.qvel[self._dofs]
+        a = np.clip(a_des, (-cfg.max_wheel_speed - nu) / h, (cfg.max_wheel_speed - nu) / h)
+        tau = d.ctrl + self._W @ (a - d.qacc[self._dofs])
+        d.ctrl[:] = np.clip(tau, -cfg.max_wheel_torque, cfg.max_wheel_torque)
+        return bool(np.any(a != a_des) or np.any(d.ctrl != tau))
 
     def step(self, nu_dot_cmd, duration: float) -> PlantState:
         u = np.asarray(nu_dot_cmd, dtype=float)
@@ -108,20 +127,24 @@ class MujocoPlant:
         m, d = self.model, self.data
         nu_start = d.qvel[self._dofs].copy()
         if self._hold:
-            self._set_torque(u + (self._nu_ref - nu_start) / duration)
+            clipped = self._set_torque(u + (self._nu_ref - nu_start) / duration, duration)
             mujoco.mj_step(m, d, nstep=nsteps)
             self._forwarded = False
         else:
+            clipped = False
             nu_ref = self._nu_ref.copy()
             for _ in range(nsteps):
-                self._set_torque(u + (nu_ref - d.qvel[self._dofs]) / self.dt)
+                clipped |= self._set_torque(u + (nu_ref - d.qvel[self._dofs]) / self.dt, self.dt)
                 mujoco.mj_step(m, d)
                 self._forwarded = False
                 nu_ref += u * self.dt
-        self._nu_ref += u * duration
         self._check_warnings()
-        achieved = (d.qvel[self._dofs] - nu_start) / duration
-        self.drive_error_max_ = max(self.drive_error_max_, float(np.abs(achieved - u).max()))
+        nu_end = d.qvel[self._dofs]
+        # Anti-windup: after a clipped command, track from where the wheels really are.
+        self._nu_ref = nu_end.copy() if clipped else self._nu_ref + u * duration
+        self.clipped_commands_ += clipped
+        self.last_drive_error_ = float(np.abs((nu_end - nu_start) / duration - u).max())
+        self.drive_error_max_ = max(self.drive_error_max_, self.last_drive_error_)
         return self.state
 
     # ------------------------------------------------------------------ health

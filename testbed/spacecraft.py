@@ -56,6 +56,14 @@ class SpacecraftConfig:
     wheel_positions_B : (n, 3) nested tuple [m] or None
         Wheel centres relative to the system centre of mass; None puts them all there.
     bus_mass : float [kg]
+    max_wheel_torque : float [N m]
+        Motor torque limit per wheel (inf: none, the paper's assumption).
+    max_wheel_speed : float [rad/s]
+        Wheel speed limit relative to the bus (inf: none).
+    wheel_coulomb_friction : float [N m]
+        Dry friction torque on each hinge (MuJoCo ``frictionloss``); 0 in the paper.
+    wheel_viscous_friction : float [N m s/rad]
+        Viscous friction on each hinge (MuJoCo ``damping``); 0 in the paper.
     allow_nonphysical_inertia : bool
         Accept a ``J_B`` (or a bus remainder) whose principal moments violate A + B >= C.
         No rigid body has such an inertia; the paper's does (see ``note``).
@@ -71,6 +79,10 @@ class SpacecraftConfig:
     wheel_mass: float = 1.0
     wheel_positions_B: tuple | None = None
     bus_mass: float = 100.0
+    max_wheel_torque: float = float("inf")
+    max_wheel_speed: float = float("inf")
+    wheel_coulomb_friction: float = 0.0
+    wheel_viscous_friction: float = 0.0
     allow_nonphysical_inertia: bool = False
     note: str = field(default="", compare=False)
 
@@ -83,6 +95,17 @@ class SpacecraftConfig:
         n = axes.shape[0]
         for name in ("I_spin", "I_transverse", "wheel_mass", "bus_mass"):
             _positive(getattr(self, name), name)
+        for name in ("max_wheel_torque", "max_wheel_speed"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or np.isnan(v) or v <= 0:
+                raise ValueError(f"{name} must be a positive number or inf (no limit), got {v!r}")
+        for name in ("wheel_coulomb_friction", "wheel_viscous_friction"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v) or v < 0:
+                raise ValueError(f"{name} must be a finite number >= 0, got {v!r}")
+        if self.wheel_coulomb_friction >= self.max_wheel_torque:
+            raise ValueError(f"wheel_coulomb_friction = {self.wheel_coulomb_friction} N m must be below "
+                             f"max_wheel_torque = {self.max_wheel_torque} N m, or the wheels can never turn")
         if self.I_transverse < 0.5 * self.I_spin:
             raise ValueError(
                 f"I_transverse = {self.I_transverse} < I_spin / 2 = {0.5 * self.I_spin}: "
