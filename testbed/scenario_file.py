@@ -13,9 +13,10 @@ Example (``examples/my_scenario.toml``)::
 Top-level keys: ``base`` (required), ``name``, ``description``, ``duration``, ``seed``,
 ``control_dt``, ``omega0_BN_B``, ``nu0``. Tables: ``[spacecraft]``, ``[wheels]``,
 ``[sensors]``, ``[estimator]``, ``[planner]``; their keys are the fields of the matching
-configuration dataclasses (``[wheels]`` holds ``axes`` and ``positions``, the spin axes and
-wheel centres of ``[spacecraft]``; new axes without positions put the wheels at the centre
-of mass). Every value is validated by the dataclass it lands in;
+configuration dataclasses. ``[wheels]`` holds ``axes`` and ``positions`` (spin axes and
+wheel centres; new axes without positions put the wheels at the centre of mass),
+``max_torque`` [N m], ``max_speed`` [rad/s], ``coulomb_friction`` [N m] and
+``viscous_friction`` [N m s/rad]. Every value is validated by the dataclass it lands in;
 unknown keys are refused with the nearest valid name.
 """
 
@@ -31,10 +32,12 @@ from testbed.sensors import SensorConfig
 from testbed.spacecraft import PRESETS, SpacecraftConfig
 
 TOP_LEVEL = ("base", "name", "description", "duration", "seed", "control_dt", "omega0_BN_B", "nu0")
-WHEEL_KEYS = {"axes": "spin_axes_B", "positions": "wheel_positions_B"}
+WHEEL_KEYS = {"axes": "spin_axes_B", "positions": "wheel_positions_B", "max_torque": "max_wheel_torque",
+              "max_speed": "max_wheel_speed", "coulomb_friction": "wheel_coulomb_friction",
+              "viscous_friction": "wheel_viscous_friction"}
 TABLES = {
     "spacecraft": tuple(f.name for f in dataclasses.fields(SpacecraftConfig)
-                        if f.name not in ("spin_axes_B", "wheel_positions_B")) + ("preset",),
+                        if f.name not in WHEEL_KEYS.values()) + ("preset",),
     "wheels": tuple(WHEEL_KEYS),
     "sensors": tuple(f.name for f in dataclasses.fields(SensorConfig)),
     "estimator": tuple(f.name for f in dataclasses.fields(EstimatorConfig)),

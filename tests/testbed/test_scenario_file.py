@@ -29,6 +29,10 @@ def test_spacecraft_and_wheels_tables(tmp_path):
         bus_mass = 250.0
         [wheels]
         axes = [[1, 0, 0], [0, 1, 0], [0, 0, 1], [1, 1, 1]]
+        max_torque = 0.05
+        max_speed = 600.0
+        coulomb_friction = 1e-4
+        viscous_friction = 1e-6
         [estimator]
         theta0 = [[1, 0.1, 0], [0, 1, 0.1], [0.1, 0, 1], [1, 1, 0.9]]
     """)
@@ -36,6 +40,8 @@ def test_spacecraft_and_wheels_tables(tmp_path):
     assert s.spacecraft.bus_mass == 250.0 and s.spacecraft.is_physical
     assert np.allclose(s.spacecraft.G_B[:, 3], np.ones(3) / np.sqrt(3))
     assert s.name == "s"
+    assert (s.spacecraft.max_wheel_torque, s.spacecraft.max_wheel_speed) == (0.05, 600.0)
+    assert (s.spacecraft.wheel_coulomb_friction, s.spacecraft.wheel_viscous_friction) == (1e-4, 1e-6)
 
 
 BAD = {
@@ -68,6 +74,8 @@ BAD = {
     "unknown preset": ('base = "paper-case1"\n[spacecraft]\npreset = "iss"', "unknown 'iss'"),
     "table as value": ('base = "paper-case1"\nplanner = 3', "planner must be a table"),
     "bool as number": ('base = "paper-case1"\n[estimator]\ngamma = true', "estimator.gamma must be a finite number"),
+    "negative torque limit": ('base = "paper-case1"\n[wheels]\nmax_torque = -1.0', "max_wheel_torque"),
+    "wheel key in spacecraft": ('base = "paper-case1"\n[spacecraft]\nmax_wheel_speed = 5.0', "unknown key"),
     "window float": ('base = "paper-case2"\n[planner]\nwindow = 2.5', "planner.window must be an integer"),
 }
 
