@@ -32,6 +32,9 @@ class AnalyticPlant:
         self._J = cfg.J_B_array
         self._J_inv = np.linalg.inv(self._J)
         self._A = cfg.I_spin * cfg.G_B  # J_alpha(theta), eq. (3)
+        # The twin applies every command exactly and models no limits (the paper's plant).
+        self.last_drive_error_ = self.drive_error_max_ = 0.0
+        self.clipped_commands_ = 0
         self.reset()
 
     def reset(self, omega_BN_B=None, nu=None, q_BN=None) -> PlantState:

@@ -32,6 +32,9 @@ from testbed.scenarios import PLANTS, Scenario
 from testbed.sensors import Sensors
 
 
+PER_COMMAND = ("n", "rho", "drive_error")  # series sampled once per command interval (N,)
+
+
 def make_plant(kind: str, scn: Scenario):
     if kind not in PLANTS:
         raise ValueError(f"--plant must be one of {', '.join(PLANTS)}; got {kind!r}")
@@ -73,9 +76,11 @@ class RunResult:
     """Summary (the ``testbed run --json`` object) and time series sampled at t_k.
 
     ``series`` holds: t (N+1,) [s]; omega_BN_B (N+1, 3) [rad/s]; nu (N+1, n) [rad/s];
+    q_BN (N+1, 4) wxyz, the true attitude (``v_N = C(q_BN) v_B``);
     theta_hat (N+1, 3n); theta_error (N+1, 3n); axis_error_deg (N+1, n);
     h_error (N+1, 3) [N m s]; trace_P, max_sigma (N+1,) (NaN without covariance);
     n (N, n) [rad/s^2] applied on [t_k, t_k+1); rho (N,) (NaN unless RH-NME);
+    drive_error (N,) [rad/s^2] |achieved - commanded| mean wheel acceleration per command;
     theta_true (3n,).
     """
 
@@ -109,8 +114,10 @@ def run(scn: Scenario, plant_kind: str = "mujoco",
     n_w = sc.n_wheels
     S = {
         "t": np.empty(N + 1), "omega_BN_B": np.empty((N + 1, 3)), "nu": np.empty((N + 1, n_w)),
+        "q_BN": np.empty((N + 1, 4)),
         "theta_hat": np.empty((N + 1, 3 * n_w)), "trace_P": np.full(N + 1, np.nan),
         "max_sigma": np.full(N + 1, np.nan), "n": np.zeros((N, n_w)), "rho": np.full(N, np.nan),
+        "drive_error": np.zeros(N),
     }
     status, k_done = "completed", 0
     try:
@@ -122,6 +129,7 @@ def run(scn: Scenario, plant_kind: str = "mujoco",
             theta_hat, P = estimator.theta_, estimator.P_
             S["t"][k] = k * dt
             S["omega_BN_B"][k], S["nu"][k], S["theta_hat"][k] = state.omega_BN_B, state.nu, theta_hat
+            S["q_BN"][k] = state.q_BN
             if P is not None:
                 S["trace_P"][k] = np.trace(P)
                 S["max_sigma"][k] = np.sqrt(np.max(np.diag(P)))
@@ -135,6 +143,7 @@ def run(scn: Scenario, plant_kind: str = "mujoco",
             if isinstance(planner, RecedingHorizon):
                 S["rho"][k] = planner.rho(t)
             state = plant.step(D - nullspace_projector(axes_from_theta(theta_hat)) @ n, dt)
+            S["drive_error"][k] = plant.last_drive_error_
             if progress is not None:
                 progress(k + 1, N)
     except KeyboardInterrupt:
@@ -143,7 +152,7 @@ def run(scn: Scenario, plant_kind: str = "mujoco",
         status = f"failed: {e}"
     # Keep what was completed: samples 0..k_done-1 and the commands between them.
     for key in list(S):
-        S[key] = S[key][: k_done if key not in ("n", "rho") else max(k_done - 1, 0)]
+        S[key] = S[key][: max(k_done - 1, 0) if key in PER_COMMAND else k_done]
 
     S["theta_error"] = S["theta_hat"] - theta_true
     S["axis_error_deg"] = np.array([axis_angles_deg(axes_from_theta(th), G_true) for th in S["theta_hat"]])
@@ -166,6 +175,8 @@ def run(scn: Scenario, plant_kind: str = "mujoco",
         "trace_P": None if np.isnan(S["trace_P"][-1]) else float(S["trace_P"][-1]),
         "max_sigma": None if np.isnan(S["max_sigma"][-1]) else float(S["max_sigma"][-1]),
         "max_wheel_rate": float(np.abs(S["nu"]).max()),
+        "max_drive_accel_err": float(S["drive_error"].max(initial=0.0)),
+        "clipped_commands": int(plant.clipped_commands_),
         "wall_s": time.perf_counter() - wall0,
     }
     return RunResult(summary, S)
