@@ -78,3 +78,21 @@ class RecursiveLeastSquares:
         # With H given, filterpy does not reshape z and a 1-D z would broadcast x to (3n, 3).
         self._kf.update(y.reshape(3, 1), R=self.R, H=Y1)
         self.n_updates_ += 1
+
+    def repair_covariance(self, min_eigenvalue: float = 1e-15) -> bool:
+        """Restore a symmetric positive-definite ``P`` if round-off has broken it.
+
+        Symmetrises ``P`` and raises eigenvalues below ``min_eigenvalue`` times its largest
+        one to that floor. Returns whether anything had to change (symmetry beyond 1e-12
+        relative, or a non-positive eigenvalue).
+        """
+        P = self._kf.P
+        scale = float(np.abs(P).max())
+        asymmetric = np.abs(P - P.T).max() > 1e-12 * scale
+        P_sym = 0.5 * (P + P.T)
+        w, V = np.linalg.eigh(P_sym)
+        floor = min_eigenvalue * max(w.max(), 0.0)
+        if not asymmetric and w.min() > floor:
+            return False
+        self._kf.P = (V * np.maximum(w, floor)) @ V.T
+        return True

@@ -6,14 +6,17 @@ Only the summary compares the two.
 At every control instant ``t_k = k control_dt`` (k = 0..N):
 1. the sensors measure the true state; for k >= 1 the estimator absorbs
    ``y = C(q)^T H_N - J omega`` (eq. 8) with the measured wheel rates in the regressor
-   (the total momentum H_N is known from t = 0, the paper's assumption);
-2. for k < N the planner returns n_k and the plant holds ``nu_dot = D(t_k) - Gamma(theta_hat) n_k``
-   (eq. 5) until t_{k+1}.
+   (the total momentum H_N is known from t = 0, the paper's assumption). A lost sample
+   (dropout) is skipped; a covariance that lost symmetry or definiteness is repaired;
+2. for k < N the planner returns n_k (n = 0 for a step where it fails) and the plant
+   holds ``nu_dot = D(t_k) - Gamma(theta_hat) n_k`` (eq. 5) until t_{k+1}.
+Every fault handled is counted in the summary and flagged in the series.
 """
 
 from __future__ import annotations
 
 import time
+import warnings
 from dataclasses import dataclass
 from typing import Callable
 
@@ -32,7 +35,7 @@ from testbed.scenarios import PLANTS, Scenario
 from testbed.sensors import Sensors
 
 
-PER_COMMAND = ("n", "rho", "drive_error")  # series sampled once per command interval (N,)
+PER_COMMAND = ("n", "rho", "drive_error", "planner_fallback")  # series sampled once per command interval (N,)
 
 
 def make_plant(kind: str, scn: Scenario):
@@ -71,6 +74,17 @@ def make_planner(scn: Scenario, R: np.ndarray):
                            rho=RhoSchedule(p.rho_start, p.rho_floor, p.rho_t_floor))
 
 
+def _plan_or_reason(planner, t, theta_hat, P, nu, D) -> tuple[np.ndarray | None, str]:
+    """The planner's excitation, or None and why, when it raised or returned something non-finite."""
+    try:
+        n = np.asarray(planner.plan(t, theta_hat, P, nu, D), dtype=float)
+    except (ValueError, ArithmeticError, np.linalg.LinAlgError) as e:
+        return None, f"raised {type(e).__name__}: {e}"
+    if n.shape == nu.shape and np.all(np.isfinite(n)):
+        return n, ""
+    return None, f"returned {n!r}"
+
+
 @dataclass
 class RunResult:
     """Summary (the ``testbed run --json`` object) and time series sampled at t_k.
@@ -81,6 +95,7 @@ class RunResult:
     h_error (N+1, 3) [N m s]; trace_P, max_sigma (N+1,) (NaN without covariance);
     n (N, n) [rad/s^2] applied on [t_k, t_k+1); rho (N,) (NaN unless RH-NME);
     drive_error (N,) [rad/s^2] |achieved - commanded| mean wheel acceleration per command;
+    planner_fallback (N,) and covariance_repaired (N+1,) flags of the faults handled;
     theta_true (3n,).
     """
 
@@ -117,15 +132,24 @@ def run(scn: Scenario, plant_kind: str = "mujoco",
         "q_BN": np.empty((N + 1, 4)),
         "theta_hat": np.empty((N + 1, 3 * n_w)), "trace_P": np.full(N + 1, np.nan),
         "max_sigma": np.full(N + 1, np.nan), "n": np.zeros((N, n_w)), "rho": np.full(N, np.nan),
-        "drive_error": np.zeros(N),
+        "drive_error": np.zeros(N), "planner_fallback": np.zeros(N, dtype=bool),
+        "covariance_repaired": np.zeros(N + 1, dtype=bool),
     }
     status, k_done = "completed", 0
+    faults = {"planner_fallbacks": 0, "covariance_repairs": 0, "dropouts": 0}
+    last_valid = None
     try:
         for k in range(N + 1):
             meas = sensors.measure(state)
-            if k > 0:
+            if not meas.valid:
+                faults["dropouts"] += 1
+            elif k > 0:
                 y = measurement(quat_to_dcm(meas.q_BN).T @ H_N_known, J, meas.omega_BN_B)
                 estimator.update(meas.nu, y, dt)
+                if estimator.P_ is not None and estimator.repair_covariance():
+                    faults["covariance_repairs"] += 1
+                    S["covariance_repaired"][k] = True
+            last_valid = meas if meas.valid else last_valid
             theta_hat, P = estimator.theta_, estimator.P_
             S["t"][k] = k * dt
             S["omega_BN_B"][k], S["nu"][k], S["theta_hat"][k] = state.omega_BN_B, state.nu, theta_hat
@@ -138,7 +162,16 @@ def run(scn: Scenario, plant_kind: str = "mujoco",
                 break
             t = k * dt
             D = paper_nominal(t)
-            n = planner.plan(t, theta_hat, P, meas.nu, D)
+            # Plan from the last sample that arrived (the nominal rates before any did).
+            nu_meas = last_valid.nu if last_valid is not None else np.zeros(n_w)
+            n, reason = _plan_or_reason(planner, t, theta_hat, P, nu_meas, D)
+            if n is None:
+                if not faults["planner_fallbacks"]:
+                    warnings.warn(f"planner failed at t = {t:g} s ({reason}); using n = 0 for that step "
+                                  "(later failures are counted, not warned)", RuntimeWarning, stacklevel=2)
+                faults["planner_fallbacks"] += 1
+                S["planner_fallback"][k] = True
+                n = np.zeros(n_w)
             S["n"][k] = n
             if isinstance(planner, RecedingHorizon):
                 S["rho"][k] = planner.rho(t)
@@ -177,6 +210,7 @@ def run(scn: Scenario, plant_kind: str = "mujoco",
         "max_wheel_rate": float(np.abs(S["nu"]).max()),
         "max_drive_accel_err": float(S["drive_error"].max(initial=0.0)),
         "clipped_commands": int(plant.clipped_commands_),
+        **faults,
         "wall_s": time.perf_counter() - wall0,
     }
     return RunResult(summary, S)

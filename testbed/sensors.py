@@ -23,15 +23,19 @@ class SensorConfig:
     sigma_gyro [rad/s] per axis, sigma_wheel [rad/s] per wheel, sigma_attitude [rad] per
     axis of a small rotation. The paper assumes the attitude is measured but gives no
     noise level; with H = 0 it does not enter the measurement (8), so it defaults to 0.
+    dropout_probability is the chance that a sample is lost (beyond the paper: 0).
     """
 
     sigma_gyro: float = 5e-4
     sigma_wheel: float = 2.0
     sigma_attitude: float = 0.0
+    dropout_probability: float = 0.0
 
     def __post_init__(self) -> None:
-        for name in ("sigma_gyro", "sigma_wheel", "sigma_attitude"):
+        for name in ("sigma_gyro", "sigma_wheel", "sigma_attitude", "dropout_probability"):
             _nonnegative(getattr(self, name), f"sensors.{name}")
+        if self.dropout_probability >= 1:
+            raise ValueError(f"sensors.dropout_probability must be in [0, 1), got {self.dropout_probability!r}")
 
 
 @dataclass(frozen=True)
@@ -40,6 +44,7 @@ class Measurement:
     omega_BN_B: np.ndarray  # (3,) [rad/s]
     nu: np.ndarray  # (n,) [rad/s]
     q_BN: np.ndarray  # (4,) wxyz
+    valid: bool = True  # False: the sample was lost (dropout) and must not be used
 
 
 class Sensors:
@@ -56,4 +61,6 @@ class Sensors:
         dphi = c.sigma_attitude * rng.standard_normal(3)
         angle = np.linalg.norm(dphi)
         dq = np.concatenate([[np.cos(angle / 2)], np.sinc(angle / 2 / np.pi) * dphi / 2])
-        return Measurement(s.t, omega, nu, quat_mul(s.q_BN, dq))
+        # Always draw the dropout so the noise history does not depend on the probability.
+        valid = bool(rng.random() >= c.dropout_probability)
+        return Measurement(s.t, omega, nu, quat_mul(s.q_BN, dq), valid)

@@ -94,3 +94,16 @@ def test_bad_update_is_refused():
         rls.update(np.ones(4), np.ones(4))
     with pytest.raises(ValueError, match="5 wheel rates"):
         rls.update(np.ones(5), np.ones(3))
+
+
+def test_repair_covariance_leaves_a_good_P_alone_and_fixes_a_broken_one():
+    from estimators.rls import RecursiveLeastSquares
+
+    rls = RecursiveLeastSquares(np.zeros(12), np.eye(12) / 3, 1e-3 * np.eye(3), 1e-3)
+    before = rls.P_
+    assert not rls.repair_covariance()
+    assert np.array_equal(rls.P_, before)
+    rls._kf.P[2, 7] += 0.9  # breaks symmetry; with it the matrix is indefinite
+    assert rls.repair_covariance()
+    P = rls.P_
+    assert np.array_equal(P, P.T) and np.linalg.eigvalsh(P).min() > 0

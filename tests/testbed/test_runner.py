@@ -121,3 +121,53 @@ def test_stopped_run_keeps_what_it_completed(monkeypatch, exc, status):
     assert r.summary["completed_s"] == 5.0
     assert r.series["t"].shape == (6,) and r.series["n"].shape == (5, 4)
     assert r.series["theta_hat"].shape == (6, 12) and np.all(np.isfinite(r.series["theta_hat"]))
+
+
+@pytest.mark.parametrize("failure", ["nan", "raise"])
+def test_planner_failure_falls_back_to_zero_counts_and_warns_once(monkeypatch, failure):
+    from testbed import planners
+
+    calls = {"n": 0}
+    real = planners.RecedingHorizon.plan
+
+    def flaky(self, *args):
+        calls["n"] += 1
+        if calls["n"] % 3 == 0:
+            if failure == "raise":
+                raise np.linalg.LinAlgError("singular")
+            return np.full(4, np.nan)
+        return real(self, *args)
+
+    monkeypatch.setattr(planners.RecedingHorizon, "plan", flaky)
+    with pytest.warns(RuntimeWarning, match="planner failed") as record:
+        r = run(get_scenario("paper-case3").replace(duration=12.0))
+    assert len([w for w in record if "planner failed" in str(w.message)]) == 1
+    assert r.summary["planner_fallbacks"] == 4
+    assert r.series["planner_fallback"].sum() == 4
+    assert np.all(r.series["n"][r.series["planner_fallback"]] == 0)
+    assert np.all(np.isfinite(r.series["theta_hat"]))
+
+
+def test_sensor_dropouts_are_skipped_by_the_filter():
+    scn = get_scenario("paper-fig18").replace(duration=200.0)
+    lossy = scn.replace(sensors=scn.sensors.__class__(dropout_probability=0.3))
+    r = run(lossy)
+    n_drop = r.summary["dropouts"]
+    assert 40 < n_drop < 80  # 0.3 of 201 samples, +-4 sigma
+    # The filter absorbed fewer samples, so it knows less.
+    assert r.summary["trace_P"] > run(scn).summary["trace_P"]
+
+
+def test_broken_covariance_is_repaired_and_counted(monkeypatch):
+    from estimators.rls import RecursiveLeastSquares
+
+    real = RecursiveLeastSquares.update
+
+    def corrupting(self, nu, y, dt=None):
+        real(self, nu, y, dt)
+        if self.n_updates_ == 5:
+            self._kf.P[0, 1] += 1.0  # asymmetric and indefinite
+    monkeypatch.setattr(RecursiveLeastSquares, "update", corrupting)
+    r = run(get_scenario("paper-fig18").replace(duration=10.0))
+    assert r.summary["covariance_repairs"] == 1 and r.series["covariance_repaired"][5]
+    assert np.all(np.isfinite(r.series["trace_P"]))
