@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import signal
 import sys
 
 import numpy as np
@@ -30,7 +31,17 @@ def _positive_seconds(text: str) -> float:
 def _cmd_crosscheck(args: argparse.Namespace) -> int:
     from testbed.crosscheck import TARGETS, run_crosscheck
 
-    summaries, _ = run_crosscheck(args.duration)
+    out = None
+    if args.out is not None:
+        from testbed.recording import check_output_path
+
+        out = check_output_path(args.out)
+    summaries, traces = run_crosscheck(args.duration)
+    if out is not None:
+        from testbed.recording import shell_command, write_crosscheck_recording
+
+        command = shell_command(["crosscheck", "--duration", repr(args.duration), "--out", str(out)])
+        print(f"wrote {write_crosscheck_recording(summaries, traces, out, command)}", file=sys.stderr)
     if args.json:
         print(json.dumps(summaries, indent=2))
     else:
@@ -83,27 +94,49 @@ class _Progress:
         sys.stderr.flush()
 
 
-def _cmd_run(args: argparse.Namespace) -> int:
-    from testbed.runner import run
+def _resolve_scenario(ref: str):
+    """A registered scenario by name, or a scenario file (``*.toml``)."""
+    from testbed.scenario_file import scenario_from_toml
     from testbed.scenarios import get_scenario
 
-    scn = get_scenario(args.scenario)
-    changes = {"seed": args.seed}
-    if args.duration is not None:
-        changes["duration"] = args.duration
+    return scenario_from_toml(ref) if ref.endswith(".toml") else get_scenario(ref)
+
+
+def _cmd_validate(args: argparse.Namespace) -> int:
+    scn = _resolve_scenario(args.scenario)
+    print(f"{args.scenario}: valid scenario {scn.name!r} ({scn.estimator.kind} + {scn.planner.kind}, "
+          f"{scn.duration:g} s, seed {scn.seed})")
+    return 0
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from testbed.runner import run
+
+    scn = _resolve_scenario(args.scenario)
+    changes = {k: v for k, v in (("seed", args.seed), ("duration", args.duration)) if v is not None}
     scn = scn.replace(**changes)
+    from testbed.recording import check_output_path, shell_command, write_run_recording
+
+    out = check_output_path(args.out or f"runs/{scn.name}-seed{scn.seed}.rrd")
     result = run(scn, args.plant, progress=_Progress(scn.name))
+    # A stopped run is recorded too: what it completed is worth inspecting.
+    command = shell_command(["run", args.scenario, "--seed", str(scn.seed), "--duration", repr(scn.duration),
+                             "--plant", args.plant, "--out", str(out)])
+    print(f"wrote {write_run_recording(result, scn, out, command)}", file=sys.stderr)
     if args.figures:
         from testbed.figures import write_figures
 
         paths = write_figures(result.summary, result.series, args.figures, scn.paper_figures)
         print(f"wrote {len(paths)} figures to {args.figures}", file=sys.stderr)
     s = result.summary
+    code = 0 if s["status"] == "completed" else 130 if s["status"] == "interrupted" else 1
     if args.json:
         print(json.dumps(s))
-        return 0
+        return code
     print(f"{s['scenario']} on {s['plant']}: {s['duration_s']:g} s, seed {s['seed']}, "
           f"estimator {s['estimator']}, planner {s['planner']}")
+    if code:
+        print(f"  status {s['status']} after {s['completed_s']:g} s")
     print(f"  final |theta_hat - theta|     {s['param_error_norm']:.4g}")
     print("  final axis errors [deg]       " + ", ".join(f"{a:.3g}" for a in s["axis_error_deg"]))
     print(f"  final |h_hat - h| [N m s]     {s['momentum_error_norm']:.3g}")
@@ -112,7 +145,47 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if s["trace_P"] is not None:
         print(f"  final trace P, max 1-sigma    {s['trace_P']:.3g}, {s['max_sigma']:.3g}")
     print(f"  wall time [s]                 {s['wall_s']:.1f}")
+    return code
+
+
+def _cmd_view(args: argparse.Namespace) -> int:
+    import subprocess
+
+    from testbed.recording import viewer_command
+
+    argv, url = viewer_command(args.paths, web=args.web, web_port=args.port, grpc_port=args.grpc_port)
+    if url:
+        print(f"serving the web viewer at {url} (Ctrl-C stops it)", flush=True)
+    try:
+        return subprocess.run(argv).returncode
+    except KeyboardInterrupt:
+        return 0  # the usual way to stop the viewer or the server
+
+
+def _cmd_info(args: argparse.Namespace) -> int:
+    from testbed.recording import describe, read_recording
+
+    print(describe(read_recording(args.path)))
     return 0
+
+
+def _cmd_compare(args: argparse.Namespace) -> int:
+    from testbed.recording import check_output_path, shell_command, write_compare_recording
+
+    out = check_output_path(args.out)
+    command = shell_command(["compare", *args.paths, "--out", str(out)])
+    print(f"wrote {write_compare_recording(args.paths, out, command)}")
+    return 0
+
+
+def _port(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a port number 1..65535, got {text!r}") from None
+    if not 1 <= v <= 65535:
+        raise argparse.ArgumentTypeError(f"must be a port number 1..65535, got {text!r}")
+    return v
 
 
 def _seed(text: str) -> int:
@@ -137,18 +210,41 @@ def build_parser() -> argparse.ArgumentParser:
     c = sub.add_parser("crosscheck", help="MuJoCo truth vs the analytic twin, from rest and from a tumble")
     c.add_argument("--duration", type=_positive_seconds, default=5000.0, help="seconds to simulate (default 5000)")
     c.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    c.add_argument("--out", metavar="PATH.rrd", help="also write a Rerun recording of both plants' traces "
+                   "(default: none; the cross-check is an acceptance test first)")
     c.set_defaults(func=_cmd_crosscheck)
 
     sub.add_parser("list", help="show the registered scenarios").set_defaults(func=_cmd_list)
 
     r = sub.add_parser("run", help="run an identification scenario")
-    r.add_argument("scenario", help="a registered scenario (see `testbed list`)")
+    r.add_argument("scenario", help="a registered scenario (see `testbed list`) or a scenario file FILE.toml")
     r.add_argument("--duration", type=_positive_seconds, default=None, help="seconds (default: the scenario's, 5000)")
-    r.add_argument("--seed", type=_seed, default=0, help="noise seed (default 0)")
+    r.add_argument("--seed", type=_seed, default=None, help="noise seed (default: the scenario's, 0)")
     r.add_argument("--plant", choices=["mujoco", "analytic"], default="mujoco", help="truth plant (default mujoco)")
     r.add_argument("--figures", metavar="DIR", help="write PNG figures into DIR")
     r.add_argument("--json", action="store_true", help="print one JSON summary object on stdout")
+    r.add_argument("--out", metavar="PATH.rrd", help="Rerun recording (default runs/<scenario>-seed<N>.rrd)")
     r.set_defaults(func=_cmd_run)
+
+    v = sub.add_parser("view", help="open recordings in the Rerun viewer")
+    v.add_argument("paths", nargs="+", metavar="PATH.rrd", help="recordings (several run recordings share a layout)")
+    v.add_argument("--web", action="store_true", help="serve the web viewer on localhost and print its URL")
+    v.add_argument("--port", type=_port, default=9090, help="web viewer HTTP port with --web (default 9090)")
+    v.add_argument("--grpc-port", type=_port, default=9876, help="data port with --web (default 9876)")
+    v.set_defaults(func=_cmd_view)
+
+    i = sub.add_parser("info", help="summarise a recording without a viewer")
+    i.add_argument("path", metavar="PATH.rrd")
+    i.set_defaults(func=_cmd_info)
+
+    m = sub.add_parser("compare", help="overlay run recordings in one recording")
+    m.add_argument("paths", nargs="+", metavar="RUN.rrd", help="recordings written by `testbed run`")
+    m.add_argument("--out", metavar="PATH.rrd", default="runs/compare.rrd", help="default runs/compare.rrd")
+    m.set_defaults(func=_cmd_compare)
+
+    v = sub.add_parser("validate", help="check a scenario file (or name) without running it")
+    v.add_argument("scenario", help="FILE.toml or a registered scenario name")
+    v.set_defaults(func=_cmd_validate)
 
     e = sub.add_parser("export-model", help="write a spacecraft preset as MJCF")
     e.add_argument("preset", help="spacecraft preset name (paper, realizable)")
@@ -157,9 +253,14 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt  # SIGTERM stops a run the way Ctrl-C does: cleanly, keeping its results
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    signal.signal(signal.SIGTERM, _interrupt)
     try:
         return args.func(args)
     except (UsageError, ValueError, FileNotFoundError) as e:
