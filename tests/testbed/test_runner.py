@@ -75,8 +75,8 @@ def run_cli(*args):
     return subprocess.run([sys.executable, "-m", "testbed", *args], capture_output=True, text=True, timeout=300)
 
 
-def test_cli_run_json_and_list():
-    r = run_cli("run", "paper-case2", "--duration", "10", "--seed", "2", "--json")
+def test_cli_run_json_and_list(tmp_path):
+    r = run_cli("run", "paper-case2", "--duration", "10", "--seed", "2", "--json", "--out", str(tmp_path / "r.rrd"))
     assert r.returncode == 0, r.stderr
     s = json.loads(r.stdout)
     assert SUMMARY_KEYS <= set(s) and s["seed"] == 2 and s["duration_s"] == 10.0
@@ -85,7 +85,7 @@ def test_cli_run_json_and_list():
 
 
 def test_cli_figures(tmp_path):
-    r = run_cli("run", "paper-case3", "--duration", "8", "--figures", str(tmp_path))
+    r = run_cli("run", "paper-case3", "--duration", "8", "--figures", str(tmp_path), "--out", str(tmp_path / "r.rrd"))
     assert r.returncode == 0, r.stderr
     names = {p.name for p in tmp_path.glob("*.png")}
     assert {f"paper-case3_{k}.png" for k in ("bus_rate", "wheel_rates", "param_error", "momentum_error",
