@@ -287,3 +287,15 @@ def test_cli_crosscheck_and_compare_write_recordings(tmp_path, case3):
     assert cli.main(["compare", str(case3[0]), "--out", str(tmp_path / "cmp.rrd")]) == 0
     rec = read_recording(tmp_path / "cmp.rrd")
     assert rec.kind == "compare" and rec.command.startswith("testbed compare ")
+
+
+def test_health_series_are_recorded(tmp_path):
+    from testbed.recording import read_recording, write_run_recording
+    from testbed.runner import run
+    from testbed.scenarios import get_scenario
+
+    scn = get_scenario("paper-case1").replace(duration=6.0)
+    result = run(scn)
+    rec = read_recording(write_run_recording(result, scn, tmp_path / "h.rrd", "test"))
+    for entity in ("health/drive_accel_error", "health/planner_fallback", "health/covariance_repaired"):
+        assert entity in rec.entities, entity
