@@ -123,6 +123,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     command = shell_command(["run", args.scenario, "--seed", str(scn.seed), "--duration", repr(scn.duration),
                              "--plant", args.plant, "--out", str(out)])
     print(f"wrote {write_run_recording(result, scn, out, command)}", file=sys.stderr)
+    # The summary beside the recording: complete, or marked with why the run stopped early.
+    out.with_suffix(".json").write_text(json.dumps(result.summary, indent=2) + "\n")
     if args.figures:
         from testbed.figures import write_figures
 
@@ -175,6 +177,38 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     out = check_output_path(args.out)
     command = shell_command(["compare", *args.paths, "--out", str(out)])
     print(f"wrote {write_compare_recording(args.paths, out, command)}")
+    return 0
+
+
+def _campaign_progress(done: int, total: int, row: dict) -> None:
+    """One line per finished run on stderr: a progress display that is also a log."""
+    detail = f"{row['wall_s']:.1f} s" if row["status"] == "completed" else row["error"]
+    print(f"[{done:>{len(str(total))}}/{total}] {row['scenario']} run {row['run']}: {row['status']} ({detail})",
+          file=sys.stderr, flush=True)
+
+
+def _cmd_campaign(args: argparse.Namespace) -> int:
+    from testbed.campaign import campaign_from_toml, dask_client, run_campaign
+
+    campaign = campaign_from_toml(args.path)
+    out = args.out or f"runs/campaigns/{campaign.name}"
+    with dask_client(args.scheduler, args.workers) as client:
+        if client.dashboard_link:
+            print(f"dask dashboard: {client.dashboard_link}", file=sys.stderr)
+        result = run_campaign(campaign, out, client, progress=_campaign_progress)
+    print(f"{campaign.name}: {result.completed} completed, {result.failed} failed, {result.skipped} completed "
+          f"before; results in {out} (summarise with `testbed report {out}`)")
+    # Failed runs are results; a campaign with nothing completed is a failure.
+    return 0 if result.completed + result.skipped else 1
+
+
+def _cmd_report(args: argparse.Namespace) -> int:
+    from testbed.campaign_report import write_report
+
+    table, paths = write_report(args.campaign_dir, args.out)
+    print(table)
+    for path in paths:
+        print(f"wrote {path}", file=sys.stderr)
     return 0
 
 
@@ -245,6 +279,19 @@ def build_parser() -> argparse.ArgumentParser:
     v = sub.add_parser("validate", help="check a scenario file (or name) without running it")
     v.add_argument("scenario", help="FILE.toml or a registered scenario name")
     v.set_defaults(func=_cmd_validate)
+
+    g = sub.add_parser("campaign", help="Monte Carlo campaign of dispersed runs on Dask (resumes when re-run)")
+    g.add_argument("path", metavar="FILE.toml", help="campaign file (format: testbed/campaign.py, the README)")
+    g.add_argument("--scheduler", metavar="ADDRESS", help="submit to an existing Dask scheduler, e.g. tcp://host:8786 "
+                   "(default: a local cluster on 127.0.0.1)")
+    g.add_argument("--workers", type=int, default=None, help="local worker processes (default: one per core)")
+    g.add_argument("--out", metavar="DIR", help="campaign directory (default runs/campaigns/<name>)")
+    g.set_defaults(func=_cmd_campaign)
+
+    t = sub.add_parser("report", help="percentile table and fan chart of a campaign's results")
+    t.add_argument("campaign_dir", metavar="CAMPAIGN_DIR", help="directory written by `testbed campaign`")
+    t.add_argument("--out", metavar="DIR", help="where report.md and param_error_fan.png go (default CAMPAIGN_DIR)")
+    t.set_defaults(func=_cmd_report)
 
     e = sub.add_parser("export-model", help="write a spacecraft preset as MJCF")
     e.add_argument("preset", help="spacecraft preset name (paper, realizable)")
