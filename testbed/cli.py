@@ -212,6 +212,30 @@ def _cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_identifiability(args: argparse.Namespace) -> int:
+    from testbed.identifiability import analyse_recording, analyse_run, format_analysis, format_comparison
+
+    analyses = []
+    for source in args.sources:
+        if source.endswith(".rrd"):
+            from testbed.recording import read_recording
+
+            analyses.append(analyse_recording(read_recording(source)))
+            continue
+        from testbed.runner import run
+
+        scn = _resolve_scenario(source)
+        scn = scn.replace(**{k: v for k, v in (("seed", args.seed), ("duration", args.duration)) if v is not None})
+        analyses.append(analyse_run(run(scn, args.plant, progress=_Progress(scn.name)), scn))
+    if args.json:
+        print(json.dumps(analyses))
+        return 0
+    print("\n\n".join(format_analysis(a) for a in analyses))
+    if len(analyses) > 1:
+        print("\n" + format_comparison(analyses))
+    return 0
+
+
 def _port(text: str) -> int:
     try:
         v = int(text)
@@ -292,6 +316,16 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("campaign_dir", metavar="CAMPAIGN_DIR", help="directory written by `testbed campaign`")
     t.add_argument("--out", metavar="DIR", help="where report.md and param_error_fan.png go (default CAMPAIGN_DIR)")
     t.set_defaults(func=_cmd_report)
+
+    d = sub.add_parser("identifiability", help="what a run's wheel rates can teach about the axes: "
+                       "information eigen-structure, wheel directions x bus axes")
+    d.add_argument("sources", nargs="+", metavar="SCENARIO|FILE.toml|RUN.rrd",
+                   help="scenarios to run (several: compared side by side) or run recordings to read")
+    d.add_argument("--duration", type=_positive_seconds, default=None, help="seconds (default: the scenario's)")
+    d.add_argument("--seed", type=_seed, default=None, help="noise seed (default: the scenario's)")
+    d.add_argument("--plant", choices=["mujoco", "analytic"], default="mujoco", help="truth plant (default mujoco)")
+    d.add_argument("--json", action="store_true", help="print a JSON list, one object per source")
+    d.set_defaults(func=_cmd_identifiability)
 
     e = sub.add_parser("export-model", help="write a spacecraft preset as MJCF")
     e.add_argument("preset", help="spacecraft preset name (paper, realizable)")
