@@ -12,13 +12,22 @@ from __future__ import annotations
 
 from collections import deque
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Protocol
 
 import numpy as np
+from scipy.linalg import lapack
 from scipy.optimize import minimize
 
-from estimators.covariance import TraceHorizon, trace_horizon_fn, trace_horizon_kron
-from estimators.regressor import as_covariance, as_theta, as_wheel_rates, require_positive
+from estimators.covariance import (
+    KronInformation,
+    TraceAlongLine,
+    TraceHorizon,
+    joseph_step,
+    trace_horizon_fn,
+    trace_horizon_kron,
+)
+from estimators.regressor import as_covariance, as_theta, as_wheel_rates, regressor, require_positive
 from testbed.geometry import axes_from_theta, nullspace_projector
 
 
@@ -199,34 +208,229 @@ class HorizonProblem:
         return cost, grad.ravel()
 
 
+@lru_cache(maxsize=8)
+def _difference(N: int, dT: float) -> tuple[np.ndarray, np.ndarray]:
+    """``Delta`` (N, N) with ``(Delta e)_k = (e_k - e_{k-1}) / dT`` (``e_0`` left out) and ``Delta^T Delta``."""
+    diff = (np.eye(N) - np.eye(N, k=-1)) / dT
+    return diff, diff.T @ diff
+
+
+class LineProblem:
+    """The problem (6)-(7) for four wheels and a 1-D null space ``Gamma = g g^T``, in ``Nc`` scalars.
+
+    The optimum has ``n_k = s_k g`` (the trace terms see ``n_k`` only through ``Gamma n_k``
+    and the penalty pulls the rest to zero), so (6) becomes ``nu_{k+1} = nu_k + D dT - s_k g dT``:
+    only the coordinate ``e_k = g^T nu_k`` of the predicted rates moves,
+    ``e_{k+1} = e_k + (g^T D - s_k) dT`` from ``e_0 = g^T nu_0``, and the other coordinates
+    follow the nominal rates ``b_k = nu_0 + k D dT``. The variables are ``e = (e_1 .. e_Nc)``
+    [rad/s], so ``s_k = g^T D - (e_{k+1} - e_k) / dT`` [rad/s^2]. Cost (7):
+    ``trace P_0 + sum_{k=1..Nc} trace P_k`` (:class:`~estimators.covariance.TraceAlongLine`)
+    ``+ rho |s|^2``, whose Hessian in ``e`` is the constant ``2 rho Delta^T Delta`` (``Delta`` the
+    difference matrix over ``dT``).
+
+    Candidates are rows: ``e`` and ``s`` are (B, Nc).
+
+    Parameters
+    ----------
+    trace : TraceAlongLine
+        Built on ``b_1 .. b_Nc``.
+    e0 : float
+        ``g^T nu_0`` [rad/s].
+    gD : float
+        ``g^T D`` [rad/s^2].
+    dT : float
+        Step [s].
+    rho : float
+        Excitation weight.
+    trace_P0 : float
+        ``trace P_0``.
+    horizon : int
+        ``Nc``.
+
+    Attributes
+    ----------
+    e_nominal : (Nc,) array
+        The rates without excitation, ``e0 + k gD dT``.
+    """
+
+    def __init__(self, trace: TraceAlongLine, e0: float, gD: float, dT: float, rho: float, trace_P0: float,
+                 horizon: int):
+        self.trace = trace
+        self.e0, self.gD, self.dT, self.rho = e0, gD, dT, rho
+        self.trace_P0 = trace_P0
+        self._diff, diff_gram = _difference(horizon, dT)
+        self._hess_penalty = (2.0 * rho) * diff_gram
+        self._s_offset = np.full(horizon, gD)
+        self._s_offset[0] += e0 / dT
+        self.e_nominal = e0 + (gD * dT) * np.arange(1.0, horizon + 1)
+
+    def excitation(self, e: np.ndarray) -> np.ndarray:
+        """``s`` (B, Nc) [rad/s^2] that produces the rates ``e`` (B, Nc)."""
+        return self._s_offset - e @ self._diff.T
+
+    def rates(self, s: np.ndarray) -> np.ndarray:
+        """``e`` (B, Nc) [rad/s] under the excitation ``s`` (B, Nc): (6) along ``g``."""
+        return self.e0 + self.dT * np.cumsum(self.gD - s, axis=1)
+
+    def value(self, e: np.ndarray) -> np.ndarray:
+        """Cost (7) (B,) of each row of ``e``."""
+        s = self.excitation(e)
+        return self.trace_P0 + self.trace.value(e) + self.rho * (s * s).sum(axis=1)
+
+    def value_grad_hess(self, e: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Cost (7) (B,), gradient (B, Nc) and Hessian (B, Nc, Nc) w.r.t. ``e``."""
+        s = self.excitation(e)
+        trace, grad, hess = self.trace.value_grad_hess(e)
+        grad -= (2.0 * self.rho) * (s @ self._diff)
+        hess += self._hess_penalty
+        return self.trace_P0 + trace + self.rho * (s * s).sum(axis=1), grad, hess
+
+
+_EPS = float(np.finfo(float).eps)
+MERGE_RTOL = 0.1  # Newton points closer than this (relative, in e - e_nominal) share a basin
+DECREMENT_FLOOR = 1e-14  # relative Newton decrement at which the cost changes by round-off only
+
+
+def _newton_step(grad: np.ndarray, hess: np.ndarray) -> tuple[np.ndarray, float, bool]:
+    """Newton step, decrement ``-grad . step`` and whether ``hess`` was positive definite.
+
+    Where it is not, the step uses ``|eigenvalues|`` (floored at 1e-8 of the largest), still a
+    descent direction, so the line search can leave a saddle or a concave region.
+    """
+    _, step, info = lapack.dposv(hess, -grad)
+    if info:
+        lam, Q = np.linalg.eigh(hess)
+        step = -Q @ ((Q.T @ grad) / np.maximum(np.abs(lam), 1e-8 * np.abs(lam).max()))
+    return step, float(-grad @ step), info == 0
+
+
+def _same_basin(dev: np.ndarray, ref: np.ndarray) -> bool:
+    d = dev - ref
+    return float(d @ d) <= MERGE_RTOL**2 * float(ref @ ref)
+
+
+def solve_newton(problem: LineProblem, e: np.ndarray, tol: float, max_iter: int) -> tuple[np.ndarray, float, int, bool]:
+    """Minimise ``problem`` by damped Newton from each row of ``e`` (B, Nc); keep the best.
+
+    A candidate is done when its Hessian is positive definite and its Newton decrement
+    ``lambda^2 = grad^T H^-1 grad`` is at most ``tol J`` at the first evaluation, ``tol^2 J``
+    (not below :data:`DECREMENT_FLOOR` ``J``, round-off) at later ones: its Newton point is taken, with the cost the quadratic model predicts,
+    ``J - lambda^2 / 2``. The first evaluation is at the warm start, normally where Newton
+    converges quadratically, so one step from ``lambda^2 = tol J`` leaves an error of order
+    ``tol^2 J``; a solve that needed more steps (a cold start, a start in a non-convex region)
+    was not there, and goes on to the tighter test. Candidates are visited in the order of that
+    prediction; one whose Newton point lies within :data:`MERGE_RTOL` of an earlier one's, or of
+    the best point so far (measured on ``e - e_nominal``, the part of the rates the excitation
+    moves), heads for a minimum already covered and is dropped. The rest take a step with
+    Armijo backtracking (halving, sufficient decrease 1e-4) and iterate, all in one batch.
+
+    Returns
+    -------
+    e : (Nc,) array
+        The best point found.
+    J : float
+        Its cost.
+    n_iter : int
+        Hessian evaluations.
+    converged : bool
+        Whether that point met the decrement test (False: the best last iterate).
+    """
+    best = None  # (predicted J, Newton point, its e - e_nominal)
+    for n_iter in range(1, max_iter + 1):
+        J, grad, hess = problem.value_grad_hess(e)
+        if not np.isfinite(J).all():
+            break
+        steps = [_newton_step(grad[b], hess[b]) for b in range(len(J))]
+        newton = e + np.array([step for step, _, _ in steps])
+        dev = newton - problem.e_nominal
+        pred = [J[b] - 0.5 * dec for b, (_, dec, _) in enumerate(steps)]
+        heads = [] if best is None else [best[2]]
+        limit = tol if n_iter == 1 else max(tol * tol, DECREMENT_FLOOR)
+        keep = []
+        for b in sorted(range(len(J)), key=pred.__getitem__):
+            _, dec, pd = steps[b]
+            if pd and any(_same_basin(dev[b], ref) for ref in heads):
+                continue
+            if pd:
+                heads.append(dev[b])
+            if pd and dec <= limit * J[b]:
+                if best is None or pred[b] < best[0]:
+                    best = (pred[b], newton[b], dev[b])
+            else:
+                keep.append(b)
+        if not keep:
+            break
+        e, J = e[keep], J[keep]
+        step = np.array([steps[b][0] for b in keep])
+        dec = np.array([steps[b][1] for b in keep])
+        t = np.ones((len(keep), 1))
+        while True:
+            short = ~(problem.value(e + t * step) <= J - 1e-4 * t[:, 0] * dec)  # NaN counts as no decrease
+            if not short.any() or t.min() < 1e-10:
+                break
+            t[short] *= 0.5
+        e = e + t * step
+    if best is not None:
+        return best[1], float(best[0]), n_iter, True
+    J = problem.value(e)
+    b = int(np.nanargmin(J)) if np.isfinite(J).any() else 0
+    return e[b], float(J[b]), n_iter, False
+
+
+def _null_basis(theta: np.ndarray) -> tuple[np.ndarray, int]:
+    """Orthonormal basis (n, n) of wheel space from the SVD of the estimated axes ``G_B`` (3, n),
+    and the rank: the row space first, then the null space, split at the rank cutoff of
+    ``numpy.linalg.pinv`` (so ``N N^T`` of the last columns is
+    :func:`testbed.geometry.nullspace_projector`)."""
+    n = theta.size // 3
+    u, sv, _, info = lapack.dgesvd(theta.reshape(n, 3), full_matrices=1)  # G_B^T = u diag(sv) vt
+    if info:  # NaN or no convergence: no rank to report
+        return u, 0
+    return u, int(np.count_nonzero(sv > max(3, n) * _EPS * sv[0]))
+
+
 @dataclass(frozen=True, eq=False)
 class PlanResult:
     """Diagnostics of the last receding-horizon solve."""
 
-    cost: float  # cost (7) at the solution
-    n_iter: int  # L-BFGS-B iterations, both starts
+    cost: float  # cost (7) at the solution (Newton: J - lambda^2 / 2 of the last quadratic model)
+    n_iter: int  # Newton: Hessian evaluations; L-BFGS-B: iterations, both starts
     success: bool  # whether the optimiser reported convergence
-    kron_path: bool  # whether the covariance prediction used the Kronecker fast path
+    kron_path: bool  # whether the covariance prediction used the Kronecker structure
+    solver: str  # "newton" (4 wheels, 1-D null space, Kronecker structure) or "lbfgs"
     n_seq: np.ndarray  # (Nc, n) optimal sequence n(t+k|t) [rad/s^2]
 
 
 class RecedingHorizon:
     """Receding-horizon NME (Section 3, eqs. 6-7, the paper's Case 3).
 
-    Each call builds a :class:`HorizonProblem` from the filter's covariance, minimises it with
-    L-BFGS-B on the exact gradient, warm-started from the previous solution shifted by one
-    step (last step repeated) and projected on the current null space, and returns ``n_0``.
-    The objective is divided by its value at the start point: L-BFGS-B's tolerances are
-    absolute below 1 and ``trace P`` falls by orders of magnitude during a run.
+    Each call solves (6)-(7) from the filter's covariance, warm-started from the previous
+    solution shifted by one step (last step repeated) and projected on the current null
+    space, and returns ``n_0``.
 
     The cost is not convex: moving the wheels one way or the other along the null space
     gives two basins, and a local solve stays in the one it starts in. Each call therefore
-    solves a second time from the reflected solution ``-n`` and keeps the better one
-    (twice the work; in the brute-force test case a start from zero finds the worse basin).
+    also starts from the reflected sequence ``-n`` and keeps the better solution (in the
+    brute-force test case a start from zero finds the worse basin).
 
-    ``Gamma`` is rank one for four wheels; the problem is solved in all ``Nc n`` variables
-    anyway (correct for any n >= 4). The gradient's trace part lies in the range of
-    ``Gamma`` and the penalty pulls the rest to zero, so the optimum has ``Gamma n_k = n_k``.
+    Two solvers, the same problem:
+
+    * ``"newton"`` (default), where it applies: four wheels with a 1-D estimated null space
+      ``Gamma = g g^T`` and ``P^-1 = c I + I_w^2 G kron R^-1`` (any RLS run with
+      ``P(0) = p0 I``, see :class:`~estimators.covariance.KronInformation`). The problem is
+      then :class:`LineProblem`, ``Nc`` scalars with an exact gradient and Hessian, solved by
+      :func:`solve_newton` with both starts as one batch. From the warm start one Newton step
+      usually meets the decrement test. This path checks shapes only: the fit of ``P`` is its
+      test (a ``P`` that is not symmetric positive definite fails it), and any NaN or inf
+      makes the fit, the SVD or the cost fail; then the L-BFGS-B path, which checks every
+      argument, takes over.
+    * ``"lbfgs"``, and the fallback otherwise (more wheels, no Kronecker structure, a Newton
+      solve that did not converge): :class:`HorizonProblem` in all ``Nc n`` variables (the
+      gradient's trace part lies in the range of ``Gamma`` and the penalty pulls the rest to
+      zero, so the optimum has ``Gamma n_k = n_k``), L-BFGS-B on the exact gradient from the
+      warm start, then from the reflection of its solution. The objective is divided by its
+      value at the start point: L-BFGS-B's tolerances are absolute below 1 and ``trace P``
+      falls by orders of magnitude during a run.
 
     Parameters
     ----------
@@ -241,9 +445,16 @@ class RecedingHorizon:
     rho : RhoSchedule
         Excitation weight over time.
     max_iter : int
-        L-BFGS-B iteration limit per call.
+        Iteration limit per call and start (Newton steps; L-BFGS-B iterations).
     gtol, ftol : float
         L-BFGS-B tolerances on the normalised objective.
+    solver : {"newton", "lbfgs"}
+        See above.
+    newton_tol : float
+        Decrement test of :func:`solve_newton`, relative to the cost. At 1e-3, on the 5000
+        states of a paper-case3 run, the cost reached was within 2.1e-9 (relative) of the fully
+        converged one (the model's predicted cost within 6e-7), and 4930 calls took one Hessian
+        evaluation.
 
     Attributes
     ----------
@@ -260,9 +471,12 @@ class RecedingHorizon:
         max_iter: int = 200,
         gtol: float = 1e-10,
         ftol: float = 1e-13,
+        solver: str = "newton",
+        newton_tol: float = 1e-3,
     ):
         self.I_w = require_positive("I_w", I_w)
         self.R = as_covariance(R, 3, "R")
+        self._kron = KronInformation(self.R, self.I_w)
         if not isinstance(horizon, (int, np.integer)) or horizon < 1:
             raise ValueError(f"horizon must be an integer >= 1 (steps), got {horizon!r}")
         self.horizon = int(horizon)
@@ -275,14 +489,20 @@ class RecedingHorizon:
         self.max_iter = int(max_iter)
         self.gtol = require_positive("gtol", gtol)
         self.ftol = require_positive("ftol", ftol)
+        if solver not in ("newton", "lbfgs"):
+            raise ValueError(f"solver must be 'newton' or 'lbfgs', got {solver!r}")
+        self.solver = solver
+        self.newton_tol = require_positive("newton_tol", newton_tol)
+        self._steps = np.arange(1, self.horizon + 1)[:, None] * self.dT
+        self._a = self.I_w**2 * self._kron.R_inv_eigvals
         self.reset()
 
     def reset(self) -> None:
         self._n_seq: np.ndarray | None = None
+        self._fit: tuple[float, np.ndarray] | None = None  # (c, G0) of the last Newton-path call
         self.last_result_: PlanResult | None = None
 
-    def problem(self, t: float, theta_hat: np.ndarray, P: np.ndarray | None, nu: np.ndarray, D: np.ndarray) -> HorizonProblem:
-        """The problem (6)-(7) at time ``t`` [s]; arguments as in :meth:`plan`."""
+    def _check(self, theta_hat, P, nu, D) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         nu = as_wheel_rates(nu)
         n = nu.size
         theta_hat = as_theta(theta_hat, n, "theta_hat")
@@ -290,24 +510,89 @@ class RecedingHorizon:
             raise ValueError("P is None: RecedingHorizon predicts the covariance, so pair it with an estimator that has one (RLS)")
         if np.shape(P) != (3 * n, 3 * n):
             raise ValueError(f"P must have shape ({3 * n}, {3 * n}) for {n} wheels, got shape {np.shape(P)}")
+        return theta_hat, nu, _as_command(D, n)
+
+    def problem(self, t: float, theta_hat: np.ndarray, P: np.ndarray | None, nu: np.ndarray, D: np.ndarray) -> HorizonProblem:
+        """The problem (6)-(7) at time ``t`` [s] in all ``Nc n`` variables; arguments as in :meth:`plan`."""
+        theta_hat, nu, D = self._check(theta_hat, P, nu, D)
         return HorizonProblem(
             nu0=nu,
-            D=_as_command(D, n),
+            D=D,
             Gamma=nullspace_projector(axes_from_theta(theta_hat)),
             dT=self.dT,
             rho=self.rho(t),
             trace_P0=float(np.trace(P)),
-            trace_horizon=trace_horizon_fn(P, self.R, self.I_w),
+            trace_horizon=trace_horizon_fn(P, self._kron),
         )
+
+    def line_problem(self, t: float, theta_hat: np.ndarray, P: np.ndarray | None, nu: np.ndarray,
+                     D: np.ndarray) -> tuple[LineProblem, np.ndarray] | None:
+        """:class:`LineProblem` at time ``t`` [s] and the null vector ``g`` (4,), or None where
+        the Newton path does not apply; arguments as in :meth:`plan`."""
+        line = self._line(t, theta_hat, P, nu, D, None)
+        return None if line is None else line[:2]
+
+    def _line(self, t, theta_hat, P, nu, D, previous) -> tuple[LineProblem, np.ndarray, tuple] | None:
+        """:meth:`line_problem` and the fit ``(c, G0)`` of ``P``. A filter's ``P`` one update at
+        ``nu`` after the ``previous`` fit has ``G0 + nu nu^T``: that guess is tested first.
+
+        Only shapes are checked here: a NaN or inf anywhere makes the fit, the SVD or the
+        cost fail, and the L-BFGS-B path, which checks every argument, takes over.
+        """
+        theta_hat, nu, D = (np.asarray(x, dtype=float) for x in (theta_hat, nu, D))
+        if nu.shape != (4,) or theta_hat.shape != (12,) or D.shape != (4,) or np.shape(P) != (12, 12):
+            return None
+        basis, rank = _null_basis(theta_hat)
+        guess = None if previous is None else (previous[0], previous[1] + np.outer(nu, nu))
+        fit = self._kron.fit(np.asarray(P, dtype=float), guess) if rank == 3 else None
+        if fit is None:
+            return None
+        g = basis[:, 3]
+        trace = TraceAlongLine(*fit, self._a, basis, nu + self._steps * D)
+        return LineProblem(trace, float(g @ nu), float(g @ D), self.dT, self.rho(t), float(np.trace(P)),
+                           self.horizon), g, fit
 
     def plan(self, t: float, theta_hat: np.ndarray, P: np.ndarray | None, nu: np.ndarray, D: np.ndarray) -> np.ndarray:
         """Solve (6)-(7) and return ``n(t|t)`` (n,) [rad/s^2]."""
+        result = self._plan_newton(t, theta_hat, P, nu, D) if self.solver == "newton" else None
+        if result is None:
+            result = self._plan_lbfgs(t, theta_hat, P, nu, D)
+        self._n_seq = result.n_seq
+        self.last_result_ = result
+        return result.n_seq[0].copy()
+
+    def _warm_start(self, n: int) -> np.ndarray | None:
+        """The previous solution shifted by one step, last step repeated (Nc, n), or None."""
+        if self._n_seq is None or self._n_seq.shape[1] != n:
+            return None
+        return np.concatenate([self._n_seq[1:], self._n_seq[-1:]])
+
+    def _plan_newton(self, t, theta_hat, P, nu, D) -> PlanResult | None:
+        line = self._line(t, theta_hat, P, nu, D, self._fit)
+        self._fit = None if line is None else line[2]
+        if line is None:
+            return None
+        problem, g, _ = line
+        warm = self._warm_start(4)
+        n_iter = 0
+        if warm is None:
+            e, _, n_iter, _ = solve_newton(problem, problem.rates(np.zeros((1, self.horizon))), self.newton_tol,
+                                           self.max_iter)
+            s = problem.excitation(e[None])[0]
+        else:
+            s = warm @ g
+        e, cost, iters, converged = solve_newton(problem, problem.rates(np.array([s, -s])), self.newton_tol,
+                                                 self.max_iter)
+        if not converged:
+            return None
+        return PlanResult(cost=cost, n_iter=n_iter + iters, success=True, kron_path=True, solver="newton",
+                          n_seq=np.outer(problem.excitation(e[None])[0], g))
+
+    def _plan_lbfgs(self, t, theta_hat, P, nu, D) -> PlanResult:
         problem = self.problem(t, theta_hat, P, nu, D)
         n = problem.nu0.size
-        if self._n_seq is None or self._n_seq.shape[1] != n:
-            x0 = np.zeros((self.horizon, n))
-        else:
-            x0 = np.vstack([self._n_seq[1:], self._n_seq[-1:]]) @ problem.Gamma
+        warm = self._warm_start(n)
+        x0 = np.zeros((self.horizon, n)) if warm is None else warm @ problem.Gamma
         scale = problem.cost_and_grad(x0)[0]
 
         def normalised(x):
@@ -322,12 +607,76 @@ class RecedingHorizon:
         # Pushing the wheels either way along the null space gives two basins; try the other.
         second = solve(-first.x)
         res = min((first, second), key=lambda r: r.fun)
-        self._n_seq = res.x.reshape(self.horizon, n)
-        self.last_result_ = PlanResult(
+        return PlanResult(
             cost=float(res.fun) * scale,
             n_iter=int(first.nit + second.nit),
             success=bool(res.success),
             kron_path=problem.trace_horizon.func is trace_horizon_kron,
-            n_seq=self._n_seq.copy(),
+            solver="lbfgs",
+            n_seq=res.x.reshape(self.horizon, n),
         )
-        return self._n_seq[0].copy()
+
+
+def joseph_cost(P: np.ndarray, nu: np.ndarray, D: np.ndarray, Gamma: np.ndarray, R: np.ndarray, I_w: float,
+                rho: float, dT: float, n_seq: np.ndarray) -> float:
+    """Cost (7) of ``n_seq`` (Nc, n) [rad/s^2] the plain way: (6) and the Joseph form (9), step by step.
+
+    Parameters
+    ----------
+    P : (3n, 3n) array
+        ``P_0``.
+    nu : (n,) array
+        ``nu_0`` [rad/s].
+    D : (n,) array
+        Nominal command [rad/s^2].
+    Gamma : (n, n) array
+        Null-space projector.
+    R : (3, 3) array
+        Measurement noise covariance.
+    I_w : float
+        Wheel spin inertia [kg m^2].
+    rho : float
+        Excitation weight.
+    dT : float
+        Step [s].
+    n_seq : (Nc, n) array
+        Excitation sequence.
+    """
+    cost = float(np.trace(P))
+    for n_k in n_seq:
+        nu = nu + dT * (D - Gamma @ n_k)
+        P = joseph_step(P, regressor(nu, I_w), R)
+        cost += float(np.trace(P)) + rho * float(n_k @ n_k)
+    return cost
+
+
+def solve_naive(planner: RecedingHorizon, t: float, theta_hat: np.ndarray, P: np.ndarray, nu: np.ndarray,
+                D: np.ndarray) -> tuple[np.ndarray, float]:
+    """The reference: (6)-(7) solved the way the paper states it, with none of the structure.
+
+    ``scipy.optimize.minimize`` (BFGS, forward-difference gradient) over the ``Nc n`` values of
+    the excitation sequence, each cost by :func:`joseph_cost`, with the planner's settings and
+    ``rho(t)``. As in :class:`RecedingHorizon`, a start from zero is followed by a start from
+    the reflection of its solution and the better solution is kept, and the objective is
+    divided by its value at the start (BFGS's ``gtol`` is absolute).
+
+    Returns
+    -------
+    n_seq : (Nc, n) array
+    cost : float
+        :func:`joseph_cost` of ``n_seq``.
+    """
+    theta_hat, nu, D = planner._check(theta_hat, P, nu, D)
+    n = nu.size
+    Gamma = nullspace_projector(axes_from_theta(theta_hat))
+    args = (np.asarray(P, dtype=float), nu, D, Gamma, planner.R, planner.I_w, planner.rho(t), planner.dT)
+    x0 = np.zeros(planner.horizon * n)
+    scale = joseph_cost(*args, x0.reshape(-1, n))
+
+    def objective(x):
+        return joseph_cost(*args, x.reshape(-1, n)) / scale
+
+    first = minimize(objective, x0, method="BFGS")
+    second = minimize(objective, -first.x, method="BFGS")
+    best = min((first, second), key=lambda r: r.fun)
+    return best.x.reshape(-1, n), float(best.fun) * scale

@@ -4,8 +4,10 @@ import numpy as np
 import pytest
 
 from estimators.covariance import (
+    KronInformation,
+    TraceAlongLine,
+    _inverse_shifted_3x3,
     joseph_step,
-    kron_information,
     predict_covariance_joseph,
     trace_horizon_fn,
     trace_horizon_generic,
@@ -18,6 +20,7 @@ I_W = 1e-3
 R = measurement_covariance(np.diag([10.0, 20.0, 60.0]), 5e-4, 2.0, I_W)
 R_INV = np.linalg.inv(R)
 P0 = np.eye(12) / 3
+KRON = KronInformation(R, I_W)
 
 
 def learned_covariance(seed, n_past=20):
@@ -55,23 +58,46 @@ def test_joseph_recursion_equals_information_form_at_every_step():
 
 def test_kron_fit_recovers_structure_and_fast_path_equals_generic():
     P, G0 = learned_covariance(2)
-    Lambda = np.linalg.inv(P)
-    c, G_fit = kron_information(0.5 * (Lambda + Lambda.T), R_INV, I_W)
+    c, G_fit = KRON.fit(P)
     assert c == pytest.approx(3.0, rel=1e-9)
     np.testing.assert_allclose(G_fit, G0, rtol=1e-8, atol=1e-8 * np.abs(G0).max())
     nus = horizon(2)
-    t_kron, g_kron = trace_horizon_kron(c, G_fit, nus, np.linalg.eigvalsh(R_INV), I_W)
-    t_gen, g_gen = trace_horizon_generic(Lambda, nus, R_INV, I_W)
+    t_kron, g_kron = trace_horizon_kron(c, G_fit, nus, KRON.R_inv_eigvals, I_W)
+    t_gen, g_gen = trace_horizon_generic(np.linalg.inv(P), nus, R_INV, I_W)
     np.testing.assert_allclose(t_kron, t_gen, rtol=1e-9)
     assert rel(g_kron, g_gen) < 1e-9
 
 
+def test_kron_fit_equals_least_squares_over_the_basis():
+    """The closed form is the linear least-squares fit of Lambda over {I, E_ab kron I_w^2 R^-1}."""
+    A = np.random.default_rng(5).normal(size=(12, 12))
+    Lambda = 3.0 * np.eye(12) + I_W**2 * np.kron(learned_covariance(5)[1], R_INV) + 1e-3 * (A + A.T)
+    a, b = np.triu_indices(4)
+    E = np.zeros((a.size, 4, 4))
+    E[np.arange(a.size), a, b] = E[np.arange(a.size), b, a] = 1.0
+    basis = np.concatenate([np.eye(12)[None], I_W**2 * np.einsum("qab,ij->qaibj", E, R_INV).reshape(-1, 12, 12)])
+    coef = np.linalg.lstsq(basis.reshape(basis.shape[0], -1).T, Lambda.ravel(), rcond=None)[0]
+    c, G = KronInformation(R, I_W, rtol=1e9).fit(np.linalg.inv(Lambda))
+    assert c == pytest.approx(coef[0], rel=1e-8)
+    np.testing.assert_allclose(G[a, b], coef[1:], rtol=1e-8, atol=1e-8 * np.abs(coef[1:]).max())
+
+
+def test_kron_fit_refuses_what_it_cannot_represent():
+    P, _ = learned_covariance(3)
+    A = np.random.default_rng(3).normal(size=(12, 12))
+    assert KRON.fit(P + 1e-3 * A @ A.T) is None  # no Kronecker structure
+    assert KRON.fit(-P) is None  # not positive definite
+    P_nan = P.copy()
+    P_nan[0, 5] = P_nan[5, 0] = np.nan
+    assert KRON.fit(P_nan) is None
+
+
 def test_dispatch_picks_fast_path_only_for_kronecker_information():
     P, _ = learned_covariance(3)
-    assert trace_horizon_fn(P, R, I_W).func is trace_horizon_kron
+    assert trace_horizon_fn(P, KRON).func is trace_horizon_kron
     A = np.random.default_rng(3).normal(size=(12, 12))
     P_unstructured = P + 1e-3 * A @ A.T
-    fn = trace_horizon_fn(P_unstructured, R, I_W)
+    fn = trace_horizon_fn(P_unstructured, KRON)
     assert fn.func is trace_horizon_generic
     nus = horizon(3)
     np.testing.assert_allclose(
@@ -85,7 +111,7 @@ def test_fit_holds_for_a_filter_covariance_after_a_long_run():
     P = P0
     for nu in nus:  # the filter's own recursion, not the information form
         P = joseph_step(P, regressor(nu, I_W), R)
-    assert trace_horizon_fn(P, R, I_W).func is trace_horizon_kron
+    assert trace_horizon_fn(P, KRON).func is trace_horizon_kron
 
 
 @pytest.mark.parametrize("path", ["kron", "generic"])
@@ -104,8 +130,75 @@ def test_trace_gradient_matches_central_differences(path):
     assert rel(grad, fd) < 1e-6
 
 
+def test_shifted_3x3_inverse_by_cofactors():
+    A = np.random.default_rng(6).normal(0.0, 30.0, (7, 3, 3))
+    Gamma = A @ np.swapaxes(A, 1, 2)
+    t = np.array([0.5, 30.0, 900.0])
+    M, trace_M = _inverse_shifted_3x3(Gamma.reshape(7, 9), t)
+    expected = np.linalg.inv(Gamma[:, None] + t[:, None, None] * np.eye(3))
+    np.testing.assert_allclose(M.reshape(7, 3, 3, 3), expected, rtol=1e-12, atol=1e-14 * np.abs(expected).max())
+    np.testing.assert_allclose(trace_M, np.trace(expected, axis1=2, axis2=3), rtol=1e-12)
+
+
+def line_case(seed, N=10, B=3):
+    """Learned covariance, a random line direction with its complement, nominal rates, and B rows of e."""
+    P, G0 = learned_covariance(seed)
+    rng = np.random.default_rng(seed + 200)
+    basis = np.linalg.qr(rng.normal(size=(4, 4)))[0]  # [V, g]
+    b = horizon(seed, N)
+    return P, G0, basis, b, b @ basis[:, 3] + rng.normal(0.0, 20.0, (B, N))
+
+
+def line_rates(basis, b, e):
+    g = basis[:, 3]
+    return b + np.outer(e - b @ g, g)
+
+
+@pytest.mark.parametrize("seed", [7, 8])
+def test_trace_along_line_equals_joseph_and_kron(seed):
+    P, G0, basis, b, E = line_case(seed)
+    c, G_fit = KRON.fit(P)
+    trace = TraceAlongLine(c, G_fit, I_W**2 * KRON.R_inv_eigvals, basis, b)
+    total = trace.value(E)
+    for row, e in enumerate(E):
+        nus = line_rates(basis, b, e)
+        joseph = np.trace(predict_covariance_joseph(P, nus, R, I_W), axis1=1, axis2=2).sum()
+        kron_traces, kron_grad = trace_horizon_kron(c, G_fit, nus, KRON.R_inv_eigvals, I_W)
+        assert total[row] == pytest.approx(joseph, rel=1e-9)
+        assert total[row] == pytest.approx(kron_traces.sum(), rel=1e-12)
+        _, grad, _ = trace.value_grad_hess(E[row:row + 1])
+        assert rel(grad[0], kron_grad @ basis[:, 3]) < 1e-10  # d/de_j = (d/dnu_j) . g
+
+
+def test_trace_along_line_hessian_matches_central_differences_of_its_gradient():
+    P, G0, basis, b, E = line_case(9, N=6, B=2)
+    trace = TraceAlongLine(*KRON.fit(P), I_W**2 * KRON.R_inv_eigvals, basis, b)
+    _, grad, hess = trace.value_grad_hess(E)
+    h = 1e-4 * np.abs(E).max()
+    for row in range(E.shape[0]):
+        steps = h * np.eye(E.shape[1])
+        fd_grad = np.array([(trace.value(E[row] + d[None]) - trace.value(E[row] - d[None]))[0] / (2 * h) for d in steps])
+        fd_hess = np.array([(trace.value_grad_hess(E[row] + d[None])[1] - trace.value_grad_hess(E[row] - d[None])[1])[0]
+                            / (2 * h) for d in steps])
+        assert rel(grad[row], fd_grad) < 1e-7
+        assert rel(hess[row], fd_hess) < 1e-7
+        np.testing.assert_allclose(hess[row], hess[row].T, rtol=0, atol=1e-12 * np.abs(hess[row]).max())
+
+
+def test_trace_along_line_rows_are_independent_candidates():
+    P, G0, basis, b, E = line_case(10)
+    trace = TraceAlongLine(*KRON.fit(P), I_W**2 * KRON.R_inv_eigvals, basis, b)
+    batch = trace.value_grad_hess(E)
+    for row in range(E.shape[0]):
+        single = trace.value_grad_hess(E[row:row + 1])
+        for got, want in zip(batch, single):
+            np.testing.assert_allclose(got[row], want[0], rtol=1e-12, atol=1e-12 * np.abs(want).max())
+
+
 def test_bad_horizon_is_refused():
     with pytest.raises(ValueError, match="nus"):
         predict_covariance_joseph(P0, np.ones((3, 5)), R, I_W)
     with pytest.raises(ValueError, match="P must"):
-        trace_horizon_fn(-P0, R, I_W)
+        trace_horizon_fn(-P0, KRON)
+    with pytest.raises(ValueError, match="four wheels"):
+        TraceAlongLine(3.0, np.eye(5), np.ones(3), np.eye(5), np.ones((10, 5)))

@@ -11,8 +11,13 @@ from testbed.planners import (
     NoExcitation,
     RecedingHorizon,
     RhoSchedule,
+    _null_basis,
     excitation_objective,
+    joseph_cost,
+    solve_naive,
 )
+from testbed.runner import run
+from testbed.scenarios import get_scenario
 
 I_W = 1e-3
 R = measurement_covariance(np.diag([10.0, 20.0, 60.0]), 5e-4, 2.0, I_W)
@@ -127,15 +132,95 @@ def test_rh_cost_equals_joseph_recursion_cost():
     P_k = predict_covariance_joseph(P, np.array(nus), R, I_W)
     cost = np.trace(P) + np.trace(P_k, axis1=1, axis2=2).sum() + rho * np.sum(n_seq**2)
     assert problem.cost_and_grad(n_seq.ravel())[0] == pytest.approx(cost, rel=1e-9)
+    assert joseph_cost(P, nu, D, Gamma, R, I_W, rho, 1.0, n_seq) == pytest.approx(cost, rel=1e-12)
 
 
-@pytest.mark.parametrize("rho", [0.1, 0.01])
-def test_rh_optimum_matches_brute_force_on_a_short_horizon(rho):
+@pytest.mark.parametrize("n_wheels", [4, 5])
+def test_null_basis_spans_the_projectors_null_space(n_wheels):
+    theta_hat = wheel_set(n_wheels)[0]
+    basis, rank = _null_basis(theta_hat)
+    assert rank == 3
+    np.testing.assert_allclose(basis.T @ basis, np.eye(n_wheels), atol=1e-12)
+    np.testing.assert_allclose(basis[:, 3:] @ basis[:, 3:].T, nullspace_projector(axes_from_theta(theta_hat)), atol=1e-12)
+
+
+def test_line_problem_equals_the_full_problem_along_the_null_vector():
     P, nu = paper_state()
-    planner = RecedingHorizon(I_W, R, horizon=2, rho=constant_rho(rho))
-    n0 = planner.plan(0.0, THETA0, P, nu, D)
-    problem = planner.problem(0.0, THETA0, P, nu, D)
-    # the optimum lies along the null vector z of the rank-one Gamma: search (s_0, s_1) there
+    planner = RecedingHorizon(I_W, R, rho=constant_rho(0.05))
+    full = planner.problem(0.0, THETA0, P, nu, D)
+    line, g = planner.line_problem(0.0, THETA0, P, nu, D)
+    np.testing.assert_allclose(np.outer(g, g), full.Gamma, atol=1e-12)
+    S = np.random.default_rng(4).normal(0.0, 1.0, (2, 10))
+    E = line.rates(S)
+    np.testing.assert_allclose(line.excitation(E), S, atol=1e-12)
+    J, grad_e, hess_e = line.value_grad_hess(E)
+    np.testing.assert_allclose(line.value(E), J, rtol=1e-14)
+    # e = e_nominal - dT cumsum(s): d/ds = -dT T^T d/de with T the lower-triangular ones
+    T = np.tri(10)
+    for row, s in enumerate(S):
+        cost, grad_n = full.cost_and_grad(np.outer(s, g).ravel())
+        assert J[row] == pytest.approx(cost, rel=1e-10)
+        assert rel(-T.T @ grad_e[row], grad_n.reshape(10, 4) @ g) < 1e-8
+        h = 1e-3
+        fd = np.array([(line.value_grad_hess((E[row] + d)[None])[1][0] - line.value_grad_hess((E[row] - d)[None])[1][0])
+                       / (2 * h) for d in h * np.eye(10)])
+        assert rel(hess_e[row], fd) < 1e-6
+
+
+@pytest.fixture(scope="module")
+def run_states():
+    """Planner arguments at every step of a 60 s paper-case3 run (MuJoCo truth, RLS, RH-NME)."""
+    states = []
+    plan = RecedingHorizon.plan
+
+    def recording(self, t, theta_hat, P, nu, D):
+        states.append((t, theta_hat.copy(), P.copy(), np.array(nu, dtype=float), np.array(D, dtype=float)))
+        return plan(self, t, theta_hat, P, nu, D)
+
+    RecedingHorizon.plan = recording
+    try:
+        run(get_scenario("paper-case3").replace(duration=60.0))
+    finally:
+        RecedingHorizon.plan = plan
+    return states
+
+
+def test_newton_planner_agrees_with_lbfgs_and_the_naive_reference_on_a_run(run_states):
+    scn = get_scenario("paper-case3")
+    newton = RecedingHorizon(I_W, R, rho=RhoSchedule(scn.planner.rho_start, scn.planner.rho_floor, scn.planner.rho_t_floor))
+    lbfgs = RecedingHorizon(I_W, R, rho=newton.rho, solver="lbfgs")
+    for k, state in enumerate(run_states):
+        newton.plan(*state)
+        lbfgs.plan(*state)
+        assert newton.last_result_.solver == "newton" and newton.last_result_.success
+        problem = newton.problem(*state)
+        J_newton = problem.cost_and_grad(newton.last_result_.n_seq.ravel())[0]
+        J_lbfgs = problem.cost_and_grad(lbfgs.last_result_.n_seq.ravel())[0]
+        assert J_newton <= J_lbfgs * (1 + 1e-8)
+        assert J_newton == pytest.approx(newton.last_result_.cost, rel=1e-6)
+        if k == 40:
+            t, theta_hat, P, nu, D_k = state
+            n_naive, J_naive = solve_naive(newton, *state)
+            Gamma = nullspace_projector(axes_from_theta(theta_hat))
+            J_fast = joseph_cost(P, nu, D_k, Gamma, R, I_W, newton.rho(t), 1.0, newton.last_result_.n_seq)
+            assert J_fast == pytest.approx(J_naive, rel=1e-6)
+            assert J_fast <= J_naive * (1 + 1e-9)
+
+
+def test_newton_path_falls_back_where_its_structure_is_missing():
+    P, nu = paper_state()
+    A = np.random.default_rng(3).normal(size=(12, 12))
+    planner = RecedingHorizon(I_W, R, rho=constant_rho(0.05))
+    planner.plan(0.0, THETA0, P + 1e-3 * A @ A.T, nu, D)  # no Kronecker structure
+    assert planner.last_result_.solver == "lbfgs" and not planner.last_result_.kron_path
+    P_bad = P.copy()
+    P_bad[0, 1] += 1e-3  # not symmetric: refused by the full check after the fit fails
+    with pytest.raises(ValueError, match="symmetric"):
+        planner.plan(0.0, THETA0, P_bad, nu, D)
+
+
+def brute_force_optimum(problem):
+    """Global minimum of a 2-step problem along the null vector z of the rank-one Gamma: grid, then Nelder-Mead."""
     z = np.linalg.eigh(problem.Gamma)[1][:, -1]
 
     def cost(s):
@@ -146,11 +231,27 @@ def test_rh_optimum_matches_brute_force_on_a_short_horizon(rho):
     starts = [np.array([grid[i], grid[j]]) for i, j in zip(*np.unravel_index(np.argsort(costs, axis=None)[:3], costs.shape))]
     best = min((minimize(cost, s, method="Nelder-Mead", options={"xatol": 1e-9, "fatol": 1e-14})
                 for s in starts), key=lambda r: r.fun)
-    result = planner.last_result_
-    assert result.success
-    assert result.cost <= best.fun * (1 + 1e-12)
-    np.testing.assert_allclose(result.n_seq, np.outer(best.x, z), rtol=0, atol=1e-5 * max(1.0, np.abs(best.x).max()))
-    np.testing.assert_allclose(n0, result.n_seq[0])
+    return np.outer(best.x, z), best.fun
+
+
+@pytest.mark.parametrize("solver", ["newton", "lbfgs"])
+@pytest.mark.parametrize("rho", [0.1, 0.01])  # 0.01: two basins, and a start from zero finds the worse one
+def test_rh_optimum_matches_brute_force_on_a_short_horizon(rho, solver):
+    P, nu = paper_state()
+    n_best, J_best = brute_force_optimum(RecedingHorizon(I_W, R, horizon=2, rho=constant_rho(rho)).problem(0.0, THETA0, P, nu, D))
+    for newton_tol in (1e-3, 1e-12):  # the default stops on the cost; a tight one pins the point
+        planner = RecedingHorizon(I_W, R, horizon=2, rho=constant_rho(rho), solver=solver, newton_tol=newton_tol)
+        for _ in range(2):  # cold, then warm-started from its own solution
+            n0 = planner.plan(0.0, THETA0, P, nu, D)
+            result = planner.last_result_
+            assert result.solver == solver
+            # L-BFGS-B may report a line-search stop at the optimum; the cost below is what counts
+            assert result.success or solver == "lbfgs"
+            exact = planner.problem(0.0, THETA0, P, nu, D).cost_and_grad(result.n_seq.ravel())[0]
+            assert exact <= J_best * (1 + 1e-9)
+            np.testing.assert_allclose(n0, result.n_seq[0])
+        if newton_tol == 1e-12 or solver == "lbfgs":
+            np.testing.assert_allclose(result.n_seq, n_best, rtol=0, atol=1e-5 * max(1.0, np.abs(n_best).max()))
 
 
 @pytest.mark.parametrize("n_wheels", [4, 5])
@@ -160,6 +261,7 @@ def test_rh_excitation_stays_in_the_estimated_null_space(n_wheels):
     for t in range(3):  # the later calls are warm-started
         n = planner.plan(float(t), theta_hat, P, nu, D_n)
         assert planner.last_result_.success and planner.last_result_.kron_path
+        assert planner.last_result_.solver == ("newton" if n_wheels == 4 else "lbfgs")
     Gamma = nullspace_projector(axes_from_theta(theta_hat))
     J_alpha = I_W * axes_from_theta(theta_hat)
     np.testing.assert_allclose(Gamma @ n, n, atol=1e-9 * np.linalg.norm(n))
@@ -188,6 +290,8 @@ def test_rh_needs_a_covariance_and_reset_forgets():
         (lambda: RecedingHorizon(I_W, R, rho=0.1), "rho"),
         (lambda: LocalGradient(I_W, window=0), "window"),
         (lambda: LocalGradient(I_W, gain=-1.0), "gain"),
+        (lambda: RecedingHorizon(I_W, R, solver="bfgs"), "solver"),
+        (lambda: RecedingHorizon(I_W, R, newton_tol=0.0), "newton_tol"),
     ],
 )
 def test_bad_planner_settings_are_refused(make, match):
