@@ -253,13 +253,14 @@ class KronInformation:
 # C_rc = F_{r+1,c+1} F_{r+2,c+2} - F_{r+1,c+2} F_{r+2,c+1} (indices mod 3): four gathers.
 _R, _C = np.divmod(np.arange(9), 3)
 _COFACTOR = np.array([3 * ((_R + i) % 3) + (_C + j) % 3 for i, j in ((1, 1), (2, 2), (1, 2), (2, 1))])
+_EYE3_FLAT = np.eye(3).ravel()
 
 
 def _inverse_shifted_3x3(Gamma: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``(t_l I + Gamma_k)^-1`` flat (K, L, 9) and its trace (K, L), for symmetric positive
     semidefinite ``Gamma`` (K, 9) (flat 3 x 3) and ``t`` (L,) > 0, by cofactors: the matrix is
     positive definite with all eigenvalues >= t, so the cofactor expansion is well conditioned."""
-    F = Gamma[:, None, :] + t[:, None] * np.eye(3).ravel()
+    F = Gamma[:, None, :] + t[:, None] * _EYE3_FLAT
     g = F[..., _COFACTOR]
     C = g[..., 0, :] * g[..., 1, :] - g[..., 2, :] * g[..., 3, :]
     inv_det = 1.0 / np.einsum("kli,kli->kl", F[..., :3], C[..., :3])
@@ -268,13 +269,16 @@ def _inverse_shifted_3x3(Gamma: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, 
 
 @lru_cache(maxsize=8)
 def _line_constants(N: int, L: int) -> tuple:
-    """Constants of :class:`TraceAlongLine` for N steps and L blocks: ``[j <= k]`` as (N_j, N_k)
-    and as (N_k, 1, 1, N_j), the upper triangle (N, N), the flat diagonal index of (N, N) and
-    the flat positions of the diagonal blocks (k, :, k, :) of a (N, 3, N, 6L) array."""
+    """Constants of :class:`TraceAlongLine` for N steps and L blocks: ``[j <= k]`` as (N_j, N_k),
+    as (N_k, N_j) and as (N_k, 1, 1, N_j), the upper triangle (N, N), the flat diagonal index of
+    (N, N), the flat positions of the diagonal blocks (k, :, k, :) of a (N, 3, N, 6L) array and
+    the (N, 2L, 10) array with 1 in the last column of the first L rows."""
     tri = np.tri(N).T  # [j <= k] on (j, k)
     k, i, r = np.meshgrid(np.arange(N), np.arange(3), np.arange(6 * L), indexing="ij")
     blocks = np.ravel_multi_index((k, i, k, r), (N, 3, N, 6 * L))
-    return tri, tri.T[:, None, None, :], np.triu(np.ones((N, N), dtype=bool)), np.arange(0, N * N, N + 1), blocks
+    ones = np.zeros((N, 2 * L, 10))
+    ones[:, :L, 9] = 1.0
+    return tri, tri.T.copy(), tri.T[:, None, None, :], np.triu(np.ones((N, N), dtype=bool)), np.arange(0, N * N, N + 1), blocks, ones
 
 
 class TraceAlongLine:
@@ -327,15 +331,16 @@ class TraceAlongLine:
         p = (b @ basis)[:, :3]
         self._p, self._pT = p, p.T.copy()
         G0q = basis.T @ (G0 @ basis)
-        Gamma = np.cumsum((p[:, :, None] * p[:, None, :]).reshape(N, 9), axis=0) + G0q[:3, :3].ravel()
+        self._tri, lower, self._mask, self._upper, self._diag, blocks, ones = _line_constants(N, L)
+        Gamma = lower @ (p[:, :, None] * p[:, None, :]).reshape(N, 9) + G0q[:3, :3].ravel()
         M, trace_M = _inverse_shifted_3x3(Gamma, t)
-        MM = np.concatenate([M, (M.reshape(N, L, 3, 3) @ M.reshape(N, L, 3, 3)).reshape(N, L, 9)], axis=1)
         # (N, 2L, 10): [M_kl, M_kl^2] flat, then 1 on the M rows, which sums their weights
-        self._MM1 = np.concatenate([MM, np.repeat([[1.0], [0.0]], L, axis=0) + np.zeros((N, 1, 1))], axis=2)
-        self._tri, self._mask, self._upper, self._diag, blocks = _line_constants(N, L)
+        self._MM1 = ones.copy()
+        self._MM1[:, :L, :9] = M
+        self._MM1[:, L:, :9] = (M.reshape(N, L, 3, 3) @ M.reshape(N, L, 3, 3)).reshape(N, L, 9)
         # [y; z]_k = [M; M^2]_k beta_k for all k at once: one block-diagonal product (M symmetric)
         self._block = np.zeros(9 * L * N * N * 2)
-        self._block[blocks] = MM.reshape(N, 6 * L, 3).transpose(0, 2, 1)
+        self._block[blocks] = self._MM1[:, :, :9].reshape(N, 6 * L, 3).transpose(0, 2, 1)
         self._block = self._block.reshape(3 * N, 6 * L * N)
         self._beta_sums = (self._tri[:, :, None] * p[:, None, :]).reshape(N, 3 * N)  # [j <= k] p_j
         self._beta0 = G0q[3, :3]
