@@ -6,8 +6,14 @@ Usable on flight or lab data without the simulator (this package never imports `
 * :mod:`estimators.measurement` -- ``y = H_B - J omega`` and its covariance ``R`` (eq. 8);
 * :mod:`estimators.rls` -- recursive least squares on filterpy (eqs. 9-10);
 * :mod:`estimators.gradient_law` -- the gradient adaptation law (eq. 12);
-* :mod:`estimators.covariance` -- covariance prediction over a horizon (eq. 9) for RH-NME.
+* :mod:`estimators.covariance` -- covariance prediction over a horizon (eq. 9) for RH-NME;
+* :mod:`estimators.identifiability` -- the information of theta from the wheel rates and its
+  Kronecker eigen-structure (wheel-space directions x bus axes);
+* :mod:`estimators.bias_compensated` -- least squares with the wheel-rate noise in the
+  regressor compensated (errors in variables);
+* :mod:`estimators.augmented_momentum` -- RLS over theta and an unknown total momentum H_N;
+* :mod:`estimators.unit_axes` -- estimates that respect ``|a_i| = 1``.
 
-Both estimators expose ``theta_``, ``P_`` (None for the gradient law) and
-``update(nu, y, dt)``.
+Every estimator exposes ``theta_``, ``P_`` (None for the gradient law) and
+``update(nu, y, dt)`` (the augmented filter also takes the attitude ``C_BN``).
 """

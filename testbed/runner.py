@@ -6,8 +6,10 @@ Only the summary compares the two.
 At every control instant ``t_k = k control_dt`` (k = 0..N):
 1. the sensors measure the true state; for k >= 1 the estimator absorbs
    ``y = C(q)^T H_N - J omega`` (eq. 8) with the measured wheel rates in the regressor
-   (the total momentum H_N is known from t = 0, the paper's assumption). A lost sample
-   (dropout) is skipped; a covariance that lost symmetry or definiteness is repaired;
+   (the true ones with ``estimator.regressor_rates = "true"``) and the total momentum H_N
+   known from t = 0, the paper's assumption ('rls-unknown-H' gets ``-J omega`` and the
+   measured attitude instead, and estimates H_N). A lost sample (dropout) is skipped; a
+   covariance that lost symmetry or definiteness is repaired;
 2. for k < N the planner returns n_k (n = 0 for a step where it fails) and the plant
    holds ``nu_dot = D(t_k) - Gamma(theta_hat) n_k`` (eq. 5) until t_{k+1}.
 Every fault handled is counted in the summary and flagged in the series.
@@ -22,10 +24,14 @@ from typing import Callable
 
 import numpy as np
 
+from estimators.augmented_momentum import AugmentedMomentumRLS
+from estimators.bias_compensated import BiasCompensatedLeastSquares
 from estimators.gradient_law import GradientAdaptation
+from estimators.identifiability import cumulative_gram, weakest_information
 from estimators.measurement import measurement, measurement_covariance
 from estimators.regressor import regressor
 from estimators.rls import RecursiveLeastSquares
+from estimators.unit_axes import project_unit_axes
 from testbed.commands import paper_nominal
 from testbed.geometry import axes_from_theta, axis_angles_deg, nullspace_projector, quat_to_dcm, theta_from_axes, unit_axes
 from testbed.plant_analytic import AnalyticPlant
@@ -61,6 +67,12 @@ def make_estimator(scn: Scenario, R: np.ndarray):
     theta0 = theta_from_axes(np.array(e.theta0, dtype=float).T)
     if e.kind == "rls":
         return RecursiveLeastSquares(theta0, e.p0 * np.eye(theta0.size), R, I_w)
+    if e.kind == "rls-bc":
+        # The true rates carry no noise to compensate.
+        sigma = scn.sensors.sigma_wheel if e.regressor_rates == "measured" else 0.0
+        return BiasCompensatedLeastSquares(theta0, e.p0, R, I_w, sigma)
+    if e.kind == "rls-unknown-H":
+        return AugmentedMomentumRLS(theta0, e.p0 * np.eye(theta0.size), R, I_w, pH0=e.pH0)
     return GradientAdaptation(theta0, I_w, gamma=e.gamma)
 
 
@@ -93,6 +105,11 @@ class RunResult:
     q_BN (N+1, 4) wxyz, the true attitude (``v_N = C(q_BN) v_B``);
     theta_hat (N+1, 3n); theta_error (N+1, 3n); axis_error_deg (N+1, n);
     h_error (N+1, 3) [N m s]; trace_P, max_sigma (N+1,) (NaN without covariance);
+    nu_regressor (N+1, n) [rad/s] the rates the estimator absorbed (NaN at k = 0 and dropouts);
+    gram_eig (N+1, n) [rad^2/s^2] eigenvalues g_i of the true-rate Gram sum nu nu^T of the
+    absorbed samples and info_min_eig (N+1, n) the weakest information eigenvalue
+    1/p0 + I_w^2 g_i min eig(R^-1) of each of its directions (estimators.identifiability),
+    both ascending; H_N_hat (N+1, 3) [N m s] (NaN unless the estimator estimates H_N);
     n (N, n) [rad/s^2] applied on [t_k, t_k+1); rho (N,) (NaN unless RH-NME);
     drive_error (N,) [rad/s^2] |achieved - commanded| mean wheel acceleration per command;
     planner_fallback (N,) and covariance_repaired (N+1,) flags of the faults handled;
@@ -125,7 +142,10 @@ def run(scn: Scenario, plant_kind: str = "mujoco",
     theta_true = theta_from_axes(G_true)
 
     state = plant.reset(scn.omega0_BN_B, scn.nu0)
-    H_N_known = state.H_N.copy()
+    H_N_true = state.H_N.copy()
+    estimates_H = isinstance(estimator, AugmentedMomentumRLS)
+    H_N_known = np.zeros(3) if estimates_H else H_N_true  # the augmented filter is told nothing
+    true_rates = scn.estimator.regressor_rates == "true"
     n_w = sc.n_wheels
     S = {
         "t": np.empty(N + 1), "omega_BN_B": np.empty((N + 1, 3)), "nu": np.empty((N + 1, n_w)),
@@ -134,6 +154,7 @@ def run(scn: Scenario, plant_kind: str = "mujoco",
         "max_sigma": np.full(N + 1, np.nan), "n": np.zeros((N, n_w)), "rho": np.full(N, np.nan),
         "drive_error": np.zeros(N), "planner_fallback": np.zeros(N, dtype=bool),
         "covariance_repaired": np.zeros(N + 1, dtype=bool),
+        "nu_regressor": np.full((N + 1, n_w), np.nan), "H_N_hat": np.full((N + 1, 3), np.nan),
     }
     status, k_done = "completed", 0
     faults = {"planner_fallbacks": 0, "covariance_repairs": 0, "dropouts": 0}
@@ -144,8 +165,14 @@ def run(scn: Scenario, plant_kind: str = "mujoco",
             if not meas.valid:
                 faults["dropouts"] += 1
             elif k > 0:
-                y = measurement(quat_to_dcm(meas.q_BN).T @ H_N_known, J, meas.omega_BN_B)
-                estimator.update(meas.nu, y, dt)
+                C_BN = quat_to_dcm(meas.q_BN)
+                y = measurement(C_BN.T @ H_N_known, J, meas.omega_BN_B)
+                nu_reg = state.nu if true_rates else meas.nu
+                if estimates_H:
+                    estimator.update(nu_reg, y, dt, C_BN)
+                else:
+                    estimator.update(nu_reg, y, dt)
+                S["nu_regressor"][k] = nu_reg
                 if estimator.P_ is not None and estimator.repair_covariance():
                     faults["covariance_repairs"] += 1
                     S["covariance_repaired"][k] = True
@@ -154,6 +181,8 @@ def run(scn: Scenario, plant_kind: str = "mujoco",
             S["t"][k] = k * dt
             S["omega_BN_B"][k], S["nu"][k], S["theta_hat"][k] = state.omega_BN_B, state.nu, theta_hat
             S["q_BN"][k] = state.q_BN
+            if estimates_H:
+                S["H_N_hat"][k] = estimator.H_N_
             if P is not None:
                 S["trace_P"][k] = np.trace(P)
                 S["max_sigma"][k] = np.sqrt(np.max(np.diag(P)))
@@ -191,6 +220,14 @@ def run(scn: Scenario, plant_kind: str = "mujoco",
     S["axis_error_deg"] = np.array([axis_angles_deg(axes_from_theta(th), G_true) for th in S["theta_hat"]])
     S["h_error"] = np.array([regressor(nu, sc.I_spin) @ e for nu, e in zip(S["nu"], S["theta_error"])])
     S["theta_true"] = theta_true
+    absorbed = ~np.isnan(S["nu_regressor"][:, 0])
+    gram = cumulative_gram(np.where(absorbed[:, None], S["nu"], 0.0))
+    S["gram_eig"] = np.linalg.eigvalsh(gram)
+    S["info_min_eig"] = weakest_information(gram, R, sc.I_spin, 1.0 / scn.estimator.p0)
+    # Unit-norm axes (|a_i| = 1): the most likely ones under the final covariance.
+    P_end = estimator.P_
+    unit_axes_deg = None if P_end is None else [
+        float(a) for a in axis_angles_deg(axes_from_theta(project_unit_axes(S["theta_hat"][-1], P_end)), G_true)]
     summary = {
         "scenario": scn.name,
         "plant": plant_kind,
@@ -202,6 +239,11 @@ def run(scn: Scenario, plant_kind: str = "mujoco",
         "planner": scn.planner.kind,
         "param_error_norm": float(np.linalg.norm(S["theta_error"][-1])),
         "axis_error_deg": [float(a) for a in S["axis_error_deg"][-1]],
+        "axis_error_unit_deg": unit_axes_deg,
+        "axis_norm": [float(a) for a in np.linalg.norm(axes_from_theta(S["theta_hat"][-1]), axis=0)],
+        "regressor_rates": scn.estimator.regressor_rates,
+        "H_N_error_norm": float(np.linalg.norm(S["H_N_hat"][-1] - H_N_true)) if estimates_H else None,
+        "gram_eig": [float(g) for g in S["gram_eig"][-1]],
         "max_excitation_norm": float(np.linalg.norm(S["n"], axis=1).max(initial=0.0)),
         "max_bus_rate": float(np.linalg.norm(S["omega_BN_B"], axis=1).max()),
         "momentum_error_norm": float(np.linalg.norm(S["h_error"][-1])),

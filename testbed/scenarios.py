@@ -10,7 +10,8 @@ import numpy as np
 from testbed.sensors import SensorConfig
 from testbed.spacecraft import PAPER, PAPER_AXES_ESTIMATE_0, SpacecraftConfig
 
-ESTIMATORS = ("rls", "gradient")
+ESTIMATORS = ("rls", "gradient", "rls-bc", "rls-unknown-H")
+REGRESSOR_RATES = ("measured", "true")
 PLANNERS = ("none", "local-gradient", "receding-horizon")
 PLANTS = ("mujoco", "analytic")
 
@@ -39,12 +40,17 @@ def _choice(value, name: str, options: tuple[str, ...]) -> str:
 class EstimatorConfig:
     """Which identifier and its tuning.
 
-    kind : 'rls' (eqs. 9-10) or 'gradient' (eq. 12)
+    kind : 'rls' (eqs. 9-10), 'gradient' (eq. 12), 'rls-bc' (bias-compensated least squares,
+        estimators.bias_compensated) or 'rls-unknown-H' (RLS over theta and the total momentum
+        H_N, which the filter is not told; estimators.augmented_momentum)
     gamma : gradient-law gain (gamma I_12), the paper's 10
     p0 : initial covariance P(0) = p0 I (RLS), the paper's 1/3
     theta0 : initial estimate of the axes, (n, 3) rows
     R_wheel_model : 'paper' (I_w^2 sigma_wheel^2 I_3 per axis, reproduces the paper's R) or
         'axes' (I_w^2 sigma_wheel^2 G G^T with the initial estimate's axes)
+    regressor_rates : 'measured' (the paper: the wheel-rate sensor, noise and all) or 'true'
+        (the plant's rates, the errors-in-variables reference; R is left as it is)
+    pH0 : 'rls-unknown-H' prior variance of each component of H_N [(N m s)^2], prior mean 0
     """
 
     kind: str = "rls"
@@ -52,9 +58,13 @@ class EstimatorConfig:
     p0: float = 1.0 / 3.0
     theta0: tuple = PAPER_AXES_ESTIMATE_0
     R_wheel_model: str = "paper"
+    regressor_rates: str = "measured"
+    pH0: float = 1.0
 
     def __post_init__(self) -> None:
         _choice(self.kind, "estimator.kind", ESTIMATORS)
+        _choice(self.regressor_rates, "estimator.regressor_rates", REGRESSOR_RATES)
+        _number(self.pH0, "estimator.pH0")
         _number(self.gamma, "estimator.gamma")
         _number(self.p0, "estimator.p0")
         _choice(self.R_wheel_model, "estimator.R_wheel_model", ("paper", "axes"))
@@ -119,8 +129,9 @@ class Scenario:
         n = self.spacecraft.n_wheels
         if len(self.estimator.theta0) != n:
             raise ValueError(f"estimator.theta0 has {len(self.estimator.theta0)} axes for {n} wheels")
-        if self.planner.kind == "receding-horizon" and self.estimator.kind != "rls":
-            raise ValueError("planner.kind = 'receding-horizon' predicts the covariance P: use estimator.kind = 'rls'")
+        if self.planner.kind == "receding-horizon" and self.estimator.kind == "gradient":
+            raise ValueError("planner.kind = 'receding-horizon' predicts the covariance P: use estimator.kind = 'rls' "
+                             "(or 'rls-bc', 'rls-unknown-H')")
         if self.nu0 is not None and len(self.nu0) != n:
             raise ValueError(f"nu0 has {len(self.nu0)} rates for {n} wheels")
 
@@ -143,6 +154,22 @@ SCENARIOS: dict[str, Scenario] = {s.name: s for s in (
              estimator=EstimatorConfig(kind="rls"), planner=PlannerConfig(kind="none"),
              paper_figures={"param_error": 18}),
 )}
+# Beyond the paper: the errors-in-variables reference (true rates in the regressor), the
+# bias-compensated estimator, and an unknown total momentum.
+SCENARIOS.update({s.name: s for s in (
+    *(base.replace(name=f"{base.name}-true-rates", description=f"{base.description}; true wheel rates in the "
+                   "regressor (errors-in-variables reference)",
+                   estimator=dataclasses.replace(base.estimator, regressor_rates="true"))
+      for base in (SCENARIOS["paper-fig18"], SCENARIOS["paper-case3"])),
+    *(base.replace(name=f"{base.name}-bc", description=f"{base.description}; bias-compensated least squares",
+                   estimator=dataclasses.replace(base.estimator, kind="rls-bc"))
+      for base in (SCENARIOS["paper-fig18"], SCENARIOS["paper-case3"])),
+    SCENARIOS["paper-case3"].replace(
+        name="tumble-unknown-H",
+        description="Case 3 from a tumble with spinning wheels; H_N unknown, estimated with theta",
+        estimator=EstimatorConfig(kind="rls-unknown-H"), omega0_BN_B=(0.01, -0.02, 0.015),
+        nu0=(20.0, -30.0, 40.0, 10.0)),
+)})
 
 
 def get_scenario(name: str) -> Scenario:
