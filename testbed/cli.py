@@ -141,6 +141,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
         print(f"  status {s['status']} after {s['completed_s']:g} s")
     print(f"  final |theta_hat - theta|     {s['param_error_norm']:.4g}")
     print("  final axis errors [deg]       " + ", ".join(f"{a:.3g}" for a in s["axis_error_deg"]))
+    if s.get("axis_error_unit_deg") is not None:
+        print("  unit-norm axes errors [deg]   " + ", ".join(f"{a:.3g}" for a in s["axis_error_unit_deg"]))
+    if s.get("H_N_error_norm") is not None:
+        print(f"  final |H_N_hat - H_N| [N m s] {s['H_N_error_norm']:.3g}")
     print(f"  final |h_hat - h| [N m s]     {s['momentum_error_norm']:.3g}")
     print(f"  max |n| [rad/s^2]             {s['max_excitation_norm']:.3g}")
     print(f"  max |omega| [rad/s]           {s['max_bus_rate']:.3g}")
