@@ -10,6 +10,7 @@ left its accuracy unchanged.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import platform
@@ -19,13 +20,114 @@ import subprocess
 import sys
 import tempfile
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
 import mujoco
 import numpy as np
 
+from testbed.geometry import axes_from_theta, nullspace_projector
 from testbed.plant_mujoco import MujocoPlant
+from testbed.planners import RecedingHorizon, joseph_cost, solve_naive
+from testbed.runner import make_planner, noise_covariance, run
 from testbed.scenarios import get_scenario
+
+
+HORIZONS = (1, 5, 10, 20, 50)
+
+
+@contextmanager
+def _recording_plans(states: list):
+    """Append the arguments of every ``RecedingHorizon.plan`` call to ``states`` meanwhile."""
+    plan = RecedingHorizon.plan
+
+    def recording(self, t, theta_hat, P, nu, D):
+        states.append((t, np.array(theta_hat, dtype=float), np.array(P, dtype=float), np.array(nu, dtype=float),
+                       np.array(D, dtype=float)))
+        return plan(self, t, theta_hat, P, nu, D)
+
+    RecedingHorizon.plan = recording
+    try:
+        yield
+    finally:
+        RecedingHorizon.plan = plan
+
+
+def run_states(duration: float, plant: str = "mujoco") -> list:
+    """The planner's arguments at each step of paper-case3 run for ``duration`` [s]."""
+    states: list = []
+    with _recording_plans(states):
+        run(get_scenario("paper-case3").replace(duration=duration), plant_kind=plant)
+    return states
+
+
+def make_case3_planner(horizon: int = 10) -> RecedingHorizon:
+    """The planner paper-case3 builds, with ``horizon`` steps."""
+    scn = get_scenario("paper-case3")
+    scn = scn.replace(planner=dataclasses.replace(scn.planner, horizon=horizon))
+    return make_planner(scn, noise_covariance(scn))
+
+
+def time_plans(planner: RecedingHorizon, states: list, passes: int) -> tuple[np.ndarray, list]:
+    """Plan times [s] (passes, states), each pass replaying ``states`` in order from a reset
+    planner, and the first pass's solutions ``n_seq``."""
+    times = np.empty((passes, len(states)))
+    solutions = []
+    for i in range(passes):
+        planner.reset()
+        for k, state in enumerate(states):
+            t0 = time.perf_counter()
+            planner.plan(*state)
+            times[i, k] = time.perf_counter() - t0
+            if i == 0:
+                solutions.append(planner.last_result_.n_seq)
+    return times, solutions
+
+
+def planner_benchmark(duration: float = 200.0, naive_states: int = 20, passes: int = 5,
+                      horizons: tuple[int, ...] = HORIZONS, plant: str = "mujoco") -> dict:
+    """All the measurements of the module docstring as one JSON-ready dict (times in ms)."""
+    load_before = os.getloadavg()[0]
+    states = run_states(duration, plant)
+    planner = make_case3_planner(10)
+    times, fast = time_plans(planner, states, passes)
+    solvers = []
+    for state in states:  # which path each call took (a replay from reset, as timed)
+        planner.plan(*state)
+        solvers.append(planner.last_result_.solver)
+    planner.reset()
+
+    picks = np.unique(np.linspace(0, len(states) - 1, min(naive_states, len(states))).round().astype(int))
+    naive_times, rel_diff = [], []
+    for k in picks:
+        t, theta_hat, P, nu, D = states[k]
+        t0 = time.perf_counter()
+        n_naive, _ = solve_naive(planner, *states[k])
+        naive_times.append(time.perf_counter() - t0)
+        args = (P, nu, D, nullspace_projector(axes_from_theta(theta_hat)), planner.R, planner.I_w, planner.rho(t),
+                planner.dT)
+        J_fast, J_naive = joseph_cost(*args, fast[k]), joseph_cost(*args, n_naive)
+        rel_diff.append((J_fast - J_naive) / J_naive)
+
+    scaling = {}
+    for N in horizons:
+        best = time_plans(make_case3_planner(N), states, max(1, passes - 2))[0].min(axis=0)
+        scaling[str(N)] = 1e3 * float(np.median(best))
+    rh_step = 1e3 * float(np.median(times.min(axis=0)))
+    rh_naive = 1e3 * statistics.median(naive_times)
+    return {
+        "states": len(states), "duration_s": duration, "plant": plant, "passes": passes,
+        "rh_step_ms": rh_step,
+        "rh_step_ms_all": 1e3 * float(np.median(times)),
+        "rh_step_ms_p90": 1e3 * float(np.quantile(times.min(axis=0), 0.9)),
+        "rh_newton_share": solvers.count("newton") / len(solvers),
+        "rh_naive_step_ms": rh_naive, "naive_states": int(picks.size),
+        "rh_speedup": rh_naive / rh_step,
+        "rh_cost_rel_diff": float(np.max(np.abs(rel_diff))),
+        "rh_fast_worse_rel": float(np.max(rel_diff)),
+        "scaling_nc": scaling,
+        "load_average": [load_before, os.getloadavg()[0]],
+    }
 
 
 def cpu_model() -> str:
@@ -76,8 +178,6 @@ def end_to_end(duration: float, repeat: int, workdir: Path) -> dict:
 
 def scaling_in_duration(durations: list[float]) -> dict:
     """Run time [s] of paper-case3 (no recording) for each duration; slope of a linear fit."""
-    from testbed.runner import run
-
     times = {}
     for T in durations:
         times[T] = run(get_scenario("paper-case3").replace(duration=T)).summary["wall_s"]
@@ -97,10 +197,12 @@ def crosscheck_accuracy(duration: float) -> dict:
 
 
 def benchmark(duration: float = 5000.0, repeat: int = 1, crosscheck_duration: float = 5000.0,
-              scaling_durations: tuple[float, ...] = (500.0, 1000.0, 2000.0, 5000.0)) -> dict:
+              scaling_durations: tuple[float, ...] = (500.0, 1000.0, 2000.0, 5000.0),
+              planner_duration: float = 200.0) -> dict:
     """All measurements as one JSON-ready dict (see the module docstring)."""
     out = {"machine": {"cpu": cpu_model(), "cores": os.cpu_count(), "python": platform.python_version(),
-                       "mujoco": mujoco.__version__}}
+                       "mujoco": mujoco.__version__, "load_average": os.getloadavg()[0]}}
+    out.update(planner_benchmark(planner_duration))
     with tempfile.TemporaryDirectory() as tmp:
         e2e = end_to_end(duration, repeat, Path(tmp))
     out.update(case3_wall_s=e2e["wall_s"], physics_floor_s=e2e["floor_s"], case3_over_floor=e2e["ratio"],
@@ -108,3 +210,37 @@ def benchmark(duration: float = 5000.0, repeat: int = 1, crosscheck_duration: fl
     out["scaling_t"] = scaling_in_duration(list(scaling_durations))
     out["crosscheck"] = crosscheck_accuracy(crosscheck_duration)
     return out
+
+
+TARGETS = {  # issue 5: (key, limit, "<=" or ">=")
+    "rh_step_ms": (0.1, "<="), "rh_speedup": (50.0, ">="), "rh_cost_rel_diff": (1e-6, "<="),
+    "case3_over_floor": (2.0, "<="), "case3_peak_rss_mb": (500.0, "<="),
+}
+
+
+def meets(out: dict) -> dict:
+    """Which targets of :data:`TARGETS` the measurements meet."""
+    return {k: (out[k] <= lim if op == "<=" else out[k] >= lim) for k, (lim, op) in TARGETS.items()}
+
+
+def format_table(out: dict) -> str:
+    """The measurements as a plain-text table."""
+    m = out["machine"]
+    lines = [f"testbed bench on {m['cpu']} ({m['cores']} cores), load average {m['load_average']:.2f}",
+             f"{'measurement':<24}{'value':>14}  target"]
+    ok = meets(out)
+    for key in ("rh_step_ms", "rh_naive_step_ms", "rh_speedup", "rh_cost_rel_diff", "case3_wall_s",
+                "physics_floor_s", "case3_over_floor", "case3_peak_rss_mb"):
+        target = f"{TARGETS[key][1]} {TARGETS[key][0]:g} {'met' if ok[key] else 'NOT met'}" if key in TARGETS else ""
+        lines.append(f"{key:<24}{out[key]:>14.4g}  {target}")
+    for N, ms in out["scaling_nc"].items():
+        lines.append(f"{'scaling_nc[' + N + '] ms':<24}{ms:>14.4g}")
+    for T, s in out["scaling_t"]["run_s"].items():
+        lines.append(f"{'scaling_t[' + T + ' s] s':<24}{s:>14.4g}")
+    lines.append(f"{'  linear fit s per sim s':<24}{out['scaling_t']['s_per_sim_s']:>14.4g}  "
+                 f"(max deviation {out['scaling_t']['max_rel_dev_from_linear']:.1%})")
+    for start, c in out["crosscheck"].items():
+        lines.append(f"crosscheck {start:<13}{'passes' if c['passes'] else 'FAILS':>14}  "
+                     f"omega err {c['max_omega_err']:.2e}, nu err {c['max_nu_err']:.2e}, "
+                     f"attitude err {c['max_attitude_err']:.2e}, drift {c['momentum_drift_rel']:.2e}")
+    return "\n".join(lines)

@@ -240,6 +240,18 @@ def _cmd_identifiability(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_bench(args: argparse.Namespace) -> int:
+    from testbed.benchmark import benchmark, format_table
+
+    if args.quick:  # a smoke run of every measurement, minutes shorter; not for quoting
+        out = benchmark(duration=200.0, crosscheck_duration=50.0, scaling_durations=(50.0, 100.0, 200.0),
+                        planner_duration=30.0)
+    else:
+        out = benchmark(repeat=args.repeat)
+    print(json.dumps(out, indent=2) if args.json else format_table(out))
+    return 0
+
+
 def _port(text: str) -> int:
     try:
         v = int(text)
@@ -330,6 +342,12 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--plant", choices=["mujoco", "analytic"], default="mujoco", help="truth plant (default mujoco)")
     d.add_argument("--json", action="store_true", help="print a JSON list, one object per source")
     d.set_defaults(func=_cmd_identifiability)
+
+    b = sub.add_parser("bench", help="performance benchmark: RH-NME planner, case-3 run vs the physics floor, scaling")
+    b.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    b.add_argument("--repeat", type=int, default=1, help="end-to-end case-3 runs (median), default 1")
+    b.add_argument("--quick", action="store_true", help="short durations: checks the benchmark runs, numbers not quotable")
+    b.set_defaults(func=_cmd_bench)
 
     e = sub.add_parser("export-model", help="write a spacecraft preset as MJCF")
     e.add_argument("preset", help="spacecraft preset name (paper, realizable)")
