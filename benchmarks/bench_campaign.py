@@ -7,10 +7,12 @@ to the consolidated tables (cluster start and the workers' imports are timed apa
 efficiency is ``throughput(n) / (n throughput(1))``; utilisation is the summed run time over
 ``n`` times the campaign's wall time (what Dask's side costs, independent of how fast each
 run is); memory is each worker process's peak resident set. Other load on the machine
-slows the runs: the 1-minute load average is reported beside each measurement. The extrapolation to the file's own size (``runs`` x scenarios at its
-duration, by default 100 x 3 x 5000 s) scales the measured mean run time per scenario
-linearly with duration and divides by the measured throughput gain: an estimate, not a
-measurement. ``--runs 100 --duration 5000`` measures that campaign instead.
+slows the runs: the 1-minute load average is reported beside each measurement.
+
+The extrapolation to the file's own size (``runs`` x scenarios at its duration, by default
+100 x 3 x 5000 s) scales the measured mean run time per scenario linearly with duration and
+divides by the measured throughput gain: an estimate, not a measurement.
+``--runs 100 --duration 5000`` measures that campaign instead (hours).
 
     python benchmarks/bench_campaign.py [--campaign FILE] [--runs 8] [--duration 500]
                                         [--workers 1 2] [--repeat 1] [--json]
@@ -103,7 +105,8 @@ def main() -> None:
     for r in results:
         rss = ", ".join(f"{x:.0f}" for x in r["peak_rss_per_worker_MiB"])
         load = "-".join(f"{x:.1f}" for x in r["load_average"])
-        print(f"{r['workers']:>8}{r['runs_per_min']:>10.2f}{r['parallel_efficiency']:>12.2f}{r['worker_utilisation']:>13.2f}"
+        print(f"{r['workers']:>8}{r['runs_per_min']:>10.2f}{r['parallel_efficiency']:>12.2f}"
+              f"{r['worker_utilisation']:>13.2f}"
               f"{r['campaign_wall_s']:>12.1f}{r['cluster_start_s']:>9.1f}{r['failed']:>8}{load:>12}  {rss}")
     print("mean run wall [s]: " + ", ".join(f"{k} {v:.2f}" for k, v in base["mean_run_wall_s"].items()))
     e = out["extrapolation"]

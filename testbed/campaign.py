@@ -189,7 +189,8 @@ def campaign_from_toml(path: str | Path) -> Campaign:
     _check_keys(doc, TOP_LEVEL, str(path))
     for required in ("scenarios", "runs", "seed"):
         if required not in doc:
-            raise ScenarioFileError(f"{path}: missing {required!r} (see `testbed campaign --help` for the format)")
+            raise ScenarioFileError(f"{path}: missing {required!r} "
+                                    "(the format is in the README and in testbed/campaign.py)")
     entries = doc["scenarios"]
     if not isinstance(entries, list):
         entries = [entries]
@@ -327,7 +328,8 @@ def plan(campaign: Campaign) -> list[RunSpec]:
     for index in range(campaign.runs):
         for scn in campaign.scenarios:
             seed, draws = draw(campaign, scn, index)
-            specs.append(RunSpec(scn, index, seed, campaign.plant, _series_stride(campaign.series_interval, scn), draws))
+            stride = _series_stride(campaign.series_interval, scn)
+            specs.append(RunSpec(scn, index, seed, campaign.plant, stride, draws))
     return specs
 
 
@@ -363,7 +365,7 @@ def _downsampled_series(spec: RunSpec, series: dict) -> dict:
     excitation = np.r_[np.linalg.norm(series["n"], axis=1), np.nan]
     cols = {"scenario": [spec.scenario.name] * len(idx), "run": np.full(len(idx), spec.index), "t": t[idx],
             "param_error_norm": np.linalg.norm(series["theta_error"][idx], axis=1)}
-    cols |= {f"axis_error_deg_{i + 1}": series["axis_error_deg"][idx, i] for i in range(series["axis_error_deg"].shape[1])}
+    cols |= {f"axis_error_deg_{i + 1}": column for i, column in enumerate(series["axis_error_deg"][idx].T)}
     return cols | {"excitation_norm": excitation[idx],
                    "momentum_error_norm": np.linalg.norm(series["h_error"][idx], axis=1),
                    "trace_P": series["trace_P"][idx], "max_sigma": series["max_sigma"][idx]}

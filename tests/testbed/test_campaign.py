@@ -49,8 +49,8 @@ def assert_same_table(a, b, ignore=()):
     assert a.column_names == b.column_names and a.schema == b.schema
     for name in a.column_names:
         if name not in ignore:
-            np.testing.assert_array_equal(a[name].to_numpy(zero_copy_only=False), b[name].to_numpy(zero_copy_only=False),
-                                          err_msg=name)
+            np.testing.assert_array_equal(a[name].to_numpy(zero_copy_only=False),
+                                          b[name].to_numpy(zero_copy_only=False), err_msg=name)
 
 
 def test_two_workers_give_the_one_worker_tables(tmp_path, client1, client2):
