@@ -28,6 +28,9 @@ Run recording (application ``testbed-run``)
 ``estimate/trace_P``            trace of the covariance (only with one, i.e. RLS)
 ``estimate/max_sigma``          largest 1-sigma of P (only with a covariance)
 ``estimate/h_error``            h_hat - h = Y_1(nu)(theta_hat - theta) [N m s]
+``estimate/gram_eig``           eigenvalues of the wheel-rate Gram sum nu nu^T [rad^2/s^2]:
+                                a direction the rates never visit stays at 0 (identifiability)
+``estimate/info_min_eig``       the weakest information eigenvalue per wheel direction
 ``health/drive_accel_error``    |achieved - commanded| wheel acceleration per command [rad/s^2]
 ``health/planner_fallback``     1 where the planner failed and n = 0 was used
 ``health/covariance_repaired``  1 where P had lost symmetry or definiteness and was repaired
@@ -180,6 +183,8 @@ def write_run_recording(result, scn, path, command: str) -> Path:
         ("estimate/trace_P", t_s, S["trace_P"], ["trace P"], None, False),
         ("estimate/max_sigma", t_s, S["max_sigma"], ["max 1σ"], None, False),
         ("estimate/h_error", t_s, S["h_error"], ["x", "y", "z"], XYZ_COLORS, False),
+        ("estimate/gram_eig", t_s, S["gram_eig"], [f"g{i + 1}" for i in range(n_w)], None, False),
+        ("estimate/info_min_eig", t_s, S["info_min_eig"], [f"λ{i + 1}" for i in range(n_w)], None, False),
         ("health/drive_accel_error", t_cmd_s, S["drive_error"], ["|ν̇ achieved − commanded|"], None, True),
         ("health/planner_fallback", t_cmd_s, S["planner_fallback"].astype(float), ["n = 0 fallback"], None, True),
         ("health/covariance_repaired", t_s, S["covariance_repaired"].astype(float), ["P repaired"], None, True),

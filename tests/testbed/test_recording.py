@@ -297,5 +297,6 @@ def test_health_series_are_recorded(tmp_path):
     scn = get_scenario("paper-case1").replace(duration=6.0)
     result = run(scn)
     rec = read_recording(write_run_recording(result, scn, tmp_path / "h.rrd", "test"))
-    for entity in ("health/drive_accel_error", "health/planner_fallback", "health/covariance_repaired"):
+    for entity in ("health/drive_accel_error", "health/planner_fallback", "health/covariance_repaired",
+                   "estimate/gram_eig", "estimate/info_min_eig"):
         assert entity in rec.entities, entity
