@@ -402,7 +402,10 @@ def _run_blueprint(logged: set[str]):
                        ("excitation/rho", "RH weight ρ")))
     details = row(views(("estimate/theta_error", "θ̂ − θ components")),
                   views(("estimate/h_error", "momentum estimate error ĥ − h [N m s]")),
-                  views(("telemetry/H_N", "total momentum H_N [N m s]")))
+                  views(("telemetry/H_N", "total momentum H_N [N m s]")),
+                  views(("estimate/gram_eig", "wheel-rate Gram eigenvalues [rad²/s²]"),
+                        ("estimate/info_min_eig", "weakest information eigenvalues"),
+                        ("health/drive_accel_error", "drive error [rad/s²]")))
     left = rrb.Vertical(
         rrb.Spatial3DView(origin="world", name="bus, spin axes (true green, estimated orange), momentum"),
         rrb.TextDocumentView(origin="run/metadata", name="run"), row_shares=[3, 2])
