@@ -8,21 +8,33 @@ Implementations of the same recursion:
 
       ``Lambda_k = Lambda_0 + I_w^2 (sum_{j=1..k} nu_j nu_j^T) kron R^-1``.
 
-  :func:`trace_horizon_generic` inverts the 3n x 3n ``Lambda_k``. When
+  :func:`criterion_horizon_generic` eigen-decomposes the 3n x 3n ``Lambda_k``. When
   ``Lambda_0 = c I + I_w^2 G_0 kron R^-1`` (true whenever ``P(0) = p0 I`` and ``R`` is
   constant, ``c = 1/p0``; :class:`KronInformation` tests and fits it), rotating by the
   eigenvectors of ``R^-1`` (eigenvalues ``r_l``) splits ``Lambda_k`` into three n x n blocks
-  ``B_l = c I + I_w^2 r_l G_k``, so with ``G_k = U diag(g) U^T``,
-  ``trace P_k = sum_{i,l} 1 / (c + I_w^2 r_l g_i)``: :func:`trace_horizon_kron` needs one
-  n x n eigen-decomposition per step;
-* :class:`TraceAlongLine`: the same blocks for four wheels whose rates vary along one
+  ``B_l = c I + I_w^2 r_l G_k``, so with ``G_k = U diag(g) U^T`` the eigenvalues of
+  ``Lambda_k`` are ``lambda_il = c + I_w^2 r_l g_i`` (eigenvectors ``u_i kron w_l``):
+  :func:`criterion_horizon_kron` needs one n x n eigen-decomposition per step;
+* :class:`TraceAlongLine`: the trace criterion for four wheels whose rates vary along one
   direction only (the planner's case, a 1-D null space), with a Hessian, in elementwise
   operations after a set-up per horizon.
 
-Gradient (both forms): ``d trace(Lambda^-1) = -trace(P^2 dLambda)`` and
-``trace(A (B kron C)) = trace(S B)`` with ``S_ab = trace(A_ab C)`` (``A_ab`` the 3 x 3 blocks),
-so ``d trace P_k / d nu_j = -2 I_w^2 S_k nu_j`` for every ``j <= k``, with
-``S_k = [trace((P_k^2)_ab R^-1)]_ab``; in the Kronecker form ``S_k = sum_l r_l B_l^-2``.
+Design criteria (:data:`CRITERIA`), ``phi(P)`` in the cost (7) (the paper: the trace), all
+spectral functions of ``Lambda = P^-1`` with eigenvalues ``lambda_i``:
+
+* ``"trace"`` (A-optimal): ``trace P = sum_i 1 / lambda_i``;
+* ``"logdet"`` (D-optimal): ``log det P = -sum_i log lambda_i``;
+* ``"maxeig"`` (E-optimal): ``lambda_max(P) = 1 / min_i lambda_i``. It is not differentiable
+  where the smallest two eigenvalues of ``Lambda`` cross; the gradient used is that of the
+  active (smallest) one, a subgradient there.
+
+Gradient (both forms): for a spectral ``phi``, ``d phi = -trace(A dLambda)`` with
+``A = Q diag(w) Q^T``, ``Lambda = Q diag(lambda) Q^T``, ``w_i = -d phi / d lambda_i >= 0``
+(trace: ``w = lambda^-2``, ``A = P^2``; logdet: ``w = lambda^-1``, ``A = P``; maxeig:
+``w = lambda_min^-2`` on the smallest eigenvalue only, ``A = P v v^T P`` with ``v`` the top
+unit eigenvector of ``P``). With ``trace(A (B kron C)) = trace(S B)``, ``S_ab = trace(A_ab C)``
+(``A_ab`` the 3 x 3 blocks), ``d phi(P_k) / d nu_j = -2 I_w^2 S_k nu_j`` for every ``j <= k``,
+``S_k = [trace(A_ab R^-1)]_ab``; in the Kronecker form ``S_k = U diag(sum_l r_l w_il) U^T``.
 """
 
 from __future__ import annotations
@@ -37,7 +49,7 @@ from estimators.regressor import as_covariance, regressor, require_positive
 
 KRON_RTOL = 1e-6  # allowed |P (Lambda_fit - Lambda)|_F: relative error of the fitted covariance
 
-TraceHorizon = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
+CriterionHorizon = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
 
 
 def joseph_step(P: np.ndarray, Y1: np.ndarray, R: np.ndarray) -> np.ndarray:
@@ -103,17 +115,57 @@ def _outer_cumsum(nus: np.ndarray) -> np.ndarray:
     return np.cumsum(nus[:, :, None] * nus[:, None, :], axis=0)
 
 
-def _trace_gradient(S: np.ndarray, nus: np.ndarray, I_w: float) -> np.ndarray:
-    """Gradient of ``sum_k trace P_k`` w.r.t. each ``nu_j`` from the matrices ``S_k`` (N, n, n)."""
-    # trace P_k depends on every nu_j with j <= k: accumulate S from the end of the horizon.
+def _a_optimal(lam: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``trace P = sum 1/lambda`` and ``w = lambda^-2``."""
+    inv = 1.0 / lam
+    return inv.sum(axis=1), inv * inv
+
+
+def _d_optimal(lam: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``log det P = -sum log lambda`` and ``w = 1/lambda``."""
+    return -np.log(lam).sum(axis=1), 1.0 / lam
+
+
+def _e_optimal(lam: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``lambda_max(P) = 1 / min lambda`` and ``w = lambda_min^-2`` on the smallest eigenvalue
+    only (the active one where two are equal: a subgradient)."""
+    rows = np.arange(lam.shape[0])
+    low = np.argmin(lam, axis=1)
+    inv = 1.0 / lam[rows, low]
+    w = np.zeros_like(lam)
+    w[rows, low] = inv * inv
+    return inv, w
+
+
+Criterion = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
+#: Design criteria ``phi(P)`` of the cost (7) by name: eigenvalues ``lambda`` (N, m) of
+#: ``Lambda_k = P_k^-1`` -> ``phi(P_k)`` (N,) and ``w = -d phi / d lambda`` (N, m), see the module docstring.
+CRITERIA: dict[str, Criterion] = {"trace": _a_optimal, "logdet": _d_optimal, "maxeig": _e_optimal}
+
+
+def as_criterion(name: str) -> Criterion:
+    """The criterion called ``name`` in :data:`CRITERIA`, or raise ValueError."""
+    if not isinstance(name, str) or name not in CRITERIA:
+        raise ValueError(f"criterion must be one of {', '.join(CRITERIA)}; got {name!r}")
+    return CRITERIA[name]
+
+
+def criterion_value(P: np.ndarray, criterion: str = "trace") -> float:
+    """``phi(P)`` of a symmetric positive definite (m, m) covariance ``P``."""
+    return float(as_criterion(criterion)(1.0 / np.linalg.eigvalsh(P)[None])[0][0])
+
+
+def _criterion_gradient(S: np.ndarray, nus: np.ndarray, I_w: float) -> np.ndarray:
+    """Gradient of ``sum_k phi(P_k)`` w.r.t. each ``nu_j`` from the matrices ``S_k`` (N, n, n)."""
+    # phi(P_k) depends on every nu_j with j <= k: accumulate S from the end of the horizon.
     S_tail = np.cumsum(S[::-1], axis=0)[::-1]
     return -2.0 * I_w**2 * np.einsum("kab,kb->ka", S_tail, nus)
 
 
-def trace_horizon_generic(
-    Lambda0: np.ndarray, nus: np.ndarray, R_inv: np.ndarray, I_w: float
+def criterion_horizon_generic(
+    Lambda0: np.ndarray, nus: np.ndarray, R_inv: np.ndarray, I_w: float, criterion: str = "trace"
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Traces of ``P_1 .. P_N`` and the gradient of their sum, information form, any ``Lambda0``.
+    """``phi(P_1) .. phi(P_N)`` and the gradient of their sum, information form, any ``Lambda0``.
 
     Parameters
     ----------
@@ -125,26 +177,29 @@ def trace_horizon_generic(
         Inverse measurement noise covariance.
     I_w : float
         Wheel spin inertia [kg m^2].
+    criterion : {"trace", "logdet", "maxeig"}
+        ``phi``, see :data:`CRITERIA`.
 
     Returns
     -------
-    traces : (N,) array
-        ``trace P_k``, k = 1..N.
+    values : (N,) array
+        ``phi(P_k)``, k = 1..N.
     grad : (N, n) array
-        ``d (sum_k trace P_k) / d nu_j`` [per rad/s].
+        ``d (sum_k phi(P_k)) / d nu_j`` [per rad/s].
     """
     N, n = nus.shape
     kron = np.einsum("kab,ij->kaibj", _outer_cumsum(nus), R_inv).reshape(N, 3 * n, 3 * n)
-    P = np.linalg.inv(Lambda0 + I_w**2 * kron)
-    P2 = (P @ P).reshape(N, n, 3, n, 3)
-    S = np.einsum("kaibj,ji->kab", P2, R_inv)
-    return np.trace(P, axis1=1, axis2=2), _trace_gradient(S, nus, I_w)
+    lam, Q = np.linalg.eigh(Lambda0 + I_w**2 * kron)
+    values, w = as_criterion(criterion)(lam)
+    A = np.einsum("kpi,ki,kqi->kpq", Q, w, Q).reshape(N, n, 3, n, 3)  # -d phi / d Lambda_k
+    S = np.einsum("kaibj,ji->kab", A, R_inv)
+    return values, _criterion_gradient(S, nus, I_w)
 
 
-def trace_horizon_kron(
-    c: float, G0: np.ndarray, nus: np.ndarray, R_inv_eigvals: np.ndarray, I_w: float
+def criterion_horizon_kron(
+    c: float, G0: np.ndarray, nus: np.ndarray, R_inv_eigvals: np.ndarray, I_w: float, criterion: str = "trace"
 ) -> tuple[np.ndarray, np.ndarray]:
-    """As :func:`trace_horizon_generic` for ``Lambda0 = c I + I_w^2 G0 kron R^-1``, in n x n blocks.
+    """As :func:`criterion_horizon_generic` for ``Lambda0 = c I + I_w^2 G0 kron R^-1``, in n x n blocks.
 
     Parameters
     ----------
@@ -158,17 +213,21 @@ def trace_horizon_kron(
         Eigenvalues of ``R^-1``.
     I_w : float
         Wheel spin inertia [kg m^2].
+    criterion : {"trace", "logdet", "maxeig"}
+        ``phi``, see :data:`CRITERIA`.
 
     Returns
     -------
-    traces : (N,) array
+    values : (N,) array
     grad : (N, n) array
     """
+    N, n = nus.shape
     g, U = np.linalg.eigh(G0 + _outer_cumsum(nus))
-    denom = c + I_w**2 * g[:, :, None] * R_inv_eigvals  # (N, n, 3): eigenvalues of Lambda_k
-    w = np.sum(R_inv_eigvals / denom**2, axis=2)  # eigenvalues of S_k = sum_l r_l B_l^-2
+    lam = c + I_w**2 * g[:, :, None] * R_inv_eigvals  # (N, n, 3): eigenvalues of Lambda_k
+    values, w = as_criterion(criterion)(lam.reshape(N, 3 * n))
+    w = w.reshape(N, n, 3) @ R_inv_eigvals  # eigenvalues of S_k = sum_l r_l (-d phi / d B_l)
     S = np.einsum("kai,ki,kbi->kab", U, w, U)
-    return np.sum(1.0 / denom, axis=(1, 2)), _trace_gradient(S, nus, I_w)
+    return values, _criterion_gradient(S, nus, I_w)
 
 
 class KronInformation:
@@ -287,7 +346,7 @@ class TraceAlongLine:
 
     The rates are ``nu_k = b_k + (e_k - g^T b_k) g``, k = 1..N: fixed ``b_k`` but for their
     coordinate ``e_k = g^T nu_k``, the variables. The information is
-    ``Lambda_0 = c I + I_w^2 G_0 kron R^-1`` (see :func:`trace_horizon_kron`).
+    ``Lambda_0 = c I + I_w^2 G_0 kron R^-1`` (see :func:`criterion_horizon_kron`).
 
     In the orthonormal basis ``[V, g]`` the rates have coordinates ``(p_k, e_k)``,
     ``p_k = V^T b_k``, and ``G_k = G_0 + sum_{j<=k} nu_j nu_j^T`` has the blocks
@@ -387,11 +446,12 @@ class TraceAlongLine:
         hess.reshape(B, -1)[:, self._diag] -= S[..., 9]
         return total, grad, hess
 
-def trace_horizon_fn(P: np.ndarray, kron: KronInformation) -> TraceHorizon:
-    """Trace prediction ``nus (N, n) -> (traces (N,), grad (N, n))`` starting from covariance ``P``.
 
-    Returns :func:`trace_horizon_kron` bound to the fitted ``(c, G0)`` when ``P^-1`` has the
-    Kronecker structure (see :class:`KronInformation`), else :func:`trace_horizon_generic`
+def criterion_horizon_fn(P: np.ndarray, kron: KronInformation, criterion: str = "trace") -> CriterionHorizon:
+    """Criterion prediction ``nus (N, n) -> (phi(P_k) (N,), grad (N, n))`` starting from covariance ``P``.
+
+    Returns :func:`criterion_horizon_kron` bound to the fitted ``(c, G0)`` when ``P^-1`` has the
+    Kronecker structure (see :class:`KronInformation`), else :func:`criterion_horizon_generic`
     bound to ``P^-1``; the returned ``functools.partial`` tells which by its ``func``.
 
     Parameters
@@ -400,10 +460,14 @@ def trace_horizon_fn(P: np.ndarray, kron: KronInformation) -> TraceHorizon:
         Error covariance at the start of the horizon.
     kron : KronInformation
         ``R``, ``I_w`` and the fit's tolerance.
+    criterion : {"trace", "logdet", "maxeig"}
+        ``phi``, see :data:`CRITERIA`.
     """
+    as_criterion(criterion)
     P = as_covariance(P, np.shape(P)[0], "P")
     fit = kron.fit(P)
     if fit is None:
         Lambda = np.linalg.inv(P)
-        return partial(trace_horizon_generic, 0.5 * (Lambda + Lambda.T), R_inv=kron.R_inv, I_w=kron.I_w)
-    return partial(trace_horizon_kron, *fit, R_inv_eigvals=kron.R_inv_eigvals, I_w=kron.I_w)
+        return partial(criterion_horizon_generic, 0.5 * (Lambda + Lambda.T), R_inv=kron.R_inv, I_w=kron.I_w,
+                       criterion=criterion)
+    return partial(criterion_horizon_kron, *fit, R_inv_eigvals=kron.R_inv_eigvals, I_w=kron.I_w, criterion=criterion)

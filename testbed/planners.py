@@ -20,12 +20,14 @@ from scipy.linalg import lapack
 from scipy.optimize import minimize
 
 from estimators.covariance import (
+    CriterionHorizon,
     KronInformation,
     TraceAlongLine,
-    TraceHorizon,
+    as_criterion,
+    criterion_horizon_fn,
+    criterion_horizon_kron,
+    criterion_value,
     joseph_step,
-    trace_horizon_fn,
-    trace_horizon_kron,
 )
 from estimators.regressor import as_covariance, as_theta, as_wheel_rates, regressor, require_positive
 from testbed.geometry import axes_from_theta, nullspace_projector
@@ -158,8 +160,9 @@ class HorizonProblem:
     Decision variables ``n_k = n(t+k|t)``, k = 0..Nc-1, flattened row-wise to (Nc n,).
     Prediction (6): ``nu_{k+1} = nu_k + D dT - Gamma n_k dT`` from the measured ``nu_0``;
     ``P_k`` follows (9) at ``nu_k`` from the filter's ``P_0`` (k = 1..Nc). Cost (7):
-    ``sum_{k=0..Nc} trace P_k + rho sum_k |n_k|^2``. ``n(t+Nc|t)`` would only add penalty
-    (no ``P_k`` in the horizon depends on it), so it is zero and left out.
+    ``sum_{k=0..Nc} phi(P_k) + rho sum_k |n_k|^2``, ``phi`` the design criterion (the paper:
+    ``trace``; see :data:`estimators.covariance.CRITERIA`). ``n(t+Nc|t)`` would only add
+    penalty (no ``P_k`` in the horizon depends on it), so it is zero and left out.
 
     Attributes
     ----------
@@ -172,12 +175,12 @@ class HorizonProblem:
     dT : float
         Step [s].
     rho : float
-        Excitation weight [(s^2/rad)^2 per unit trace].
-    trace_P0 : float
-        ``trace P_0`` (a constant of the cost).
-    trace_horizon : callable
-        ``nus (Nc, n) -> (trace P_k (Nc,), gradient (Nc, n))``, see
-        :func:`estimators.covariance.trace_horizon_fn`.
+        Excitation weight [(s^2/rad)^2 per unit of phi].
+    phi_P0 : float
+        ``phi(P_0)`` (a constant of the cost).
+    horizon : callable
+        ``nus (Nc, n) -> (phi(P_k) (Nc,), gradient (Nc, n))``, see
+        :func:`estimators.covariance.criterion_horizon_fn`.
     """
 
     nu0: np.ndarray
@@ -185,8 +188,8 @@ class HorizonProblem:
     Gamma: np.ndarray
     dT: float
     rho: float
-    trace_P0: float
-    trace_horizon: TraceHorizon
+    phi_P0: float
+    horizon: CriterionHorizon
 
     def predicted_rates(self, n_seq: np.ndarray) -> np.ndarray:
         """``nu_1 .. nu_Nc`` (Nc, n) [rad/s] under the excitation sequence ``n_seq`` (Nc, n) (eq. 6)."""
@@ -201,9 +204,9 @@ class HorizonProblem:
         ``dJ/dn_m = -dT Gamma sum_{k>m} dJ/dnu_k + 2 rho n_m``.
         """
         n_seq = np.reshape(n_flat, (-1, self.nu0.size))
-        traces, grad_nu = self.trace_horizon(self.predicted_rates(n_seq))
+        values, grad_nu = self.horizon(self.predicted_rates(n_seq))
         grad_tail = np.cumsum(grad_nu[::-1], axis=0)[::-1]  # row m: sum over nu_{m+1} .. nu_Nc
-        cost = self.trace_P0 + traces.sum() + self.rho * float(np.sum(n_seq**2))
+        cost = self.phi_P0 + values.sum() + self.rho * float(np.sum(n_seq**2))
         grad = -self.dT * grad_tail @ self.Gamma + 2.0 * self.rho * n_seq
         return cost, grad.ravel()
 
@@ -393,7 +396,7 @@ def _null_basis(theta: np.ndarray) -> tuple[np.ndarray, int]:
 class PlanResult:
     """Diagnostics of the last receding-horizon solve."""
 
-    cost: float  # cost (7) at the solution (Newton: J - lambda^2 / 2 of the last quadratic model)
+    cost: float  # cost (7), with the planner's criterion, at the solution (Newton: J - lambda^2 / 2 of the last quadratic model)
     n_iter: int  # Newton: Hessian evaluations; L-BFGS-B: iterations, both starts
     success: bool  # whether the optimiser reported convergence
     kron_path: bool  # whether the covariance prediction used the Kronecker structure
@@ -413,24 +416,31 @@ class RecedingHorizon:
     also starts from the reflected sequence ``-n`` and keeps the better solution (in the
     brute-force test case a start from zero finds the worse basin).
 
+    The design criterion ``phi`` of (7) is ``trace P`` (A-optimal, the paper's), ``log det P``
+    (D-optimal) or ``lambda_max(P)`` (E-optimal), see :data:`estimators.covariance.CRITERIA`.
+    Their scales differ (``log det P`` is not on the scale of ``trace P`` and its gradient,
+    ``-trace(P dLambda)``, does not shrink with ``P`` as ``-trace(P^2 dLambda)`` does), so one
+    ``rho`` schedule weighs the excitation differently against each; none is rescaled here.
+
     Two solvers, the same problem:
 
-    * ``"newton"`` (default), where it applies: four wheels with a 1-D estimated null space
-      ``Gamma = g g^T`` and ``P^-1 = c I + I_w^2 G kron R^-1`` (any RLS run with
-      ``P(0) = p0 I``, see :class:`~estimators.covariance.KronInformation`). The problem is
+    * ``"newton"`` (default), for the trace criterion where it applies: four wheels with a
+      1-D estimated null space ``Gamma = g g^T`` and ``P^-1 = c I + I_w^2 G kron R^-1`` (any
+      RLS run with ``P(0) = p0 I``, see :class:`~estimators.covariance.KronInformation`). The problem is
       then :class:`LineProblem`, ``Nc`` scalars with an exact gradient and Hessian, solved by
       :func:`solve_newton` with both starts as one batch. From the warm start one Newton step
       usually meets the decrement test. This path checks shapes only: the fit of ``P`` is its
       test (a ``P`` that is not symmetric positive definite fails it), and any NaN or inf
       makes the fit, the SVD or the cost fail; then the L-BFGS-B path, which checks every
       argument, takes over.
-    * ``"lbfgs"``, and the fallback otherwise (more wheels, no Kronecker structure, a Newton
-      solve that did not converge): :class:`HorizonProblem` in all ``Nc n`` variables (the
+    * ``"lbfgs"``, and the fallback otherwise (the ``"logdet"`` and ``"maxeig"`` criteria,
+      more wheels, no Kronecker structure, a Newton solve that did not converge):
+      :class:`HorizonProblem` in all ``Nc n`` variables (the
       gradient's trace part lies in the range of ``Gamma`` and the penalty pulls the rest to
       zero, so the optimum has ``Gamma n_k = n_k``), L-BFGS-B on the exact gradient from the
       warm start, then from the reflection of its solution. The objective is divided by its
-      value at the start point: L-BFGS-B's tolerances are absolute below 1 and ``trace P``
-      falls by orders of magnitude during a run.
+      magnitude at the start point: L-BFGS-B's tolerances are absolute below 1, ``trace P``
+      falls by orders of magnitude during a run and ``log det P`` is negative.
 
     Parameters
     ----------
@@ -449,12 +459,14 @@ class RecedingHorizon:
     gtol, ftol : float
         L-BFGS-B tolerances on the normalised objective.
     solver : {"newton", "lbfgs"}
-        See above.
+        See above; ``"newton"`` means L-BFGS-B for a criterion other than ``"trace"``.
     newton_tol : float
         Decrement test of :func:`solve_newton`, relative to the cost. At 1e-3, on the 5000
         states of a paper-case3 run, the cost reached was within 2.1e-9 (relative) of the fully
         converged one (the model's predicted cost within 6e-7), and 4930 calls took one Hessian
         evaluation.
+    criterion : {"trace", "logdet", "maxeig"}
+        ``phi`` in (7); the paper's ``"trace"`` by default.
 
     Attributes
     ----------
@@ -473,6 +485,7 @@ class RecedingHorizon:
         ftol: float = 1e-13,
         solver: str = "newton",
         newton_tol: float = 1e-3,
+        criterion: str = "trace",
     ):
         self.I_w = require_positive("I_w", I_w)
         self.R = as_covariance(R, 3, "R")
@@ -493,6 +506,8 @@ class RecedingHorizon:
             raise ValueError(f"solver must be 'newton' or 'lbfgs', got {solver!r}")
         self.solver = solver
         self.newton_tol = require_positive("newton_tol", newton_tol)
+        as_criterion(criterion)
+        self.criterion = criterion
         self._steps = np.arange(1, self.horizon + 1)[:, None] * self.dT
         self._a = self.I_w**2 * self._kron.R_inv_eigvals
         self.reset()
@@ -515,20 +530,21 @@ class RecedingHorizon:
     def problem(self, t: float, theta_hat: np.ndarray, P: np.ndarray | None, nu: np.ndarray, D: np.ndarray) -> HorizonProblem:
         """The problem (6)-(7) at time ``t`` [s] in all ``Nc n`` variables; arguments as in :meth:`plan`."""
         theta_hat, nu, D = self._check(theta_hat, P, nu, D)
+        horizon = criterion_horizon_fn(P, self._kron, self.criterion)
         return HorizonProblem(
             nu0=nu,
             D=D,
             Gamma=nullspace_projector(axes_from_theta(theta_hat)),
             dT=self.dT,
             rho=self.rho(t),
-            trace_P0=float(np.trace(P)),
-            trace_horizon=trace_horizon_fn(P, self._kron),
+            horizon=horizon,
+            phi_P0=criterion_value(P, self.criterion),  # after criterion_horizon_fn has checked P
         )
 
     def line_problem(self, t: float, theta_hat: np.ndarray, P: np.ndarray | None, nu: np.ndarray,
                      D: np.ndarray) -> tuple[LineProblem, np.ndarray] | None:
-        """:class:`LineProblem` at time ``t`` [s] and the null vector ``g`` (4,), or None where
-        the Newton path does not apply; arguments as in :meth:`plan`."""
+        """:class:`LineProblem` (trace criterion) at time ``t`` [s] and the null vector ``g`` (4,),
+        or None where the Newton path does not apply; arguments as in :meth:`plan`."""
         line = self._line(t, theta_hat, P, nu, D, None)
         return None if line is None else line[:2]
 
@@ -554,7 +570,8 @@ class RecedingHorizon:
 
     def plan(self, t: float, theta_hat: np.ndarray, P: np.ndarray | None, nu: np.ndarray, D: np.ndarray) -> np.ndarray:
         """Solve (6)-(7) and return ``n(t|t)`` (n,) [rad/s^2]."""
-        result = self._plan_newton(t, theta_hat, P, nu, D) if self.solver == "newton" else None
+        newton = self.solver == "newton" and self.criterion == "trace"
+        result = self._plan_newton(t, theta_hat, P, nu, D) if newton else None
         if result is None:
             result = self._plan_lbfgs(t, theta_hat, P, nu, D)
         self._n_seq = result.n_seq
@@ -593,7 +610,7 @@ class RecedingHorizon:
         n = problem.nu0.size
         warm = self._warm_start(n)
         x0 = np.zeros((self.horizon, n)) if warm is None else warm @ problem.Gamma
-        scale = problem.cost_and_grad(x0)[0]
+        scale = abs(problem.cost_and_grad(x0)[0]) or 1.0
 
         def normalised(x):
             cost, grad = problem.cost_and_grad(x)
@@ -611,7 +628,7 @@ class RecedingHorizon:
             cost=float(res.fun) * scale,
             n_iter=int(first.nit + second.nit),
             success=bool(res.success),
-            kron_path=problem.trace_horizon.func is trace_horizon_kron,
+            kron_path=problem.horizon.func is criterion_horizon_kron,
             solver="lbfgs",
             n_seq=res.x.reshape(self.horizon, n),
         )

@@ -83,7 +83,7 @@ def make_planner(scn: Scenario, R: np.ndarray):
     if p.kind == "local-gradient":
         return LocalGradient(I_w, gain=p.gain, window=p.window)
     return RecedingHorizon(I_w, R, horizon=p.horizon, dT=scn.control_dt,
-                           rho=RhoSchedule(p.rho_start, p.rho_floor, p.rho_t_floor))
+                           rho=RhoSchedule(p.rho_start, p.rho_floor, p.rho_t_floor), criterion=p.criterion)
 
 
 def _plan_or_reason(planner, t, theta_hat, P, nu, D) -> tuple[np.ndarray | None, str]:

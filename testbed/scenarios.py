@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from estimators.covariance import CRITERIA
 from testbed.sensors import SensorConfig
 from testbed.spacecraft import PAPER, PAPER_AXES_ESTIMATE_0, SpacecraftConfig
 
@@ -83,6 +84,8 @@ class PlannerConfig:
     horizon : RH-NME Nc [steps of control_dt]
     rho_start, rho_floor, rho_t_floor : RH weight, linear from start at t = 0 to floor at
         rho_t_floor [s], constant after
+    criterion : RH design criterion phi(P) in (7): 'trace' (A-optimal, the paper's), 'logdet'
+        (D-optimal) or 'maxeig' (E-optimal, largest eigenvalue); the same rho for all
     """
 
     kind: str = "none"
@@ -92,6 +95,7 @@ class PlannerConfig:
     rho_start: float = 1.0
     rho_floor: float = 0.1
     rho_t_floor: float = 1000.0
+    criterion: str = "trace"
 
     def __post_init__(self) -> None:
         _choice(self.kind, "planner.kind", PLANNERS)
@@ -101,6 +105,7 @@ class PlannerConfig:
         _number(self.rho_start, "planner.rho_start")
         _number(self.rho_floor, "planner.rho_floor")
         _number(self.rho_t_floor, "planner.rho_t_floor")
+        _choice(self.criterion, "planner.criterion", tuple(CRITERIA))
         if self.rho_floor > self.rho_start:
             raise ValueError(f"planner.rho_floor = {self.rho_floor} must not exceed planner.rho_start = {self.rho_start}")
 
@@ -169,6 +174,13 @@ SCENARIOS.update({s.name: s for s in (
         description="Case 3 from a tumble with spinning wheels; H_N unknown, estimated with theta",
         estimator=EstimatorConfig(kind="rls-unknown-H"), omega0_BN_B=(0.01, -0.02, 0.015),
         nu0=(20.0, -30.0, 40.0, 10.0)),
+)})
+# Beyond the paper: Case 3 with the D- and E-optimal design criteria in place of trace P in (7).
+SCENARIOS.update({s.name: s for s in (
+    SCENARIOS["paper-case3"].replace(
+        name=f"paper-case3-{suffix}", description=f"{SCENARIOS['paper-case3'].description}; {phi} in place of trace P",
+        planner=dataclasses.replace(SCENARIOS["paper-case3"].planner, criterion=criterion))
+    for suffix, phi, criterion in (("dopt", "D-optimal log det P", "logdet"), ("eopt", "E-optimal lambda_max(P)", "maxeig"))
 )})
 
 

@@ -4,14 +4,17 @@ import numpy as np
 import pytest
 
 from estimators.covariance import (
+    CRITERIA,
     KronInformation,
     TraceAlongLine,
     _inverse_shifted_3x3,
+    as_criterion,
     joseph_step,
     predict_covariance_joseph,
-    trace_horizon_fn,
-    trace_horizon_generic,
-    trace_horizon_kron,
+    criterion_horizon_fn,
+    criterion_horizon_generic,
+    criterion_horizon_kron,
+    criterion_value,
 )
 from estimators.measurement import measurement_covariance
 from estimators.regressor import regressor
@@ -52,7 +55,7 @@ def test_joseph_recursion_equals_information_form_at_every_step():
     for k, nu in enumerate(nus):
         G += np.outer(nu, nu)
         assert rel(P_k[k], np.linalg.inv(3.0 * np.eye(12) + I_W**2 * np.kron(G, R_INV))) < 1e-9
-    traces, _ = trace_horizon_generic(np.linalg.inv(P), nus, R_INV, I_W)
+    traces, _ = criterion_horizon_generic(np.linalg.inv(P), nus, R_INV, I_W)
     np.testing.assert_allclose(traces, np.trace(P_k, axis1=1, axis2=2), rtol=1e-9)
 
 
@@ -62,8 +65,8 @@ def test_kron_fit_recovers_structure_and_fast_path_equals_generic():
     assert c == pytest.approx(3.0, rel=1e-9)
     np.testing.assert_allclose(G_fit, G0, rtol=1e-8, atol=1e-8 * np.abs(G0).max())
     nus = horizon(2)
-    t_kron, g_kron = trace_horizon_kron(c, G_fit, nus, KRON.R_inv_eigvals, I_W)
-    t_gen, g_gen = trace_horizon_generic(np.linalg.inv(P), nus, R_INV, I_W)
+    t_kron, g_kron = criterion_horizon_kron(c, G_fit, nus, KRON.R_inv_eigvals, I_W)
+    t_gen, g_gen = criterion_horizon_generic(np.linalg.inv(P), nus, R_INV, I_W)
     np.testing.assert_allclose(t_kron, t_gen, rtol=1e-9)
     assert rel(g_kron, g_gen) < 1e-9
 
@@ -94,11 +97,11 @@ def test_kron_fit_refuses_what_it_cannot_represent():
 
 def test_dispatch_picks_fast_path_only_for_kronecker_information():
     P, _ = learned_covariance(3)
-    assert trace_horizon_fn(P, KRON).func is trace_horizon_kron
+    assert criterion_horizon_fn(P, KRON).func is criterion_horizon_kron
     A = np.random.default_rng(3).normal(size=(12, 12))
     P_unstructured = P + 1e-3 * A @ A.T
-    fn = trace_horizon_fn(P_unstructured, KRON)
-    assert fn.func is trace_horizon_generic
+    fn = criterion_horizon_fn(P_unstructured, KRON)
+    assert fn.func is criterion_horizon_generic
     nus = horizon(3)
     np.testing.assert_allclose(
         fn(nus)[0], np.trace(predict_covariance_joseph(P_unstructured, nus, R, I_W), axis1=1, axis2=2), rtol=1e-9
@@ -111,14 +114,14 @@ def test_fit_holds_for_a_filter_covariance_after_a_long_run():
     P = P0
     for nu in nus:  # the filter's own recursion, not the information form
         P = joseph_step(P, regressor(nu, I_W), R)
-    assert trace_horizon_fn(P, KRON).func is trace_horizon_kron
+    assert criterion_horizon_fn(P, KRON).func is criterion_horizon_kron
 
 
 @pytest.mark.parametrize("path", ["kron", "generic"])
 def test_trace_gradient_matches_central_differences(path):
     P, G0 = learned_covariance(4)
-    fn = (partial(trace_horizon_kron, 3.0, G0, R_inv_eigvals=np.linalg.eigvalsh(R_INV), I_w=I_W) if path == "kron"
-          else partial(trace_horizon_generic, np.linalg.inv(P), R_inv=R_INV, I_w=I_W))
+    fn = (partial(criterion_horizon_kron, 3.0, G0, R_inv_eigvals=np.linalg.eigvalsh(R_INV), I_w=I_W) if path == "kron"
+          else partial(criterion_horizon_generic, np.linalg.inv(P), R_inv=R_INV, I_w=I_W))
     nus = horizon(4, N=5)
     _, grad = fn(nus)
     h = 1e-3 * np.abs(nus).max()
@@ -128,6 +131,71 @@ def test_trace_gradient_matches_central_differences(path):
         e[idx] = h
         fd[idx] = (fn(nus + e)[0].sum() - fn(nus - e)[0].sum()) / (2 * h)
     assert rel(grad, fd) < 1e-6
+
+
+def direct_criterion(P, criterion):
+    """phi(P) of a 12 x 12 covariance straight from its definition."""
+    return {"trace": np.trace(P), "logdet": np.linalg.slogdet(P)[1], "maxeig": np.linalg.eigvalsh(P)[-1]}[criterion]
+
+
+@pytest.mark.parametrize("criterion", list(CRITERIA))
+def test_criterion_horizon_equals_the_direct_12x12_value_along_the_joseph_recursion(criterion):
+    P, G0 = learned_covariance(11)
+    nus = horizon(11)
+    expected = [direct_criterion(P_k, criterion) for P_k in predict_covariance_joseph(P, nus, R, I_W)]
+    c, G_fit = KRON.fit(P)
+    kron_values, kron_grad = criterion_horizon_kron(c, G_fit, nus, KRON.R_inv_eigvals, I_W, criterion)
+    generic_values, generic_grad = criterion_horizon_generic(np.linalg.inv(P), nus, R_INV, I_W, criterion)
+    np.testing.assert_allclose(kron_values, expected, rtol=1e-9)
+    np.testing.assert_allclose(generic_values, expected, rtol=1e-9)
+    assert rel(kron_grad, generic_grad) < 1e-8
+    assert criterion_value(P, criterion) == pytest.approx(direct_criterion(P, criterion), rel=1e-12)
+    fn = criterion_horizon_fn(P, KRON, criterion)
+    assert fn.func is criterion_horizon_kron
+    np.testing.assert_array_equal(fn(nus)[0], kron_values)
+
+
+@pytest.mark.parametrize("criterion", ["logdet", "maxeig"])
+@pytest.mark.parametrize("path", ["kron", "generic"])
+def test_new_criteria_gradients_match_central_differences(path, criterion):
+    P, G0 = learned_covariance(12)
+    fn = (partial(criterion_horizon_kron, 3.0, G0, R_inv_eigvals=np.linalg.eigvalsh(R_INV), I_w=I_W, criterion=criterion)
+          if path == "kron" else partial(criterion_horizon_generic, np.linalg.inv(P), R_inv=R_INV, I_w=I_W,
+                                         criterion=criterion))
+    nus = horizon(12, N=5)
+    _, grad = fn(nus)
+    h = 1e-3 * np.abs(nus).max()
+    fd = np.zeros_like(nus)
+    for idx in np.ndindex(*nus.shape):
+        e = np.zeros_like(nus)
+        e[idx] = h
+        fd[idx] = (fn(nus + e)[0].sum() - fn(nus - e)[0].sum()) / (2 * h)
+    assert rel(grad, fd) < 1e-6
+
+
+def test_maxeig_gradient_is_a_subgradient_where_two_eigenvalues_cross():
+    """At k = 1 the two smallest eigenvalues of G_1 = diag(2500, 2500, 1e4, 1e4) are equal: the
+    value is continuous, its one-sided derivatives in nu_1 differ, and the gradient (that of a
+    unit eigenvector of the tied pair, as eigh returns it) lies between them."""
+    nus = np.array([[50.0, 0.0, 0.0, 0.0], [0.0, 50.0, 0.0, 0.0]])
+    G0 = np.diag([0.0, 2500.0, 1e4, 1e4])
+    fn = partial(criterion_horizon_kron, 3.0, G0, R_inv_eigvals=KRON.R_inv_eigvals, I_w=I_W, criterion="maxeig")
+    value, grad = fn(nus)[0].sum(), fn(nus)[1]
+    h = 1e-6
+    step = np.zeros_like(nus)
+    step[0, 0] = h
+    right, left = (fn(nus + step)[0].sum() - value) / h, (value - fn(nus - step)[0].sum()) / h
+    assert abs(right - left) > 0.1 * abs(left)  # a kink indeed
+    tol = 1e-4 * max(abs(right), abs(left))
+    assert min(right, left) - tol <= grad[0, 0] <= max(right, left) + tol
+
+
+def test_bad_criterion_is_refused():
+    P, _ = learned_covariance(13)
+    with pytest.raises(ValueError, match="criterion must be one of trace, logdet, maxeig"):
+        as_criterion("det")
+    with pytest.raises(ValueError, match="criterion"):
+        criterion_horizon_fn(P, KRON, "a-optimal")
 
 
 def test_shifted_3x3_inverse_by_cofactors():
@@ -163,7 +231,7 @@ def test_trace_along_line_equals_joseph_and_kron(seed):
     for row, e in enumerate(E):
         nus = line_rates(basis, b, e)
         joseph = np.trace(predict_covariance_joseph(P, nus, R, I_W), axis1=1, axis2=2).sum()
-        kron_traces, kron_grad = trace_horizon_kron(c, G_fit, nus, KRON.R_inv_eigvals, I_W)
+        kron_traces, kron_grad = criterion_horizon_kron(c, G_fit, nus, KRON.R_inv_eigvals, I_W)
         assert total[row] == pytest.approx(joseph, rel=1e-9)
         assert total[row] == pytest.approx(kron_traces.sum(), rel=1e-12)
         _, grad, _ = trace.value_grad_hess(E[row:row + 1])
@@ -199,6 +267,6 @@ def test_bad_horizon_is_refused():
     with pytest.raises(ValueError, match="nus"):
         predict_covariance_joseph(P0, np.ones((3, 5)), R, I_W)
     with pytest.raises(ValueError, match="P must"):
-        trace_horizon_fn(-P0, KRON)
+        criterion_horizon_fn(-P0, KRON)
     with pytest.raises(ValueError, match="four wheels"):
         TraceAlongLine(3.0, np.eye(5), np.ones(3), np.eye(5), np.ones((10, 5)))
