@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 from scipy.optimize import minimize
 
-from estimators.covariance import predict_covariance_joseph
+from estimators.covariance import CRITERIA, predict_covariance_joseph
 from estimators.measurement import measurement_covariance
 from estimators.regressor import regressor
 from testbed.geometry import axes_from_theta, nullspace_projector
@@ -17,7 +17,7 @@ from testbed.planners import (
     solve_naive,
 )
 from testbed.runner import run
-from testbed.scenarios import get_scenario
+from testbed.scenarios import PlannerConfig, get_scenario
 
 I_W = 1e-3
 R = measurement_covariance(np.diag([10.0, 20.0, 60.0]), 5e-4, 2.0, I_W)
@@ -109,20 +109,27 @@ def wheel_set(n_wheels):
     return rng.normal(size=3 * n_wheels), P, rng.normal(0.0, 30.0, n_wheels), np.resize(D, n_wheels)
 
 
+@pytest.mark.parametrize("criterion", list(CRITERIA))
 @pytest.mark.parametrize("n_wheels", [4, 5])
-def test_rh_gradient_matches_central_differences(n_wheels):
+def test_rh_gradient_matches_central_differences(n_wheels, criterion):
     theta_hat, P, nu, D_n = wheel_set(n_wheels)
-    problem = RecedingHorizon(I_W, R, rho=constant_rho(0.05)).problem(0.0, theta_hat, P, nu, D_n)
+    problem = RecedingHorizon(I_W, R, rho=constant_rho(0.05), criterion=criterion).problem(0.0, theta_hat, P, nu, D_n)
     x = np.random.default_rng(2).normal(0.0, 1.0, 10 * n_wheels)
     _, grad = problem.cost_and_grad(x)
     fd = central_differences(lambda v: problem.cost_and_grad(v)[0], x, 1e-4)
     assert rel(grad, fd) < 1e-6
 
 
-def test_rh_cost_equals_joseph_recursion_cost():
+def direct_criterion(P, criterion):
+    """phi(P) of a 12 x 12 covariance straight from its definition."""
+    return {"trace": np.trace(P), "logdet": np.linalg.slogdet(P)[1], "maxeig": np.linalg.eigvalsh(P)[-1]}[criterion]
+
+
+@pytest.mark.parametrize("criterion", list(CRITERIA))
+def test_rh_cost_equals_joseph_recursion_cost(criterion):
     P, nu = paper_state()
     rho = 0.05
-    problem = RecedingHorizon(I_W, R, rho=constant_rho(rho)).problem(0.0, THETA0, P, nu, D)
+    problem = RecedingHorizon(I_W, R, rho=constant_rho(rho), criterion=criterion).problem(0.0, THETA0, P, nu, D)
     n_seq = np.random.default_rng(3).normal(0.0, 1.0, (10, 4))
     Gamma = nullspace_projector(axes_from_theta(THETA0))
     nus, nu_k = [], nu.copy()
@@ -130,9 +137,35 @@ def test_rh_cost_equals_joseph_recursion_cost():
         nu_k = nu_k + D - Gamma @ n_k
         nus.append(nu_k)
     P_k = predict_covariance_joseph(P, np.array(nus), R, I_W)
-    cost = np.trace(P) + np.trace(P_k, axis1=1, axis2=2).sum() + rho * np.sum(n_seq**2)
+    cost = sum(direct_criterion(P_j, criterion) for P_j in (P, *P_k)) + rho * np.sum(n_seq**2)
     assert problem.cost_and_grad(n_seq.ravel())[0] == pytest.approx(cost, rel=1e-9)
-    assert joseph_cost(P, nu, D, Gamma, R, I_W, rho, 1.0, n_seq) == pytest.approx(cost, rel=1e-12)
+    if criterion == "trace":
+        assert joseph_cost(P, nu, D, Gamma, R, I_W, rho, 1.0, n_seq) == pytest.approx(cost, rel=1e-12)
+
+
+def test_criterion_changes_the_plan_and_the_new_ones_take_lbfgs():
+    """On a state with a full-rank past (after the nominal command alone, six eigenvalues of
+    P^-1 stay at 1/p0 over any horizon, lambda_max(P) cannot move and the E-optimal plan is 0)."""
+    rng = np.random.default_rng(7)
+    P = predict_covariance_joseph(np.eye(12) / 3, rng.normal(0.0, 30.0, (20, 4)), R, I_W)[-1]
+    nu = rng.normal(0.0, 30.0, 4)
+    plans = {}
+    for criterion in CRITERIA:
+        planner = RecedingHorizon(I_W, R, rho=constant_rho(0.01), criterion=criterion)
+        plans[criterion] = planner.plan(0.0, THETA0, P, nu, D)
+        result = planner.last_result_
+        assert result.solver == ("newton" if criterion == "trace" else "lbfgs") and result.kron_path
+        # a stationary point of its own cost, no worse than the reflected or the zero sequence
+        problem = planner.problem(0.0, THETA0, P, nu, D)
+        J, grad = problem.cost_and_grad(result.n_seq.ravel())
+        assert J <= problem.cost_and_grad(-result.n_seq.ravel())[0] * (1 + 1e-12)
+        assert J < problem.cost_and_grad(np.zeros(result.n_seq.size))[0]
+        assert np.linalg.norm(grad) < 1e-5 * abs(J)
+    for a, b in (("trace", "logdet"), ("trace", "maxeig"), ("logdet", "maxeig")):
+        assert np.linalg.norm(plans[a] - plans[b]) > 0.1 * max(np.linalg.norm(plans[a]), np.linalg.norm(plans[b])), (a, b)
+    P_nominal, nu_nominal = paper_state()
+    maxeig = RecedingHorizon(I_W, R, rho=constant_rho(0.01), criterion="maxeig")
+    np.testing.assert_allclose(maxeig.plan(0.0, THETA0, P_nominal, nu_nominal, D), 0.0, atol=1e-12)
 
 
 @pytest.mark.parametrize("n_wheels", [4, 5])
@@ -292,6 +325,8 @@ def test_rh_needs_a_covariance_and_reset_forgets():
         (lambda: LocalGradient(I_W, gain=-1.0), "gain"),
         (lambda: RecedingHorizon(I_W, R, solver="bfgs"), "solver"),
         (lambda: RecedingHorizon(I_W, R, newton_tol=0.0), "newton_tol"),
+        (lambda: RecedingHorizon(I_W, R, criterion="det"), "criterion must be one of trace, logdet, maxeig"),
+        (lambda: PlannerConfig(kind="receding-horizon", criterion="D-optimal"), "planner.criterion"),
     ],
 )
 def test_bad_planner_settings_are_refused(make, match):
