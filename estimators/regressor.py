@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+_EYE3 = np.eye(3)
 SYMMETRY_RTOL = 1e-10  # asymmetry allowed in a covariance, relative to its largest entry
 
 
@@ -64,8 +65,9 @@ def regressor(nu: np.ndarray, I_w: float) -> np.ndarray:
         ``h_B = Y1 @ theta`` [N m s].
     """
     nu = as_wheel_rates(nu)
-    # kron treats the 1-D nu as a row, giving the 3 x 3n block row [nu_1 I_3, ..., nu_n I_3].
-    return require_positive("I_w", I_w) * np.kron(nu, np.eye(3))
+    # The block row [nu_1 I_3, ..., nu_n I_3] by broadcasting: np.kron costs ~50x more here,
+    # and this runs once per sample.
+    return (require_positive("I_w", I_w) * nu[None, :, None] * _EYE3[:, None, :]).reshape(3, 3 * nu.size)
 
 
 def momentum_from_theta(nu: np.ndarray, theta: np.ndarray, I_w: float) -> np.ndarray:
