@@ -396,7 +396,7 @@ def _null_basis(theta: np.ndarray) -> tuple[np.ndarray, int]:
 class PlanResult:
     """Diagnostics of the last receding-horizon solve."""
 
-    cost: float  # cost (7), with the planner's criterion, at the solution (Newton: J - lambda^2 / 2 of the last quadratic model)
+    cost: float  # cost (7) at the solution, planner's criterion (Newton: J - lambda^2 / 2 of the last quadratic model)
     n_iter: int  # Newton: Hessian evaluations; L-BFGS-B: iterations, both starts
     success: bool  # whether the optimiser reported convergence
     kron_path: bool  # whether the covariance prediction used the Kronecker structure
@@ -426,18 +426,18 @@ class RecedingHorizon:
 
     * ``"newton"`` (default), for the trace criterion where it applies: four wheels with a
       1-D estimated null space ``Gamma = g g^T`` and ``P^-1 = c I + I_w^2 G kron R^-1`` (any
-      RLS run with ``P(0) = p0 I``, see :class:`~estimators.covariance.KronInformation`). The problem is
-      then :class:`LineProblem`, ``Nc`` scalars with an exact gradient and Hessian, solved by
-      :func:`solve_newton` with both starts as one batch. From the warm start one Newton step
+      RLS run with ``P(0) = p0 I``, see :class:`~estimators.covariance.KronInformation`). The
+      problem is then :class:`LineProblem`, ``Nc`` scalars with an exact gradient and Hessian,
+      solved by :func:`solve_newton` with both starts as one batch. From the warm start one Newton step
       usually meets the decrement test. This path checks shapes only: the fit of ``P`` is its
       test (a ``P`` that is not symmetric positive definite fails it), and any NaN or inf
       makes the fit, the SVD or the cost fail; then the L-BFGS-B path, which checks every
       argument, takes over.
     * ``"lbfgs"``, and the fallback otherwise (the ``"logdet"`` and ``"maxeig"`` criteria,
       more wheels, no Kronecker structure, a Newton solve that did not converge):
-      :class:`HorizonProblem` in all ``Nc n`` variables (the
-      gradient's trace part lies in the range of ``Gamma`` and the penalty pulls the rest to
-      zero, so the optimum has ``Gamma n_k = n_k``), L-BFGS-B on the exact gradient from the
+      :class:`HorizonProblem` in all ``Nc n`` variables (the gradient's criterion part lies in
+      the range of ``Gamma`` and the penalty pulls the rest to zero, so the optimum has
+      ``Gamma n_k = n_k``), L-BFGS-B on the exact gradient from the
       warm start, then from the reflection of its solution. The objective is divided by its
       magnitude at the start point: L-BFGS-B's tolerances are absolute below 1, ``trace P``
       falls by orders of magnitude during a run and ``log det P`` is negative.

@@ -180,7 +180,8 @@ SCENARIOS.update({s.name: s for s in (
     SCENARIOS["paper-case3"].replace(
         name=f"paper-case3-{suffix}", description=f"{SCENARIOS['paper-case3'].description}; {phi} in place of trace P",
         planner=dataclasses.replace(SCENARIOS["paper-case3"].planner, criterion=criterion))
-    for suffix, phi, criterion in (("dopt", "D-optimal log det P", "logdet"), ("eopt", "E-optimal lambda_max(P)", "maxeig"))
+    for suffix, phi, criterion in (("dopt", "D-optimal log det P", "logdet"),
+                                   ("eopt", "E-optimal lambda_max(P)", "maxeig"))
 )})
 
 

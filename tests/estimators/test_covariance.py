@@ -159,9 +159,9 @@ def test_criterion_horizon_equals_the_direct_12x12_value_along_the_joseph_recurs
 @pytest.mark.parametrize("path", ["kron", "generic"])
 def test_new_criteria_gradients_match_central_differences(path, criterion):
     P, G0 = learned_covariance(12)
-    fn = (partial(criterion_horizon_kron, 3.0, G0, R_inv_eigvals=np.linalg.eigvalsh(R_INV), I_w=I_W, criterion=criterion)
-          if path == "kron" else partial(criterion_horizon_generic, np.linalg.inv(P), R_inv=R_INV, I_w=I_W,
-                                         criterion=criterion))
+    fn = (partial(criterion_horizon_kron, 3.0, G0, R_inv_eigvals=KRON.R_inv_eigvals, I_w=I_W, criterion=criterion)
+          if path == "kron" else
+          partial(criterion_horizon_generic, np.linalg.inv(P), R_inv=R_INV, I_w=I_W, criterion=criterion))
     nus = horizon(12, N=5)
     _, grad = fn(nus)
     h = 1e-3 * np.abs(nus).max()

@@ -162,7 +162,8 @@ def test_criterion_changes_the_plan_and_the_new_ones_take_lbfgs():
         assert J < problem.cost_and_grad(np.zeros(result.n_seq.size))[0]
         assert np.linalg.norm(grad) < 1e-5 * abs(J)
     for a, b in (("trace", "logdet"), ("trace", "maxeig"), ("logdet", "maxeig")):
-        assert np.linalg.norm(plans[a] - plans[b]) > 0.1 * max(np.linalg.norm(plans[a]), np.linalg.norm(plans[b])), (a, b)
+        size = max(np.linalg.norm(plans[a]), np.linalg.norm(plans[b]))
+        assert np.linalg.norm(plans[a] - plans[b]) > 0.1 * size, (a, b)
     P_nominal, nu_nominal = paper_state()
     maxeig = RecedingHorizon(I_W, R, rho=constant_rho(0.01), criterion="maxeig")
     np.testing.assert_allclose(maxeig.plan(0.0, THETA0, P_nominal, nu_nominal, D), 0.0, atol=1e-12)
