@@ -65,7 +65,6 @@ import math
 import os
 import re
 import time
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Iterator
@@ -76,8 +75,8 @@ import pyarrow.parquet as pq
 
 from testbed.geometry import unit_axes
 from testbed.runner import run
-from testbed.scenario_file import ScenarioFileError, _check_keys, _validated, scenario_from_toml
-from testbed.scenarios import PLANTS, Scenario, _choice, _integer, _number, get_scenario
+from testbed.scenario_file import ScenarioFileError, check_keys, read_toml, scenario_from_toml, validated
+from testbed.scenarios import PLANTS, Scenario, get_scenario, require_choice, require_integer, require_number
 
 TOP_LEVEL = ("name", "scenarios", "runs", "seed", "duration", "plant", "series_interval", "dispersions")
 INITIAL_ESTIMATES = ("base", "truth")
@@ -107,9 +106,9 @@ class Dispersions:
     def __post_init__(self) -> None:
         for f in ("axis_misalignment_deg", "estimate_error_deg", "noise_scale_sigma", "inertia_scale_sigma"):
             value = getattr(self, f)
-            if _number(value, f"dispersions.{f}", positive=False) < 0:
+            if require_number(value, f"dispersions.{f}", positive=False) < 0:
                 raise ValueError(f"dispersions.{f} must be >= 0, got {value!r}")
-        _choice(self.initial_estimate, "dispersions.initial_estimate", INITIAL_ESTIMATES)
+        require_choice(self.initial_estimate, "dispersions.initial_estimate", INITIAL_ESTIMATES)
 
 
 @dataclass(frozen=True)
@@ -137,10 +136,10 @@ class Campaign:
         repeated = sorted({n for n in names if names.count(n) > 1})
         if repeated:
             raise ValueError(f"scenarios: {', '.join(repeated)} listed twice; give each scenario its own name")
-        _integer(self.runs, "runs", 1)
-        _integer(self.seed, "seed", 0)
-        _choice(self.plant, "plant", PLANTS)
-        _number(self.series_interval, "series_interval")
+        require_integer(self.runs, "runs", 1)
+        require_integer(self.seed, "seed", 0)
+        require_choice(self.plant, "plant", PLANTS)
+        require_number(self.series_interval, "series_interval")
         for s in self.scenarios:
             _series_stride(self.series_interval, s)
 
@@ -157,23 +156,12 @@ def _series_stride(interval: float, scn: Scenario) -> int:
     return stride
 
 
-def _read_toml(path: Path) -> dict:
-    if not path.is_file():
-        raise ScenarioFileError(f"campaign file {str(path)!r} does not exist")
-    try:
-        return tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as e:
-        raise ScenarioFileError(f"{path}: malformed TOML: {e}") from None
-    except UnicodeDecodeError:
-        raise ScenarioFileError(f"{path}: not a text file") from None
-
-
 def _load_scenario(entry, folder: Path, where: str) -> Scenario:
     if not isinstance(entry, str):
         raise ScenarioFileError(f"{where}: entries must be scenario names or .toml paths, got {entry!r}")
     if entry.endswith(".toml"):
         return scenario_from_toml(folder / entry)
-    return _validated(where, lambda: get_scenario(entry))
+    return validated(where, lambda: get_scenario(entry))
 
 
 def campaign_from_toml(path: str | Path) -> Campaign:
@@ -185,8 +173,8 @@ def campaign_from_toml(path: str | Path) -> Campaign:
         (a ValueError) naming the file, the field and what to change.
     """
     path = Path(path)
-    doc = _read_toml(path)
-    _check_keys(doc, TOP_LEVEL, str(path))
+    doc = read_toml(path, "campaign")
+    check_keys(doc, TOP_LEVEL, str(path))
     for required in ("scenarios", "runs", "seed"):
         if required not in doc:
             raise ScenarioFileError(f"{path}: missing {required!r} "
@@ -196,15 +184,15 @@ def campaign_from_toml(path: str | Path) -> Campaign:
         entries = [entries]
     scenarios = [_load_scenario(e, path.parent, f"{path} scenarios") for e in entries]
     if "duration" in doc:
-        scenarios = [_validated(f"{path} duration", lambda s=s: s.replace(duration=doc["duration"])) for s in scenarios]
+        scenarios = [validated(f"{path} duration", lambda s=s: s.replace(duration=doc["duration"])) for s in scenarios]
     table = doc.get("dispersions", {})
     if not isinstance(table, dict):
         raise ScenarioFileError(f"{path}: dispersions must be a table ([dispersions]), got {table!r}")
     fields = tuple(f.name for f in dataclasses.fields(Dispersions))
-    _check_keys(table, fields, f"{path} [dispersions]")
-    dispersions = _validated(f"{path} [dispersions]", lambda: Dispersions(**table))
+    check_keys(table, fields, f"{path} [dispersions]")
+    dispersions = validated(f"{path} [dispersions]", lambda: Dispersions(**table))
     top = {k: doc[k] for k in ("runs", "seed", "plant", "series_interval") if k in doc}
-    return _validated(str(path), lambda: Campaign(name=doc.get("name", path.stem), scenarios=tuple(scenarios),
+    return validated(str(path), lambda: Campaign(name=doc.get("name", path.stem), scenarios=tuple(scenarios),
                                                   dispersions=dispersions, **top))
 
 
@@ -523,7 +511,7 @@ def dask_client(scheduler: str | None = None, workers: int | None = None,
             yield client
         return
     if workers is not None:
-        _integer(workers, "--workers", 1)
+        require_integer(workers, "--workers", 1)
     # Small linear algebra: BLAS threads only cost (see testbed/__init__.py); the testbed's value wins.
     env = {"OPENBLAS_NUM_THREADS": os.environ["OPENBLAS_NUM_THREADS"]}
     # Without the dashboard the scheduler still serves health checks over HTTP: on a free port.

@@ -49,7 +49,7 @@ class ScenarioFileError(ValueError):
     """A scenario file that cannot be read or does not validate."""
 
 
-def _check_keys(table: dict, allowed: tuple[str, ...], where: str) -> None:
+def check_keys(table: dict, allowed: tuple[str, ...], where: str) -> None:
     for key in table:
         if key not in allowed:
             close = difflib.get_close_matches(key, allowed, n=1)
@@ -61,11 +61,11 @@ def _table(doc: dict, name: str, path: Path) -> dict:
     value = doc.get(name, {})
     if not isinstance(value, dict):
         raise ScenarioFileError(f"{path}: {name} must be a table ([{name}]), got {value!r}")
-    _check_keys(value, TABLES[name], f"{path} [{name}]")
+    check_keys(value, TABLES[name], f"{path} [{name}]")
     return value
 
 
-def _validated(where: str, build):
+def validated(where: str, build):
     try:
         return build()
     except ScenarioFileError:
@@ -74,22 +74,27 @@ def _validated(where: str, build):
         raise ScenarioFileError(f"{where}: {e}") from None
 
 
-def scenario_from_toml(path: str | Path) -> Scenario:
-    """Read and validate a scenario file; raise :class:`ScenarioFileError` naming the problem."""
-    path = Path(path)
+def read_toml(path: Path, what: str) -> dict:
+    """The TOML document at ``path``; ``what`` ("scenario", "campaign") names it in errors."""
     if not path.is_file():
-        raise ScenarioFileError(f"scenario file {str(path)!r} does not exist")
+        raise ScenarioFileError(f"{what} file {str(path)!r} does not exist")
     try:
-        doc = tomllib.loads(path.read_text())
+        return tomllib.loads(path.read_text())
     except tomllib.TOMLDecodeError as e:
         raise ScenarioFileError(f"{path}: malformed TOML: {e}") from None
     except UnicodeDecodeError:
         raise ScenarioFileError(f"{path}: not a text file") from None
-    _check_keys({k: v for k, v in doc.items() if not isinstance(v, dict) or k not in TABLES},
+
+
+def scenario_from_toml(path: str | Path) -> Scenario:
+    """Read and validate a scenario file; raise :class:`ScenarioFileError` naming the problem."""
+    path = Path(path)
+    doc = read_toml(path, "scenario")
+    check_keys({k: v for k, v in doc.items() if not isinstance(v, dict) or k not in TABLES},
                 TOP_LEVEL + tuple(TABLES), str(path))
     if "base" not in doc:
         raise ScenarioFileError(f"{path}: missing 'base' (the registered scenario to start from, e.g. base = \"paper-case3\")")
-    base = _validated(f"{path} base", lambda: get_scenario(doc["base"]))
+    base = validated(f"{path} base", lambda: get_scenario(doc["base"]))
 
     sc_table = dict(_table(doc, "spacecraft", path))
     wheels = _table(doc, "wheels", path)
@@ -100,11 +105,11 @@ def scenario_from_toml(path: str | Path) -> Scenario:
     sc_changes = {**sc_table, **{WHEEL_KEYS[k]: v for k, v in wheels.items()}}
     if "axes" in wheels and "positions" not in wheels:
         sc_changes["wheel_positions_B"] = None  # the base's positions belong to its own axes
-    spacecraft = _validated(f"{path} [spacecraft]/[wheels]", lambda: dataclasses.replace(sc_base, **sc_changes))
+    spacecraft = validated(f"{path} [spacecraft]/[wheels]", lambda: dataclasses.replace(sc_base, **sc_changes))
 
-    parts = {name: _validated(f"{path} [{name}]", lambda n=name: dataclasses.replace(getattr(base, n), **_table(doc, n, path)))
+    parts = {name: validated(f"{path} [{name}]", lambda n=name: dataclasses.replace(getattr(base, n), **_table(doc, n, path)))
              for name in ("sensors", "estimator", "planner")}
     top = {k: doc[k] for k in TOP_LEVEL if k in doc and k != "base"}
     if "name" not in top:
         top["name"] = path.stem
-    return _validated(str(path), lambda: base.replace(spacecraft=spacecraft, **parts, **top))
+    return validated(str(path), lambda: base.replace(spacecraft=spacecraft, **parts, **top))

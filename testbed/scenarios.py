@@ -17,7 +17,7 @@ PLANNERS = ("none", "local-gradient", "receding-horizon")
 PLANTS = ("mujoco", "analytic")
 
 
-def _number(value, name: str, positive: bool = True) -> float:
+def require_number(value, name: str, positive: bool = True) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value):
         raise ValueError(f"{name} must be a finite number, got {value!r}")
     if positive and value <= 0:
@@ -25,13 +25,13 @@ def _number(value, name: str, positive: bool = True) -> float:
     return float(value)
 
 
-def _integer(value, name: str, minimum: int) -> int:
+def require_integer(value, name: str, minimum: int) -> int:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
         raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
     return int(value)
 
 
-def _choice(value, name: str, options: tuple[str, ...]) -> str:
+def require_choice(value, name: str, options: tuple[str, ...]) -> str:
     if value not in options:
         raise ValueError(f"{name} must be one of {', '.join(options)}; got {value!r}")
     return value
@@ -63,12 +63,12 @@ class EstimatorConfig:
     pH0: float = 1.0
 
     def __post_init__(self) -> None:
-        _choice(self.kind, "estimator.kind", ESTIMATORS)
-        _choice(self.regressor_rates, "estimator.regressor_rates", REGRESSOR_RATES)
-        _number(self.pH0, "estimator.pH0")
-        _number(self.gamma, "estimator.gamma")
-        _number(self.p0, "estimator.p0")
-        _choice(self.R_wheel_model, "estimator.R_wheel_model", ("paper", "axes"))
+        require_choice(self.kind, "estimator.kind", ESTIMATORS)
+        require_choice(self.regressor_rates, "estimator.regressor_rates", REGRESSOR_RATES)
+        require_number(self.pH0, "estimator.pH0")
+        require_number(self.gamma, "estimator.gamma")
+        require_number(self.p0, "estimator.p0")
+        require_choice(self.R_wheel_model, "estimator.R_wheel_model", ("paper", "axes"))
         a = np.array(self.theta0, dtype=float)
         if a.ndim != 2 or a.shape[1] != 3 or not np.all(np.isfinite(a)):
             raise ValueError(f"estimator.theta0 must be a list of finite 3-vectors, got {self.theta0!r}")
@@ -98,14 +98,14 @@ class PlannerConfig:
     criterion: str = "trace"
 
     def __post_init__(self) -> None:
-        _choice(self.kind, "planner.kind", PLANNERS)
-        _number(self.gain, "planner.gain")
-        _integer(self.window, "planner.window", 1)
-        _integer(self.horizon, "planner.horizon", 1)
-        _number(self.rho_start, "planner.rho_start")
-        _number(self.rho_floor, "planner.rho_floor")
-        _number(self.rho_t_floor, "planner.rho_t_floor")
-        _choice(self.criterion, "planner.criterion", tuple(CRITERIA))
+        require_choice(self.kind, "planner.kind", PLANNERS)
+        require_number(self.gain, "planner.gain")
+        require_integer(self.window, "planner.window", 1)
+        require_integer(self.horizon, "planner.horizon", 1)
+        require_number(self.rho_start, "planner.rho_start")
+        require_number(self.rho_floor, "planner.rho_floor")
+        require_number(self.rho_t_floor, "planner.rho_t_floor")
+        require_choice(self.criterion, "planner.criterion", tuple(CRITERIA))
         if self.rho_floor > self.rho_start:
             raise ValueError(f"planner.rho_floor = {self.rho_floor} must not exceed planner.rho_start = {self.rho_start}")
 
@@ -128,9 +128,9 @@ class Scenario:
     paper_figures: dict = field(default_factory=dict, compare=False)
 
     def __post_init__(self) -> None:
-        _number(self.duration, "duration")
-        _number(self.control_dt, "control_dt")
-        _integer(self.seed, "seed", 0)
+        require_number(self.duration, "duration")
+        require_number(self.control_dt, "control_dt")
+        require_integer(self.seed, "seed", 0)
         n = self.spacecraft.n_wheels
         if len(self.estimator.theta0) != n:
             raise ValueError(f"estimator.theta0 has {len(self.estimator.theta0)} axes for {n} wheels")
