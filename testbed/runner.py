@@ -36,7 +36,7 @@ from testbed.commands import paper_nominal
 from testbed.geometry import axes_from_theta, axis_angles_deg, nullspace_projector, quat_to_dcm, theta_from_axes, unit_axes
 from testbed.plant_analytic import AnalyticPlant
 from testbed.plant_mujoco import MujocoPlant, PlantInstability
-from testbed.planners import LocalGradient, NoExcitation, RecedingHorizon, RhoSchedule
+from testbed.planners import LocalGradient, NoExcitation, RecedingHorizon, RhoSchedule, limit_excitation
 from testbed.scenarios import PLANTS, Scenario
 from testbed.sensors import Sensors
 
@@ -157,7 +157,7 @@ def run(scn: Scenario, plant_kind: str = "mujoco",
         "nu_regressor": np.full((N + 1, n_w), np.nan), "H_N_hat": np.full((N + 1, 3), np.nan),
     }
     status, k_done = "completed", 0
-    faults = {"planner_fallbacks": 0, "covariance_repairs": 0, "dropouts": 0}
+    faults = {"planner_fallbacks": 0, "covariance_repairs": 0, "dropouts": 0, "excitation_limited": 0}
     last_valid = None
     try:
         for k in range(N + 1):
@@ -201,10 +201,14 @@ def run(scn: Scenario, plant_kind: str = "mujoco",
                 faults["planner_fallbacks"] += 1
                 S["planner_fallback"][k] = True
                 n = np.zeros(n_w)
+            Gamma = nullspace_projector(axes_from_theta(theta_hat))
+            if np.isfinite(sc.max_wheel_speed):  # the speed limit as a constraint on the excitation
+                n, limited = limit_excitation(n, Gamma, nu_meas, D, dt, sc.max_wheel_speed)
+                faults["excitation_limited"] += limited
             S["n"][k] = n
             if isinstance(planner, RecedingHorizon):
                 S["rho"][k] = planner.rho(t)
-            state = plant.step(D - nullspace_projector(axes_from_theta(theta_hat)) @ n, dt)
+            state = plant.step(D - Gamma @ n, dt)
             S["drive_error"][k] = plant.last_drive_error_
             if progress is not None:
                 progress(k + 1, N)

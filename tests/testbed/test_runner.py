@@ -171,3 +171,40 @@ def test_broken_covariance_is_repaired_and_counted(monkeypatch):
     r = run(get_scenario("paper-fig18").replace(duration=10.0))
     assert r.summary["covariance_repairs"] == 1 and r.series["covariance_repaired"][5]
     assert np.all(np.isfinite(r.series["trace_P"]))
+
+
+def test_speed_limit_constrains_the_excitation():
+    from testbed.planners import limit_excitation
+
+    Gamma = nullspace_projector(PAPER.G_B)
+    nu, D = np.array([95.0, 0.0, -20.0, 0.0]), np.zeros(4)
+    n = -(1000.0 / Gamma[0, 0]) * Gamma[:, 0]  # -Gamma n adds 1000 rad/s to wheel 1 in 1 s
+    limited, was = limit_excitation(n, Gamma, nu, D, 1.0, 100.0)
+    assert was and np.abs(nu - Gamma @ limited).max() <= 100.0 + 1e-9
+    small = 0.002 * n  # adds 2 rad/s: 97 stays below 100
+    same, was = limit_excitation(small, Gamma, nu, D, 1.0, 100.0)
+    assert not was and np.array_equal(same, small)
+    # In a run, the local-gradient excitation (|n| = 1, which drives wheels towards ~1000 rad/s
+    # unconstrained) keeps wheels 1 and 4, which D leaves alone, within a 60 rad/s limit.
+    import dataclasses
+
+    scn = get_scenario("paper-case2").replace(duration=300.0)
+    scn = scn.replace(spacecraft=dataclasses.replace(scn.spacecraft, max_wheel_speed=60.0))
+    r = run(scn)
+    assert r.summary["excitation_limited"] > 0
+    assert np.abs(r.series["nu"][:, [0, 3]]).max() <= 60.0 + 6.0  # wheels D leaves alone; 3 sigma of noise
+
+
+def test_same_seed_gives_bit_identical_series_and_recordings(tmp_path):
+    from testbed.recording import read_recording, write_run_recording
+
+    scn = get_scenario("paper-case3").replace(duration=12.0, seed=5)
+    a, b = run(scn), run(scn)
+    assert a.series.keys() == b.series.keys()
+    for key in a.series:
+        assert np.array_equal(a.series[key], b.series[key], equal_nan=True), key
+    ra = read_recording(write_run_recording(a, scn, tmp_path / "a.rrd", "test"))
+    rb = read_recording(write_run_recording(b, scn, tmp_path / "b.rrd", "test"))
+    assert ra.scalars.keys() == rb.scalars.keys() and ra.scalars
+    for entity, (t, v) in ra.scalars.items():
+        assert np.array_equal(t, rb.scalars[entity][0]) and np.array_equal(v, rb.scalars[entity][1], equal_nan=True)
