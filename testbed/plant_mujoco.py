@@ -33,7 +33,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from testbed.model import BUS, build_model, spin_axes_from_model, wheel_name
+from testbed.model import build_model, spin_axes_from_model, wheel_name
 from testbed.plant import PlantState, initial_state, steps_in
 from testbed.spacecraft import SpacecraftConfig
 

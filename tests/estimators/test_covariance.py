@@ -36,6 +36,17 @@ def horizon(seed, N=10):
     return np.random.default_rng(seed + 100).normal(0.0, 40.0, (N, 4))
 
 
+def central_difference(fn, nus):
+    """d (sum of fn(nus)[0]) / d nus by central differences, step 1e-3 of the largest rate."""
+    h = 1e-3 * np.abs(nus).max()
+    fd = np.zeros_like(nus)
+    for idx in np.ndindex(*nus.shape):
+        e = np.zeros_like(nus)
+        e[idx] = h
+        fd[idx] = (fn(nus + e)[0].sum() - fn(nus - e)[0].sum()) / (2 * h)
+    return fd
+
+
 def rel(a, b):
     return np.linalg.norm(a - b) / np.linalg.norm(b)
 
@@ -124,13 +135,7 @@ def test_trace_gradient_matches_central_differences(path):
           else partial(criterion_horizon_generic, np.linalg.inv(P), R_inv=R_INV, I_w=I_W))
     nus = horizon(4, N=5)
     _, grad = fn(nus)
-    h = 1e-3 * np.abs(nus).max()
-    fd = np.zeros_like(nus)
-    for idx in np.ndindex(*nus.shape):
-        e = np.zeros_like(nus)
-        e[idx] = h
-        fd[idx] = (fn(nus + e)[0].sum() - fn(nus - e)[0].sum()) / (2 * h)
-    assert rel(grad, fd) < 1e-6
+    assert rel(grad, central_difference(fn, nus)) < 1e-6
 
 
 def direct_criterion(P, criterion):
@@ -164,13 +169,7 @@ def test_new_criteria_gradients_match_central_differences(path, criterion):
           partial(criterion_horizon_generic, np.linalg.inv(P), R_inv=R_INV, I_w=I_W, criterion=criterion))
     nus = horizon(12, N=5)
     _, grad = fn(nus)
-    h = 1e-3 * np.abs(nus).max()
-    fd = np.zeros_like(nus)
-    for idx in np.ndindex(*nus.shape):
-        e = np.zeros_like(nus)
-        e[idx] = h
-        fd[idx] = (fn(nus + e)[0].sum() - fn(nus - e)[0].sum()) / (2 * h)
-    assert rel(grad, fd) < 1e-6
+    assert rel(grad, central_difference(fn, nus)) < 1e-6
 
 
 def test_maxeig_gradient_is_a_subgradient_where_two_eigenvalues_cross():

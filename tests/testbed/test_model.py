@@ -8,7 +8,7 @@ from hypothesis import strategies as st
 
 from testbed.model import (MODELS_DIR, build_model, export_model, load_model_file, locked_inertia,
                            spin_axes_from_model)
-from testbed.spacecraft import PAPER, PRESETS, REALIZABLE, SpacecraftConfig
+from testbed.spacecraft import PAPER, PRESETS, SpacecraftConfig
 
 REL = 1e-12
 

@@ -9,7 +9,7 @@ from rerun.chunk import RrdReader
 
 from testbed import cli
 from testbed.crosscheck import run_crosscheck
-from testbed.plant_mujoco import MujocoPlant, PlantInstability
+from testbed.plant_mujoco import PlantInstability
 from testbed.recording import (APP_COMPARE, APP_RUN, MOMENTUM_DISPLAY_M_PER_NMS, PACKAGES, check_output_path,
                                read_recording, viewer_command, write_compare_recording, write_crosscheck_recording,
                                write_run_recording)
@@ -112,15 +112,8 @@ def test_gradient_run_without_covariance_or_rho_leaves_them_out(tmp_path):
 
 
 @pytest.mark.parametrize("stop_at_s, samples", [(5.0, 6), (0.0, 1)])
-def test_stopped_run_still_leaves_a_readable_file(monkeypatch, tmp_path, stop_at_s, samples):
-    real_step = MujocoPlant.step
-
-    def interrupted_step(self, u, duration):
-        if self.data.time >= stop_at_s - 1e-9:
-            raise KeyboardInterrupt
-        return real_step(self, u, duration)
-
-    monkeypatch.setattr(MujocoPlant, "step", interrupted_step)
+def test_stopped_run_still_leaves_a_readable_file(stop_plant_at, tmp_path, stop_at_s, samples):
+    stop_plant_at(stop_at_s, KeyboardInterrupt)
     result, rec = record("paper-case3", tmp_path / "stopped.rrd")
     assert result.summary["status"] == rec.summary["status"] == "interrupted"
     assert len(rec.scalars["telemetry/nu"][0]) == samples
@@ -259,15 +252,8 @@ def test_view_spawns_the_wheels_viewer_and_prints_the_web_url(monkeypatch, capsy
 
 @pytest.mark.parametrize("exc, code, status", [(KeyboardInterrupt, 130, "interrupted"),
                                                (PlantInstability("MuJoCo warning"), 1, "failed: MuJoCo warning")])
-def test_cli_stopped_run_records_prints_and_exits_by_status(monkeypatch, capsys, tmp_path, exc, code, status):
-    real_step = MujocoPlant.step
-
-    def failing_step(self, u, duration):
-        if self.data.time >= 3.0 - 1e-9:
-            raise exc
-        return real_step(self, u, duration)
-
-    monkeypatch.setattr(MujocoPlant, "step", failing_step)
+def test_cli_stopped_run_records_prints_and_exits_by_status(stop_plant_at, capsys, tmp_path, exc, code, status):
+    stop_plant_at(3.0, exc)
     out = tmp_path / "stopped.rrd"
     assert cli.main(["run", "paper-case3", "--duration", "10", "--out", str(out)]) == code
     assert f"status {status}" in capsys.readouterr().out

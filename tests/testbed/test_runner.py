@@ -107,15 +107,8 @@ def test_cli_run_refuses_bad_input(args, needle):
 
 @pytest.mark.parametrize("exc, status", [(KeyboardInterrupt, "interrupted"),
                                          (PlantInstability("MuJoCo warning at t = 5"), "failed: MuJoCo warning")])
-def test_stopped_run_keeps_what_it_completed(monkeypatch, exc, status):
-    real_step = MujocoPlant.step
-
-    def failing_step(self, u, duration):
-        if self.data.time >= 5.0 - 1e-9:
-            raise exc
-        return real_step(self, u, duration)
-
-    monkeypatch.setattr(MujocoPlant, "step", failing_step)
+def test_stopped_run_keeps_what_it_completed(stop_plant_at, exc, status):
+    stop_plant_at(5.0, exc)
     r = run(get_scenario("paper-case3").replace(duration=20.0))
     assert r.summary["status"].startswith(status)
     assert r.summary["completed_s"] == 5.0
