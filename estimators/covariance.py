@@ -15,9 +15,8 @@ Implementations of the same recursion:
   ``B_l = c I + I_w^2 r_l G_k``, so with ``G_k = U diag(g) U^T`` the eigenvalues of
   ``Lambda_k`` are ``lambda_il = c + I_w^2 r_l g_i`` (eigenvectors ``u_i kron w_l``):
   :func:`criterion_horizon_kron` needs one n x n eigen-decomposition per step;
-* :class:`TraceAlongLine`: the trace criterion for four wheels whose rates vary along one
-  direction only (the planner's case, a 1-D null space), with a Hessian, in elementwise
-  operations after a set-up per horizon.
+* :mod:`testbed.rh_line`: the trace criterion for four wheels whose rates vary along one
+  direction only (the planner's case, a 1-D null space), with a Hessian, compiled.
 
 Design criteria (:data:`CRITERIA`), ``phi(P)`` in the cost (7) (the paper: the trace), all
 spectral functions of ``Lambda = P^-1`` with eigenvalues ``lambda_i``:
@@ -39,10 +38,11 @@ unit eigenvector of ``P``). With ``trace(A (B kron C)) = trace(S B)``, ``S_ab = 
 
 from __future__ import annotations
 
-from functools import lru_cache, partial
+from functools import partial
 from typing import Callable
 
 import numpy as np
+from numba import njit
 from scipy.linalg import lapack
 
 from estimators.regressor import as_covariance, regressor, require_positive
@@ -259,6 +259,8 @@ class KronInformation:
         ``R^-1``, symmetrised.
     R_inv_eigvals : (3,) array
         Its eigenvalues ``r_l``, ascending.
+    W : (3, 3) array
+        ``I_w^2 R^-1``.
     """
 
     def __init__(self, R: np.ndarray, I_w: float, rtol: float = KRON_RTOL):
@@ -267,9 +269,9 @@ class KronInformation:
         self.R_inv_eigvals = np.linalg.eigvalsh(self.R_inv)
         self.I_w = require_positive("I_w", I_w)
         self.rtol = require_positive("rtol", rtol)
-        self._W = self.I_w**2 * self.R_inv
-        W2 = float(np.sum(self._W**2))
-        self._trW = float(np.trace(self._W))
+        self.W = self.I_w**2 * self.R_inv
+        W2 = float(np.sum(self.W**2))
+        self._trW = float(np.trace(self.W))
         self._W2 = W2
         self._c_scale = 3.0 - self._trW**2 / W2
 
@@ -292,7 +294,7 @@ class KronInformation:
             return None
         Lam = Lam + Lam.T
         Lam.flat[:: m + 1] *= 0.5
-        Pi = (Lam.reshape(n, 3, n, 3) * self._W[:, None, :]).sum(axis=(1, 3))
+        Pi = (Lam.reshape(n, 3, n, 3) * self.W[:, None, :]).sum(axis=(1, 3))
         c = (np.trace(Lam) - self._trW / self._W2 * np.trace(Pi)) / (n * self._c_scale)
         G = Pi / self._W2
         G.flat[:: n + 1] -= c * self._trW / self._W2
@@ -300,151 +302,33 @@ class KronInformation:
 
     def _accepts(self, P: np.ndarray, c: float, G: np.ndarray) -> bool:
         """``|P (c I + I_w^2 G kron R^-1) - I|_F <= rtol`` (False for NaN)."""
-        m = P.shape[0]
-        Lam_fit = (G[:, None, :, None] * self._W[:, None, :]).reshape(m, m)
-        Lam_fit.flat[:: m + 1] += c
-        resid = P @ Lam_fit
-        resid.flat[:: m + 1] -= 1.0
-        return bool(np.vdot(resid, resid) <= self.rtol**2)
+        return bool(kron_residual2(P, c, G, self.W) <= self.rtol**2)
 
 
-# For a 3 x 3 matrix F (row-major, flat index 3 r + c) the cofactor
-# C_rc = F_{r+1,c+1} F_{r+2,c+2} - F_{r+1,c+2} F_{r+2,c+1} (indices mod 3): four gathers.
-_R, _C = np.divmod(np.arange(9), 3)
-_COFACTOR = np.array([3 * ((_R + i) % 3) + (_C + j) % 3 for i, j in ((1, 1), (2, 2), (1, 2), (2, 1))])
-_EYE3_FLAT = np.eye(3).ravel()
+@njit(cache=True)
+def kron_residual2(P, c, G, W):
+    """``|P (c I + G kron W) - I|_F^2`` for (3n, 3n) ``P``, (n, n) ``G`` and (3, 3) ``W`` (NaN stays NaN).
 
-
-def _inverse_shifted_3x3(Gamma: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``(t_l I + Gamma_k)^-1`` flat (K, L, 9) and its trace (K, L), for symmetric positive
-    semidefinite ``Gamma`` (K, 9) (flat 3 x 3) and ``t`` (L,) > 0, by cofactors: the matrix is
-    positive definite with all eigenvalues >= t, so the cofactor expansion is well conditioned."""
-    F = Gamma[:, None, :] + t[:, None] * _EYE3_FLAT
-    g = F[..., _COFACTOR]
-    C = g[..., 0, :] * g[..., 1, :] - g[..., 2, :] * g[..., 3, :]
-    inv_det = 1.0 / np.einsum("kli,kli->kl", F[..., :3], C[..., :3])
-    return C * inv_det[..., None], C[..., ::4].sum(axis=-1) * inv_det
-
-
-@lru_cache(maxsize=8)
-def _line_constants(N: int, L: int) -> tuple:
-    """Constants of :class:`TraceAlongLine` for N steps and L blocks: ``[j <= k]`` as (N_j, N_k),
-    as (N_k, N_j) and as (N_k, 1, 1, N_j), the upper triangle (N, N), the flat diagonal index of
-    (N, N), the flat positions of the diagonal blocks (k, :, k, :) of a (N, 3, N, 6L) array and
-    the (N, 2L, 10) array with 1 in the last column of the first L rows."""
-    tri = np.tri(N).T  # [j <= k] on (j, k)
-    k, i, r = np.meshgrid(np.arange(N), np.arange(3), np.arange(6 * L), indexing="ij")
-    blocks = np.ravel_multi_index((k, i, k, r), (N, 3, N, 6 * L))
-    ones = np.zeros((N, 2 * L, 10))
-    ones[:, :L, 9] = 1.0
-    return tri, tri.T.copy(), tri.T[:, None, None, :], np.triu(np.ones((N, N), dtype=bool)), np.arange(0, N * N, N + 1), blocks, ones
-
-
-class TraceAlongLine:
-    """``sum_k trace P_k`` (eq. 9, information form) for four wheels whose predicted rates move
-    along one unit direction ``g`` only, with its gradient and Hessian.
-
-    The rates are ``nu_k = b_k + (e_k - g^T b_k) g``, k = 1..N: fixed ``b_k`` but for their
-    coordinate ``e_k = g^T nu_k``, the variables. The information is
-    ``Lambda_0 = c I + I_w^2 G_0 kron R^-1`` (see :func:`criterion_horizon_kron`).
-
-    In the orthonormal basis ``[V, g]`` the rates have coordinates ``(p_k, e_k)``,
-    ``p_k = V^T b_k``, and ``G_k = G_0 + sum_{j<=k} nu_j nu_j^T`` has the blocks
-    ``Gamma_k = V^T G_k V`` (fixed), ``beta_k = V^T G_k g = beta_0 + sum_{j<=k} e_j p_j`` and
-    ``alpha_k = g^T G_k g = alpha_0 + sum_{j<=k} e_j^2``. With ``a_l = I_w^2 r_l``,
-    ``t_l = c / a_l`` and ``M_kl = (t_l I + Gamma_k)^-1`` (3 x 3, computed once), the Schur
-    complement on the fixed block gives, for each of the three blocks of ``Lambda_k``,
-
-        ``trace (c I + a_l G_k)^-1 = (trace M_kl + n_kl / sigma_kl) / a_l``,
-        ``sigma_kl = t_l + alpha_k - beta_k^T y_kl``, ``n_kl = 1 + |y_kl|^2``, ``y_kl = M_kl beta_k``.
-
-    Derivatives, for j <= k (zero otherwise), with ``z_kl = M_kl y_kl``:
-    ``d sigma_kl / d e_j = -2 U_klj``, ``U_klj = p_j^T y_kl - e_j``;
-    ``d n_kl / d e_j = 2 V_klj``, ``V_klj = p_j^T z_kl``;
-    ``d^2 sigma_kl / d e_j d e_j' = 2 delta_jj' - 2 p_j^T M_kl p_j'`` and
-    ``d^2 n_kl / d e_j d e_j' = 2 p_j^T M_kl^2 p_j'``. The last two are summed over
-    ``k >= max(j, j')`` before the products with ``p``, so a call costs O(N^2) elementwise
-    work and a few matrix products.
-
-    Parameters
-    ----------
-    c : float
-        Isotropic part of the information.
-    G0 : (4, 4) array
-        Gram matrix of the rates absorbed so far [rad^2/s^2].
-    a : (L,) array
-        ``I_w^2 r_l`` for the eigenvalues ``r_l`` of ``R^-1`` [(kg m^2)^2 / (N m s)^2].
-    basis : (4, 4) array
-        Orthonormal ``[V, g]``: the direction ``g`` along which the rates move is the last column.
-    b : (N, 4) array
-        Rates [rad/s] whose components off ``g`` are kept.
-    """
-
-    def __init__(self, c: float, G0: np.ndarray, a: np.ndarray, basis: np.ndarray, b: np.ndarray):
-        if G0.shape != (4, 4) or basis.shape != (4, 4) or b.ndim != 2 or b.shape[1] != 4:
-            raise ValueError(f"TraceAlongLine is for four wheels: got G0 {G0.shape}, basis {basis.shape}, b {b.shape}")
-        N, L = b.shape[0], a.size
-        t = c / a
-        self._w = 1.0 / a  # trace (c I + a G)^-1 = trace (t I + G)^-1 / a
-        self._w2 = 2.0 / a
-        p = (b @ basis)[:, :3]
-        self._p, self._pT = p, p.T.copy()
-        G0q = basis.T @ (G0 @ basis)
-        self._tri, lower, self._mask, self._upper, self._diag, blocks, ones = _line_constants(N, L)
-        Gamma = lower @ (p[:, :, None] * p[:, None, :]).reshape(N, 9) + G0q[:3, :3].ravel()
-        M, trace_M = _inverse_shifted_3x3(Gamma, t)
-        # (N, 2L, 10): [M_kl, M_kl^2] flat, then 1 on the M rows, which sums their weights
-        self._MM1 = ones.copy()
-        self._MM1[:, :L, :9] = M
-        self._MM1[:, L:, :9] = (M.reshape(N, L, 3, 3) @ M.reshape(N, L, 3, 3)).reshape(N, L, 9)
-        # [y; z]_k = [M; M^2]_k beta_k for all k at once: one block-diagonal product (M symmetric)
-        self._block = np.zeros(9 * L * N * N * 2)
-        self._block[blocks] = self._MM1[:, :, :9].reshape(N, 6 * L, 3).transpose(0, 2, 1)
-        self._block = self._block.reshape(3 * N, 6 * L * N)
-        self._beta_sums = (self._tri[:, :, None] * p[:, None, :]).reshape(N, 3 * N)  # [j <= k] p_j
-        self._beta0 = G0q[3, :3]
-        self._sigma0 = t + G0q[3, 3]
-        self._trace_fixed = float(trace_M.sum(axis=0) @ self._w)
-
-    def _schur(self, e: np.ndarray):
-        """``[y; z]`` (B, N, 2L, 3), ``1/sigma`` and ``n/sigma`` (B, N, L) and the total (B,)."""
-        B, N = e.shape
-        beta = (e @ self._beta_sums).reshape(B, N, 3) + self._beta0
-        yz = (beta.reshape(B, -1) @ self._block).reshape(B, N, -1, 3)
-        bMb = np.einsum("bkri,bki->bkr", yz, beta)  # beta^T [M; M^2] beta
-        L = self._w.size
-        q = 1.0 / (((e * e) @ self._tri)[:, :, None] + self._sigma0 - bMb[:, :, :L])
-        kappa = (1.0 + bMb[:, :, L:]) * q
-        return yz, q, kappa, self._trace_fixed + (kappa @ self._w).sum(axis=1)
-
-    def value(self, e: np.ndarray) -> np.ndarray:
-        """``sum_k trace P_k`` (B,) for each row of ``e`` (B, N) [rad/s]."""
-        return self._schur(e)[3]
-
-    def value_grad_hess(self, e: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``sum_k trace P_k`` (B,), its gradient (B, N) and Hessian (B, N, N) w.r.t. ``e`` (B, N)."""
-        B, N = e.shape
-        yz, q, kappa, total = self._schur(e)
-        L = q.shape[2]
-        # phi = sum_l w_l n_l / sigma_l, d phi = sum_l w q (d n - kappa d sigma) = 2 sum_l wq (kappa U + V),
-        # d^2 phi (outer part) = sum_l 4 w q^2 (2 kappa U U^T + U V^T + V U^T) = X + X^T with
-        # X = sum_l 4 w q^2 U (V + kappa U)^T.
-        c1 = self._w2 * q
-        UV = (yz.reshape(B, -1, 3) @ self._pT).reshape(B, N, 2, L, N)  # p_j^T [y; z]_kl
-        UV[:, :, 0] -= e[:, None, None, :]
-        UV *= self._mask
-        U = UV[:, :, 0].reshape(B, -1, N)
-        Vk = (UV[:, :, 1] + kappa[..., None] * UV[:, :, 0]).reshape(B, -1, N)
-        grad = (c1.reshape(B, 1, -1) @ Vk)[:, 0]
-        X = np.swapaxes(U, 1, 2) @ ((2.0 * q * c1).reshape(B, -1, 1) * Vk)
-        hess = X + np.swapaxes(X, 1, 2)
-        # p_j^T S_max(j,j') p_j', S_q = sum_{k>=q} sum_l (2 w kappa q M + 2 w q M^2); the tenth
-        # column sums 2 w kappa q for the 2 delta_jj' of d^2 sigma / d e_j^2
-        S = (np.concatenate([c1 * kappa, c1], axis=2)[:, :, None, :] @ self._MM1)[:, ::-1, 0].cumsum(axis=1)[:, ::-1]
-        A = (S[..., :9].reshape(B, N, 3, 3) @ self._p[:, :, None])[..., 0] @ self._pT  # (B, N_j', N_j)
-        hess += np.where(self._upper, np.swapaxes(A, 1, 2), A)
-        hess.reshape(B, -1)[:, self._diag] -= S[..., 9]
-        return total, grad, hess
+    Compiled (numba): the planner tests a guessed fit at every step, and as NumPy calls the
+    test cost more than the arithmetic."""
+    m = P.shape[0]
+    n = m // 3
+    Lam = np.empty((m, m))
+    for a in range(n):
+        for i in range(3):
+            for b in range(n):
+                for j in range(3):
+                    Lam[3 * a + i, 3 * b + j] = G[a, b] * W[i, j]
+    for i in range(m):
+        Lam[i, i] += c
+    total = 0.0
+    for i in range(m):
+        for j in range(m):
+            acc = -1.0 if i == j else 0.0
+            for r in range(m):
+                acc += P[i, r] * Lam[r, j]
+            total += acc * acc
+    return total
 
 
 def criterion_horizon_fn(P: np.ndarray, kron: KronInformation, criterion: str = "trace") -> CriterionHorizon:

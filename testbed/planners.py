@@ -12,17 +12,14 @@ from __future__ import annotations
 
 from collections import deque
 from dataclasses import dataclass
-from functools import lru_cache
 from typing import Protocol
 
 import numpy as np
-from scipy.linalg import lapack
 from scipy.optimize import minimize
 
 from estimators.covariance import (
     CriterionHorizon,
     KronInformation,
-    TraceAlongLine,
     as_criterion,
     criterion_horizon_fn,
     criterion_horizon_kron,
@@ -31,6 +28,8 @@ from estimators.covariance import (
 )
 from estimators.regressor import as_covariance, as_theta, as_wheel_rates, regressor, require_positive
 from testbed.geometry import axes_from_theta, nullspace_projector
+from testbed import rh_line
+from testbed.rh_line import LineProblem
 
 
 class Planner(Protocol):
@@ -211,187 +210,6 @@ class HorizonProblem:
         return cost, grad.ravel()
 
 
-@lru_cache(maxsize=8)
-def _difference(N: int, dT: float) -> tuple[np.ndarray, np.ndarray]:
-    """``Delta`` (N, N) with ``(Delta e)_k = (e_k - e_{k-1}) / dT`` (``e_0`` left out) and ``Delta^T Delta``."""
-    diff = (np.eye(N) - np.eye(N, k=-1)) / dT
-    return diff, diff.T @ diff
-
-
-class LineProblem:
-    """The problem (6)-(7) for four wheels and a 1-D null space ``Gamma = g g^T``, in ``Nc`` scalars.
-
-    The optimum has ``n_k = s_k g`` (the trace terms see ``n_k`` only through ``Gamma n_k``
-    and the penalty pulls the rest to zero), so (6) becomes ``nu_{k+1} = nu_k + D dT - s_k g dT``:
-    only the coordinate ``e_k = g^T nu_k`` of the predicted rates moves,
-    ``e_{k+1} = e_k + (g^T D - s_k) dT`` from ``e_0 = g^T nu_0``, and the other coordinates
-    follow the nominal rates ``b_k = nu_0 + k D dT``. The variables are ``e = (e_1 .. e_Nc)``
-    [rad/s], so ``s_k = g^T D - (e_{k+1} - e_k) / dT`` [rad/s^2]. Cost (7):
-    ``trace P_0 + sum_{k=1..Nc} trace P_k`` (:class:`~estimators.covariance.TraceAlongLine`)
-    ``+ rho |s|^2``, whose Hessian in ``e`` is the constant ``2 rho Delta^T Delta`` (``Delta`` the
-    difference matrix over ``dT``).
-
-    Candidates are rows: ``e`` and ``s`` are (B, Nc).
-
-    Parameters
-    ----------
-    trace : TraceAlongLine
-        Built on ``b_1 .. b_Nc``.
-    e0 : float
-        ``g^T nu_0`` [rad/s].
-    gD : float
-        ``g^T D`` [rad/s^2].
-    dT : float
-        Step [s].
-    rho : float
-        Excitation weight.
-    trace_P0 : float
-        ``trace P_0``.
-    horizon : int
-        ``Nc``.
-
-    Attributes
-    ----------
-    e_nominal : (Nc,) array
-        The rates without excitation, ``e0 + k gD dT``.
-    """
-
-    def __init__(self, trace: TraceAlongLine, e0: float, gD: float, dT: float, rho: float, trace_P0: float,
-                 horizon: int):
-        self.trace = trace
-        self.e0, self.gD, self.dT, self.rho = e0, gD, dT, rho
-        self.trace_P0 = trace_P0
-        self._diff, diff_gram = _difference(horizon, dT)
-        self._hess_penalty = (2.0 * rho) * diff_gram
-        self._s_offset = np.full(horizon, gD)
-        self._s_offset[0] += e0 / dT
-        self.e_nominal = e0 + (gD * dT) * np.arange(1.0, horizon + 1)
-
-    def excitation(self, e: np.ndarray) -> np.ndarray:
-        """``s`` (B, Nc) [rad/s^2] that produces the rates ``e`` (B, Nc)."""
-        return self._s_offset - e @ self._diff.T
-
-    def rates(self, s: np.ndarray) -> np.ndarray:
-        """``e`` (B, Nc) [rad/s] under the excitation ``s`` (B, Nc): (6) along ``g``."""
-        return self.e0 + self.dT * np.cumsum(self.gD - s, axis=1)
-
-    def value(self, e: np.ndarray) -> np.ndarray:
-        """Cost (7) (B,) of each row of ``e``."""
-        s = self.excitation(e)
-        return self.trace_P0 + self.trace.value(e) + self.rho * (s * s).sum(axis=1)
-
-    def value_grad_hess(self, e: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Cost (7) (B,), gradient (B, Nc) and Hessian (B, Nc, Nc) w.r.t. ``e``."""
-        s = self.excitation(e)
-        trace, grad, hess = self.trace.value_grad_hess(e)
-        grad -= (2.0 * self.rho) * (s @ self._diff)
-        hess += self._hess_penalty
-        return self.trace_P0 + trace + self.rho * (s * s).sum(axis=1), grad, hess
-
-
-_EPS = float(np.finfo(float).eps)
-MERGE_RTOL = 0.1  # Newton points closer than this (relative, in e - e_nominal) share a basin
-DECREMENT_FLOOR = 1e-14  # relative Newton decrement at which the cost changes by round-off only
-
-
-def _newton_step(grad: np.ndarray, hess: np.ndarray) -> tuple[np.ndarray, float, bool]:
-    """Newton step, decrement ``-grad . step`` and whether ``hess`` was positive definite.
-
-    Where it is not, the step uses ``|eigenvalues|`` (floored at 1e-8 of the largest), still a
-    descent direction, so the line search can leave a saddle or a concave region.
-    """
-    _, step, info = lapack.dposv(hess, -grad)
-    if info:
-        lam, Q = np.linalg.eigh(hess)
-        step = -Q @ ((Q.T @ grad) / np.maximum(np.abs(lam), 1e-8 * np.abs(lam).max()))
-    return step, float(-grad @ step), info == 0
-
-
-def _same_basin(dev: np.ndarray, ref: np.ndarray) -> bool:
-    d = dev - ref
-    return float(d @ d) <= MERGE_RTOL**2 * float(ref @ ref)
-
-
-def solve_newton(problem: LineProblem, e: np.ndarray, tol: float, max_iter: int) -> tuple[np.ndarray, float, int, bool]:
-    """Minimise ``problem`` by damped Newton from each row of ``e`` (B, Nc); keep the best.
-
-    A candidate is done when its Hessian is positive definite and its Newton decrement
-    ``lambda^2 = grad^T H^-1 grad`` is at most ``tol J`` at the first evaluation, ``tol^2 J``
-    (not below :data:`DECREMENT_FLOOR` ``J``, round-off) at later ones: its Newton point is taken, with the cost the quadratic model predicts,
-    ``J - lambda^2 / 2``. The first evaluation is at the warm start, normally where Newton
-    converges quadratically, so one step from ``lambda^2 = tol J`` leaves an error of order
-    ``tol^2 J``; a solve that needed more steps (a cold start, a start in a non-convex region)
-    was not there, and goes on to the tighter test. Candidates are visited in the order of that
-    prediction; one whose Newton point lies within :data:`MERGE_RTOL` of an earlier one's, or of
-    the best point so far (measured on ``e - e_nominal``, the part of the rates the excitation
-    moves), heads for a minimum already covered and is dropped. The rest take a step with
-    Armijo backtracking (halving, sufficient decrease 1e-4) and iterate, all in one batch.
-
-    Returns
-    -------
-    e : (Nc,) array
-        The best point found.
-    J : float
-        Its cost.
-    n_iter : int
-        Hessian evaluations.
-    converged : bool
-        Whether that point met the decrement test (False: the best last iterate).
-    """
-    best = None  # (predicted J, Newton point, its e - e_nominal)
-    for n_iter in range(1, max_iter + 1):
-        J, grad, hess = problem.value_grad_hess(e)
-        if not np.isfinite(J).all():
-            break
-        steps = [_newton_step(grad[b], hess[b]) for b in range(len(J))]
-        newton = e + np.array([step for step, _, _ in steps])
-        dev = newton - problem.e_nominal
-        pred = [J[b] - 0.5 * dec for b, (_, dec, _) in enumerate(steps)]
-        heads = [] if best is None else [best[2]]
-        limit = tol if n_iter == 1 else max(tol * tol, DECREMENT_FLOOR)
-        keep = []
-        for b in sorted(range(len(J)), key=pred.__getitem__):
-            _, dec, pd = steps[b]
-            if pd and any(_same_basin(dev[b], ref) for ref in heads):
-                continue
-            if pd:
-                heads.append(dev[b])
-            if pd and dec <= limit * J[b]:
-                if best is None or pred[b] < best[0]:
-                    best = (pred[b], newton[b], dev[b])
-            else:
-                keep.append(b)
-        if not keep:
-            break
-        e, J = e[keep], J[keep]
-        step = np.array([steps[b][0] for b in keep])
-        dec = np.array([steps[b][1] for b in keep])
-        t = np.ones((len(keep), 1))
-        while True:
-            short = ~(problem.value(e + t * step) <= J - 1e-4 * t[:, 0] * dec)  # NaN counts as no decrease
-            if not short.any() or t.min() < 1e-10:
-                break
-            t[short] *= 0.5
-        e = e + t * step
-    if best is not None:
-        return best[1], float(best[0]), n_iter, True
-    J = problem.value(e)
-    b = int(np.nanargmin(J)) if np.isfinite(J).any() else 0
-    return e[b], float(J[b]), n_iter, False
-
-
-def _null_basis(theta: np.ndarray) -> tuple[np.ndarray, int]:
-    """Orthonormal basis (n, n) of wheel space from the SVD of the estimated axes ``G_B`` (3, n),
-    and the rank: the row space first, then the null space, split at the rank cutoff of
-    ``numpy.linalg.pinv`` (so ``N N^T`` of the last columns is
-    :func:`testbed.geometry.nullspace_projector`)."""
-    n = theta.size // 3
-    u, sv, _, info = lapack.dgesvd(theta.reshape(n, 3), full_matrices=1)  # G_B^T = u diag(sv) vt
-    if info:  # NaN or no convergence: no rank to report
-        return u, 0
-    return u, int(np.count_nonzero(sv > max(3, n) * _EPS * sv[0]))
-
-
 @dataclass(frozen=True, eq=False)
 class PlanResult:
     """Diagnostics of the last receding-horizon solve."""
@@ -427,9 +245,10 @@ class RecedingHorizon:
     * ``"newton"`` (default), for the trace criterion where it applies: four wheels with a
       1-D estimated null space ``Gamma = g g^T`` and ``P^-1 = c I + I_w^2 G kron R^-1`` (any
       RLS run with ``P(0) = p0 I``, see :class:`~estimators.covariance.KronInformation`). The
-      problem is then :class:`LineProblem`, ``Nc`` scalars with an exact gradient and Hessian,
-      solved by :func:`solve_newton` with both starts as one batch. From the warm start one Newton step
-      usually meets the decrement test. This path checks shapes only: the fit of ``P`` is its
+      problem is then :class:`~testbed.rh_line.LineProblem`, ``Nc`` scalars with an exact
+      gradient and Hessian, solved by :func:`~testbed.rh_line.solve_newton` from both starts,
+      all in one compiled call (:func:`testbed.rh_line.plan`). From the warm start one Newton
+      step usually meets the decrement test. This path checks shapes only: the fit of ``P`` is its
       test (a ``P`` that is not symmetric positive definite fails it), and any NaN or inf
       makes the fit, the SVD or the cost fail; then the L-BFGS-B path, which checks every
       argument, takes over.
@@ -461,7 +280,7 @@ class RecedingHorizon:
     solver : {"newton", "lbfgs"}
         See above; ``"newton"`` means L-BFGS-B for a criterion other than ``"trace"``.
     newton_tol : float
-        Decrement test of :func:`solve_newton`, relative to the cost. At 1e-3, on the 5000
+        Decrement test of :func:`~testbed.rh_line.solve_newton`, relative to the cost. At 1e-3, on the 5000
         states of a paper-case3 run, the cost reached was within 2.1e-9 (relative) of the fully
         converged one (the model's predicted cost within 6e-7), and 4930 calls took one Hessian
         evaluation.
@@ -543,30 +362,20 @@ class RecedingHorizon:
 
     def line_problem(self, t: float, theta_hat: np.ndarray, P: np.ndarray | None, nu: np.ndarray,
                      D: np.ndarray) -> tuple[LineProblem, np.ndarray] | None:
-        """:class:`LineProblem` (trace criterion) at time ``t`` [s] and the null vector ``g`` (4,),
-        or None where the Newton path does not apply; arguments as in :meth:`plan`."""
-        line = self._line(t, theta_hat, P, nu, D, None)
-        return None if line is None else line[:2]
-
-    def _line(self, t, theta_hat, P, nu, D, previous) -> tuple[LineProblem, np.ndarray, tuple] | None:
-        """:meth:`line_problem` and the fit ``(c, G0)`` of ``P``. A filter's ``P`` one update at
-        ``nu`` after the ``previous`` fit has ``G0 + nu nu^T``: that guess is tested first.
-
-        Only shapes are checked here: a NaN or inf anywhere makes the fit, the SVD or the
-        cost fail, and the L-BFGS-B path, which checks every argument, takes over.
-        """
-        theta_hat, nu, D = (np.asarray(x, dtype=float) for x in (theta_hat, nu, D))
-        if nu.shape != (4,) or theta_hat.shape != (12,) or D.shape != (4,) or np.shape(P) != (12, 12):
+        """:class:`~testbed.rh_line.LineProblem` (trace criterion) at time ``t`` [s] and the null
+        vector ``g`` (4,), or None where the Newton path does not apply; arguments as in :meth:`plan`.
+        The pieces :func:`testbed.rh_line.plan` puts together in one compiled call."""
+        theta_hat, P, nu, D = (np.asarray(x, dtype=float) for x in (theta_hat, P, nu, D))
+        if nu.shape != (4,) or theta_hat.shape != (12,) or D.shape != (4,) or P.shape != (12, 12):
             return None
-        basis, rank = _null_basis(theta_hat)
-        guess = None if previous is None else (previous[0], previous[1] + np.outer(nu, nu))
-        fit = self._kron.fit(np.asarray(P, dtype=float), guess) if rank == 3 else None
+        basis, is_line = rh_line.null_line_basis(theta_hat)
+        fit = self._kron.fit(P) if is_line else None
         if fit is None:
             return None
         g = basis[:, 3]
-        trace = TraceAlongLine(*fit, self._a, basis, nu + self._steps * D)
-        return LineProblem(trace, float(g @ nu), float(g @ D), self.dT, self.rho(t), float(np.trace(P)),
-                           self.horizon), g, fit
+        problem = LineProblem(*fit, self._a, basis, nu + self._steps * D, float(g @ nu), float(g @ D), self.dT,
+                              self.rho(t), float(np.trace(P)))
+        return problem, g
 
     def plan(self, t: float, theta_hat: np.ndarray, P: np.ndarray | None, nu: np.ndarray, D: np.ndarray) -> np.ndarray:
         """Solve (6)-(7) and return ``n(t|t)`` (n,) [rad/s^2]."""
@@ -585,25 +394,38 @@ class RecedingHorizon:
         return np.concatenate([self._n_seq[1:], self._n_seq[-1:]])
 
     def _plan_newton(self, t, theta_hat, P, nu, D) -> PlanResult | None:
-        line = self._line(t, theta_hat, P, nu, D, self._fit)
-        self._fit = None if line is None else line[2]
-        if line is None:
+        """:func:`testbed.rh_line.plan`, first with the guess that the filter's ``P`` is the last
+        fit plus one update at ``nu`` (``G0 + nu nu^T``), else with a fresh fit of ``P``.
+
+        Only shapes are checked here: a NaN or inf anywhere makes the fit, the SVD or the
+        cost fail, and the L-BFGS-B path, which checks every argument, takes over.
+        """
+        theta_hat, P, nu, D = (np.asarray(x, dtype=float) for x in (theta_hat, P, nu, D))
+        if nu.shape != (4,) or theta_hat.shape != (12,) or D.shape != (4,) or P.shape != (12, 12):
+            self._fit = None
             return None
-        problem, g, _ = line
         warm = self._warm_start(4)
-        n_iter = 0
-        if warm is None:
-            e, _, n_iter, _ = solve_newton(problem, problem.rates(np.zeros((1, self.horizon))), self.newton_tol,
-                                           self.max_iter)
-            s = problem.excitation(e[None])[0]
-        else:
-            s = warm @ g
-        e, cost, iters, converged = solve_newton(problem, problem.rates(np.array([s, -s])), self.newton_tol,
-                                                 self.max_iter)
-        if not converged:
+        has_warm = warm is not None
+        if not has_warm:
+            warm = np.zeros((self.horizon, 4))
+        args = (self._kron.W, self._a, self.dT, self.rho(t), warm, has_warm, self.newton_tol, self.max_iter,
+                self._kron.rtol**2)
+        status = rh_line.GUESS_REJECTED
+        if self._fit is not None:
+            c, G = self._fit
+            status, s, g, G, cost, n_iter = rh_line.plan(theta_hat, P, nu, D, c, G, True, *args)
+        if status == rh_line.GUESS_REJECTED:
+            fit = self._kron.fit(P)
+            if fit is None:
+                self._fit = None
+                return None
+            c, G = fit
+            status, s, g, G, cost, n_iter = rh_line.plan(theta_hat, P, nu, D, c, G, False, *args)
+        self._fit = (c, G) if status in (rh_line.PLANNED, rh_line.NOT_CONVERGED) else None
+        if status != rh_line.PLANNED:
             return None
-        return PlanResult(cost=cost, n_iter=n_iter + iters, success=True, kron_path=True, solver="newton",
-                          n_seq=np.outer(problem.excitation(e[None])[0], g))
+        return PlanResult(cost=cost, n_iter=n_iter, success=True, kron_path=True, solver="newton",
+                          n_seq=np.outer(s, g))
 
     def _plan_lbfgs(self, t, theta_hat, P, nu, D) -> PlanResult:
         problem = self.problem(t, theta_hat, P, nu, D)

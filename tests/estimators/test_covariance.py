@@ -6,8 +6,7 @@ import pytest
 from estimators.covariance import (
     CRITERIA,
     KronInformation,
-    TraceAlongLine,
-    _inverse_shifted_3x3,
+    kron_residual2,
     as_criterion,
     joseph_step,
     predict_covariance_joseph,
@@ -94,6 +93,15 @@ def test_kron_fit_equals_least_squares_over_the_basis():
     c, G = KronInformation(R, I_W, rtol=1e9).fit(np.linalg.inv(Lambda))
     assert c == pytest.approx(coef[0], rel=1e-8)
     np.testing.assert_allclose(G[a, b], coef[1:], rtol=1e-8, atol=1e-8 * np.abs(coef[1:]).max())
+
+
+def test_kron_residual_is_the_frobenius_norm_of_p_times_the_fit_minus_identity():
+    P, G0 = learned_covariance(4)
+    for c, G in ((3.0, G0), (2.5, 1.1 * G0)):  # the exact fit (round-off) and a wrong one
+        resid = P @ (c * np.eye(12) + np.kron(G, I_W**2 * R_INV)) - np.eye(12)
+        assert kron_residual2(P, c, G, KRON.W) == pytest.approx(np.sum(resid**2), rel=1e-9, abs=1e-24)
+    assert kron_residual2(P, 3.0, G0, KRON.W) < 1e-18
+    assert np.isnan(kron_residual2(np.full((12, 12), np.nan), 3.0, G0, KRON.W))
 
 
 def test_kron_fit_refuses_what_it_cannot_represent():
@@ -197,75 +205,8 @@ def test_bad_criterion_is_refused():
         criterion_horizon_fn(P, KRON, "a-optimal")
 
 
-def test_shifted_3x3_inverse_by_cofactors():
-    A = np.random.default_rng(6).normal(0.0, 30.0, (7, 3, 3))
-    Gamma = A @ np.swapaxes(A, 1, 2)
-    t = np.array([0.5, 30.0, 900.0])
-    M, trace_M = _inverse_shifted_3x3(Gamma.reshape(7, 9), t)
-    expected = np.linalg.inv(Gamma[:, None] + t[:, None, None] * np.eye(3))
-    np.testing.assert_allclose(M.reshape(7, 3, 3, 3), expected, rtol=1e-12, atol=1e-14 * np.abs(expected).max())
-    np.testing.assert_allclose(trace_M, np.trace(expected, axis1=2, axis2=3), rtol=1e-12)
-
-
-def line_case(seed, N=10, B=3):
-    """Learned covariance, a random line direction with its complement, nominal rates, and B rows of e."""
-    P, G0 = learned_covariance(seed)
-    rng = np.random.default_rng(seed + 200)
-    basis = np.linalg.qr(rng.normal(size=(4, 4)))[0]  # [V, g]
-    b = horizon(seed, N)
-    return P, G0, basis, b, b @ basis[:, 3] + rng.normal(0.0, 20.0, (B, N))
-
-
-def line_rates(basis, b, e):
-    g = basis[:, 3]
-    return b + np.outer(e - b @ g, g)
-
-
-@pytest.mark.parametrize("seed", [7, 8])
-def test_trace_along_line_equals_joseph_and_kron(seed):
-    P, G0, basis, b, E = line_case(seed)
-    c, G_fit = KRON.fit(P)
-    trace = TraceAlongLine(c, G_fit, I_W**2 * KRON.R_inv_eigvals, basis, b)
-    total = trace.value(E)
-    for row, e in enumerate(E):
-        nus = line_rates(basis, b, e)
-        joseph = np.trace(predict_covariance_joseph(P, nus, R, I_W), axis1=1, axis2=2).sum()
-        kron_traces, kron_grad = criterion_horizon_kron(c, G_fit, nus, KRON.R_inv_eigvals, I_W)
-        assert total[row] == pytest.approx(joseph, rel=1e-9)
-        assert total[row] == pytest.approx(kron_traces.sum(), rel=1e-12)
-        _, grad, _ = trace.value_grad_hess(E[row:row + 1])
-        assert rel(grad[0], kron_grad @ basis[:, 3]) < 1e-10  # d/de_j = (d/dnu_j) . g
-
-
-def test_trace_along_line_hessian_matches_central_differences_of_its_gradient():
-    P, G0, basis, b, E = line_case(9, N=6, B=2)
-    trace = TraceAlongLine(*KRON.fit(P), I_W**2 * KRON.R_inv_eigvals, basis, b)
-    _, grad, hess = trace.value_grad_hess(E)
-    h = 1e-4 * np.abs(E).max()
-    for row in range(E.shape[0]):
-        steps = h * np.eye(E.shape[1])
-        fd_grad = np.array([(trace.value(E[row] + d[None]) - trace.value(E[row] - d[None]))[0] / (2 * h) for d in steps])
-        fd_hess = np.array([(trace.value_grad_hess(E[row] + d[None])[1] - trace.value_grad_hess(E[row] - d[None])[1])[0]
-                            / (2 * h) for d in steps])
-        assert rel(grad[row], fd_grad) < 1e-7
-        assert rel(hess[row], fd_hess) < 1e-7
-        np.testing.assert_allclose(hess[row], hess[row].T, rtol=0, atol=1e-12 * np.abs(hess[row]).max())
-
-
-def test_trace_along_line_rows_are_independent_candidates():
-    P, G0, basis, b, E = line_case(10)
-    trace = TraceAlongLine(*KRON.fit(P), I_W**2 * KRON.R_inv_eigvals, basis, b)
-    batch = trace.value_grad_hess(E)
-    for row in range(E.shape[0]):
-        single = trace.value_grad_hess(E[row:row + 1])
-        for got, want in zip(batch, single):
-            np.testing.assert_allclose(got[row], want[0], rtol=1e-12, atol=1e-12 * np.abs(want).max())
-
-
 def test_bad_horizon_is_refused():
     with pytest.raises(ValueError, match="nus"):
         predict_covariance_joseph(P0, np.ones((3, 5)), R, I_W)
     with pytest.raises(ValueError, match="P must"):
         criterion_horizon_fn(-P0, KRON)
-    with pytest.raises(ValueError, match="four wheels"):
-        TraceAlongLine(3.0, np.eye(5), np.ones(3), np.eye(5), np.ones((10, 5)))

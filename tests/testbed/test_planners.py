@@ -11,7 +11,6 @@ from testbed.planners import (
     NoExcitation,
     RecedingHorizon,
     RhoSchedule,
-    _null_basis,
     excitation_objective,
     joseph_cost,
     solve_naive,
@@ -167,15 +166,6 @@ def test_criterion_changes_the_plan_and_the_new_ones_take_lbfgs():
     P_nominal, nu_nominal = paper_state()
     maxeig = RecedingHorizon(I_W, R, rho=constant_rho(0.01), criterion="maxeig")
     np.testing.assert_allclose(maxeig.plan(0.0, THETA0, P_nominal, nu_nominal, D), 0.0, atol=1e-12)
-
-
-@pytest.mark.parametrize("n_wheels", [4, 5])
-def test_null_basis_spans_the_projectors_null_space(n_wheels):
-    theta_hat = wheel_set(n_wheels)[0]
-    basis, rank = _null_basis(theta_hat)
-    assert rank == 3
-    np.testing.assert_allclose(basis.T @ basis, np.eye(n_wheels), atol=1e-12)
-    np.testing.assert_allclose(basis[:, 3:] @ basis[:, 3:].T, nullspace_projector(axes_from_theta(theta_hat)), atol=1e-12)
 
 
 def test_line_problem_equals_the_full_problem_along_the_null_vector():
