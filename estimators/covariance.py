@@ -16,7 +16,7 @@ Implementations of the same recursion:
   ``Lambda_k`` are ``lambda_il = c + I_w^2 r_l g_i`` (eigenvectors ``u_i kron w_l``):
   :func:`criterion_horizon_kron` needs one n x n eigen-decomposition per step;
 * :mod:`testbed.rh_line`: the trace criterion for four wheels whose rates vary along one
-  direction only (the planner's case, a 1-D null space), with a Hessian, compiled.
+  direction only (the planner's case, a 1-D null space), with a Hessian, in C.
 
 Design criteria (:data:`CRITERIA`), ``phi(P)`` in the cost (7) (the paper: the trace), all
 spectral functions of ``Lambda = P^-1`` with eigenvalues ``lambda_i``:
@@ -42,7 +42,6 @@ from functools import partial
 from typing import Callable
 
 import numpy as np
-from numba import njit
 from scipy.linalg import lapack
 
 from estimators.regressor import as_covariance, regressor, require_positive
@@ -302,33 +301,12 @@ class KronInformation:
 
     def _accepts(self, P: np.ndarray, c: float, G: np.ndarray) -> bool:
         """``|P (c I + I_w^2 G kron R^-1) - I|_F <= rtol`` (False for NaN)."""
-        return bool(kron_residual2(P, c, G, self.W) <= self.rtol**2)
-
-
-@njit(cache=True)
-def kron_residual2(P, c, G, W):
-    """``|P (c I + G kron W) - I|_F^2`` for (3n, 3n) ``P``, (n, n) ``G`` and (3, 3) ``W`` (NaN stays NaN).
-
-    Compiled (numba): the planner tests a guessed fit at every step, and as NumPy calls the
-    test cost more than the arithmetic."""
-    m = P.shape[0]
-    n = m // 3
-    Lam = np.empty((m, m))
-    for a in range(n):
-        for i in range(3):
-            for b in range(n):
-                for j in range(3):
-                    Lam[3 * a + i, 3 * b + j] = G[a, b] * W[i, j]
-    for i in range(m):
-        Lam[i, i] += c
-    total = 0.0
-    for i in range(m):
-        for j in range(m):
-            acc = -1.0 if i == j else 0.0
-            for r in range(m):
-                acc += P[i, r] * Lam[r, j]
-            total += acc * acc
-    return total
+        m = P.shape[0]
+        Lam_fit = (G[:, None, :, None] * self.W[:, None, :]).reshape(m, m)
+        Lam_fit.flat[:: m + 1] += c
+        resid = P @ Lam_fit
+        resid.flat[:: m + 1] -= 1.0
+        return bool(np.vdot(resid, resid) <= self.rtol**2)
 
 
 def criterion_horizon_fn(P: np.ndarray, kron: KronInformation, criterion: str = "trace") -> CriterionHorizon:

@@ -364,7 +364,7 @@ class RecedingHorizon:
                      D: np.ndarray) -> tuple[LineProblem, np.ndarray] | None:
         """:class:`~testbed.rh_line.LineProblem` (trace criterion) at time ``t`` [s] and the null
         vector ``g`` (4,), or None where the Newton path does not apply; arguments as in :meth:`plan`.
-        The pieces :func:`testbed.rh_line.plan` puts together in one compiled call."""
+        :func:`testbed.rh_line.plan` solves it in one compiled call."""
         theta_hat, P, nu, D = (np.asarray(x, dtype=float) for x in (theta_hat, P, nu, D))
         if nu.shape != (4,) or theta_hat.shape != (12,) or D.shape != (4,) or P.shape != (12, 12):
             return None
@@ -394,38 +394,27 @@ class RecedingHorizon:
         return np.concatenate([self._n_seq[1:], self._n_seq[-1:]])
 
     def _plan_newton(self, t, theta_hat, P, nu, D) -> PlanResult | None:
-        """:func:`testbed.rh_line.plan`, first with the guess that the filter's ``P`` is the last
-        fit plus one update at ``nu`` (``G0 + nu nu^T``), else with a fresh fit of ``P``.
+        """:func:`testbed.rh_line.plan` where it applies. The fit of ``P`` first tests the guess
+        that the filter's ``P`` is the last fit plus one update at ``nu`` (``G0 + nu nu^T``).
 
         Only shapes are checked here: a NaN or inf anywhere makes the fit, the SVD or the
         cost fail, and the L-BFGS-B path, which checks every argument, takes over.
         """
         theta_hat, P, nu, D = (np.asarray(x, dtype=float) for x in (theta_hat, P, nu, D))
-        if nu.shape != (4,) or theta_hat.shape != (12,) or D.shape != (4,) or P.shape != (12, 12):
-            self._fit = None
+        fit = None
+        if nu.shape == (4,) and theta_hat.shape == (12,) and D.shape == (4,) and P.shape == (12, 12):
+            basis, is_line = rh_line.null_line_basis(theta_hat)
+            guess = None if self._fit is None else (self._fit[0], self._fit[1] + np.outer(nu, nu))
+            fit = self._kron.fit(P, guess) if is_line else None
+        self._fit = fit
+        if fit is None:
             return None
-        warm = self._warm_start(4)
-        has_warm = warm is not None
-        if not has_warm:
-            warm = np.zeros((self.horizon, 4))
-        args = (self._kron.W, self._a, self.dT, self.rho(t), warm, has_warm, self.newton_tol, self.max_iter,
-                self._kron.rtol**2)
-        status = rh_line.GUESS_REJECTED
-        if self._fit is not None:
-            c, G = self._fit
-            status, s, g, G, cost, n_iter = rh_line.plan(theta_hat, P, nu, D, c, G, True, *args)
-        if status == rh_line.GUESS_REJECTED:
-            fit = self._kron.fit(P)
-            if fit is None:
-                self._fit = None
-                return None
-            c, G = fit
-            status, s, g, G, cost, n_iter = rh_line.plan(theta_hat, P, nu, D, c, G, False, *args)
-        self._fit = (c, G) if status in (rh_line.PLANNED, rh_line.NOT_CONVERGED) else None
-        if status != rh_line.PLANNED:
+        s, cost, n_iter, converged = rh_line.plan(*fit, self._a, basis, nu, D, self.dT, self.rho(t), np.trace(P),
+                                                  self._warm_start(4), self.horizon, self.newton_tol, self.max_iter)
+        if not converged:
             return None
         return PlanResult(cost=cost, n_iter=n_iter, success=True, kron_path=True, solver="newton",
-                          n_seq=np.outer(s, g))
+                          n_seq=np.outer(s, basis[:, 3]))
 
     def _plan_lbfgs(self, t, theta_hat, P, nu, D) -> PlanResult:
         problem = self.problem(t, theta_hat, P, nu, D)

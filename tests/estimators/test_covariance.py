@@ -6,7 +6,6 @@ import pytest
 from estimators.covariance import (
     CRITERIA,
     KronInformation,
-    kron_residual2,
     as_criterion,
     joseph_step,
     predict_covariance_joseph,
@@ -93,15 +92,6 @@ def test_kron_fit_equals_least_squares_over_the_basis():
     c, G = KronInformation(R, I_W, rtol=1e9).fit(np.linalg.inv(Lambda))
     assert c == pytest.approx(coef[0], rel=1e-8)
     np.testing.assert_allclose(G[a, b], coef[1:], rtol=1e-8, atol=1e-8 * np.abs(coef[1:]).max())
-
-
-def test_kron_residual_is_the_frobenius_norm_of_p_times_the_fit_minus_identity():
-    P, G0 = learned_covariance(4)
-    for c, G in ((3.0, G0), (2.5, 1.1 * G0)):  # the exact fit (round-off) and a wrong one
-        resid = P @ (c * np.eye(12) + np.kron(G, I_W**2 * R_INV)) - np.eye(12)
-        assert kron_residual2(P, c, G, KRON.W) == pytest.approx(np.sum(resid**2), rel=1e-9, abs=1e-24)
-    assert kron_residual2(P, 3.0, G0, KRON.W) < 1e-18
-    assert np.isnan(kron_residual2(np.full((12, 12), np.nan), 3.0, G0, KRON.W))
 
 
 def test_kron_fit_refuses_what_it_cannot_represent():

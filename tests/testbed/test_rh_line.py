@@ -107,30 +107,44 @@ def test_null_line_basis_spans_the_projectors_null_space():
     coplanar[2::3] = 0.0  # every axis in the x-y plane: rank 2, a 2-D null space
     assert not null_line_basis(coplanar)[1]
     assert not null_line_basis(np.full(12, np.nan))[1]
+    assert not null_line_basis(np.full(12, np.inf))[1]
 
 
 def test_compiled_plan_equals_its_pieces():
-    """rh_line.plan from a warm start is solve_newton on the LineProblem from (s, -s)."""
+    """rh_line.plan from a warm start is solve_newton on the LineProblem from (s, -s); from no
+    warm start, the same from the solution of a solve that starts at zero excitation."""
     P = predict_covariance_joseph(P0, np.random.default_rng(13).normal(0.0, 30.0, (20, 4)), R, I_W)[-1]
     nu, D, dT, rho = np.array([10.0, -40.0, 25.0, 5.0]), np.array([0.0, 1.0, 0.7, 0.0]), 1.0, 0.2
-    warm = np.random.default_rng(14).normal(0.0, 0.5, (10, 4))
     c, G = KRON.fit(P)
-    status, s, g, G_used, cost, n_iter = rh_line.plan(THETA0, P, nu, D, c, G, False, KRON.W, A, dT, rho, warm,
-                                                      True, 1e-3, 200, KRON.rtol**2)
-    assert status == rh_line.PLANNED
-    np.testing.assert_array_equal(G_used, G)
     basis, _ = null_line_basis(THETA0)
+    g = basis[:, 3]
     b = nu + dT * np.arange(1, 11)[:, None] * D
     line = LineProblem(c, G, A, basis, b, float(g @ nu), float(g @ D), dT, rho, float(np.trace(P)))
+    warm = np.random.default_rng(14).normal(0.0, 0.5, (10, 4))
+    s, cost, n_iter, converged = rh_line.plan(c, G, A, basis, nu, D, dT, rho, np.trace(P), warm, 10, 1e-3, 200)
     s0 = warm @ g
-    e, J, iters, converged = solve_newton(line, line.rates(np.array([s0, -s0])), 1e-3, 200)
-    assert converged and iters == n_iter and J == pytest.approx(cost, rel=1e-12)
+    e, J, iters, ok = solve_newton(line, line.rates(np.array([s0, -s0])), 1e-3, 200)
+    assert converged and ok and iters == n_iter and J == pytest.approx(cost, rel=1e-12)
     np.testing.assert_allclose(s, line.excitation(e[None])[0], rtol=1e-10, atol=1e-12)
-    # the guess G - nu nu^T + nu nu^T is tested and used; a wrong guess is reported, not used
-    assert rh_line.plan(THETA0, P, nu, D, c, G - np.outer(nu, nu), True, KRON.W, A, dT, rho, warm, True, 1e-3, 200,
-                        KRON.rtol**2)[0] == rh_line.PLANNED
-    assert rh_line.plan(THETA0, P, nu, D, c, 1.1 * G, False, KRON.W, A, dT, rho, warm, True, 1e-3, 200,
-                        KRON.rtol**2)[0] == rh_line.GUESS_REJECTED
+
+    s_cold, cost_cold, n_cold, converged = rh_line.plan(c, G, A, basis, nu, D, dT, rho, np.trace(P), None, 10, 1e-3,
+                                                        200)
+    e, _, first, _ = solve_newton(line, line.e_nominal[None], 1e-3, 200)
+    s0 = line.excitation(e[None])[0]
+    e, J, second, ok = solve_newton(line, line.rates(np.array([s0, -s0])), 1e-3, 200)
+    assert converged and n_cold == first + second and J == pytest.approx(cost_cold, rel=1e-12)
+    np.testing.assert_allclose(s_cold, line.excitation(e[None])[0], rtol=1e-10, atol=1e-12)
+
+
+def test_kernel_refuses_bad_buffers():
+    _, basis, b, E, line = line_case(15)
+    with pytest.raises(ValueError, match="e must have shape"):
+        line.value(E[:, :5])
+    J = np.empty(3)
+    with pytest.raises(ValueError, match="grad must be a C-contiguous float64 array of 30 values"):
+        rh_line._rh_line.evaluate(*line._args, E, J, np.empty(29), np.empty(300), True)
+    with pytest.raises(ValueError, match="E must be a C-contiguous"):
+        rh_line._rh_line.evaluate(*line._args, np.asfortranarray(E), J, np.empty(30), np.empty(300), True)
 
 
 def test_line_problem_is_for_four_wheels():
