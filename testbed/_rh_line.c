@@ -160,20 +160,21 @@ static double evaluate(Line *ln, const double *e, double *grad, double *hess, in
         ln->d[k] += ln->d[k + 1];
     }
     const double rho = ln->rho, dT = ln->dT, pen = 2.0 * rho / (dT * dT);
+    for (int m = 0; m < N; m++) { /* column m of the upper triangle: m = max(j, m) for j <= m */
+        const double *pm = ln->p + 3 * m, *Cm = ln->C + 9 * m, *vm = ln->v + 3 * m;
+        double Cp[3], pv = pm[0] * vm[0] + pm[1] * vm[1] + pm[2] * vm[2];
+        for (int i = 0; i < 3; i++) Cp[i] = Cm[3 * i] * pm[0] + Cm[3 * i + 1] * pm[1] + Cm[3 * i + 2] * pm[2];
+        for (int j = 0; j <= m; j++) {
+            const double *pj = ln->p + 3 * j;
+            double pCp = pj[0] * Cp[0] + pj[1] * Cp[1] + pj[2] * Cp[2], pjv = pj[0] * vm[0] + pj[1] * vm[1] + pj[2] * vm[2];
+            hess[N * j + m] = hess[N * m + j] = pCp - e[m] * pjv - e[j] * pv + e[j] * e[m] * ln->d[m];
+        }
+    }
     for (int j = 0; j < N; j++) {
         const double *pj = ln->p + 3 * j;
         grad[j] = pj[0] * ln->gb[3 * j] + pj[1] * ln->gb[3 * j + 1] + pj[2] * ln->gb[3 * j + 2] - e[j] * ln->ga[j]
                   - 2.0 * rho * ln->s[j] / dT;
         if (j + 1 < N) grad[j] += 2.0 * rho * ln->s[j + 1] / dT;
-        for (int jj = j; jj < N; jj++) { /* m = max(j, jj) = jj */
-            const double *pjj = ln->p + 3 * jj, *Cm = ln->C + 9 * jj, *vm = ln->v + 3 * jj;
-            double acc = 0.0;
-            for (int i = 0; i < 3; i++) {
-                acc += pj[i] * (Cm[3 * i] * pjj[0] + Cm[3 * i + 1] * pjj[1] + Cm[3 * i + 2] * pjj[2]);
-                acc -= (e[jj] * pj[i] + e[j] * pjj[i]) * vm[i];
-            }
-            hess[N * j + jj] = hess[N * jj + j] = acc + e[j] * e[jj] * ln->d[jj];
-        }
         hess[N * j + j] += pen * (j + 1 < N ? 2.0 : 1.0) - ln->ga[j];
         if (j + 1 < N) {
             hess[N * j + j + 1] -= pen;
@@ -183,58 +184,13 @@ static double evaluate(Line *ln, const double *e, double *grad, double *hess, in
     return J;
 }
 
-/* Eigen-decomposition of the symmetric A (n x n, overwritten) by cyclic Jacobi rotations:
- * eigenvalues on the diagonal of A, eigenvectors in the columns of Q. */
-static void jacobi_eigen(int n, double *A, double *Q) {
-    for (int i = 0; i < n * n; i++) Q[i] = (i % (n + 1) == 0) ? 1.0 : 0.0;
-    for (int sweep = 0; sweep < 100; sweep++) {
-        double off = 0.0, total = 0.0;
-        for (int i = 0; i < n; i++)
-            for (int j = 0; j < n; j++) {
-                total += A[n * i + j] * A[n * i + j];
-                if (i != j) off += A[n * i + j] * A[n * i + j];
-            }
-        if (off <= 1e-30 * total) return;
-        for (int p = 0; p < n - 1; p++)
-            for (int q = p + 1; q < n; q++) {
-                double apq = A[n * p + q];
-                if (apq == 0.0) continue;
-                double theta = (A[n * q + q] - A[n * p + p]) / (2.0 * apq);
-                double t = (theta >= 0 ? 1.0 : -1.0) / (fabs(theta) + sqrt(theta * theta + 1.0));
-                double cs = 1.0 / sqrt(t * t + 1.0), sn = t * cs;
-                for (int r = 0; r < n; r++) { /* A <- A J */
-                    double arp = A[n * r + p], arq = A[n * r + q];
-                    A[n * r + p] = cs * arp - sn * arq;
-                    A[n * r + q] = sn * arp + cs * arq;
-                }
-                for (int r = 0; r < n; r++) { /* A <- J^T A */
-                    double apr = A[n * p + r], aqr = A[n * q + r];
-                    A[n * p + r] = cs * apr - sn * aqr;
-                    A[n * q + r] = sn * apr + cs * aqr;
-                }
-                for (int r = 0; r < n; r++) { /* Q <- Q J */
-                    double qrp = Q[n * r + p], qrq = Q[n * r + q];
-                    Q[n * r + p] = cs * qrp - sn * qrq;
-                    Q[n * r + q] = sn * qrp + cs * qrq;
-                }
-            }
-    }
-}
-
-/* Newton step into step (N); returns whether hess was positive definite, the decrement
- * -grad . step in *dec. Where it is not, the step uses |eigenvalues| (floored at 1e-8 of the
- * largest), still a descent direction. work: 2 N^2 doubles. */
-static int newton_step(int N, const double *grad, const double *hess, double *step, double *dec, double *work) {
-    double *Lc = work;
-    int pd = 1;
+/* Cholesky factor Lc (lower, N x N) of hess + shift I; returns whether it exists. */
+static int cholesky(int N, const double *hess, double shift, double *Lc) {
     memset(Lc, 0, sizeof(double) * (size_t)N * N);
-    for (int j = 0; j < N && pd; j++) { /* Cholesky, hess = Lc Lc^T */
-        double acc = hess[N * j + j];
+    for (int j = 0; j < N; j++) {
+        double acc = hess[N * j + j] + shift;
         for (int r = 0; r < j; r++) acc -= Lc[N * j + r] * Lc[N * j + r];
-        if (!(acc > 0.0)) {
-            pd = 0;
-            break;
-        }
+        if (!(acc > 0.0)) return 0;
         Lc[N * j + j] = sqrt(acc);
         for (int i = j + 1; i < N; i++) {
             double a = hess[N * i + j];
@@ -242,29 +198,36 @@ static int newton_step(int N, const double *grad, const double *hess, double *st
             Lc[N * i + j] = a / Lc[N * j + j];
         }
     }
-    if (pd) {
+    return 1;
+}
+
+/* Newton step into step (N); returns whether hess was positive definite, the decrement
+ * -grad . step in *dec. Where it is not, the step solves (hess + tau I) step = -grad with the
+ * smallest tau of the sequence beta - min(diag), doubling, that makes the matrix positive
+ * definite (Nocedal & Wright, Algorithm 3.3; beta = 1e-3 max |diag|): still a descent
+ * direction, so the line search can leave a saddle or a concave region. work: N^2 doubles. */
+static int newton_step(int N, const double *grad, const double *hess, double *step, double *dec, double *work) {
+    double *Lc = work;
+    int pd = cholesky(N, hess, 0.0, Lc);
+    if (!pd) {
+        double min_diag = INFINITY, max_diag = 0.0;
         for (int i = 0; i < N; i++) {
-            double acc = -grad[i];
-            for (int r = 0; r < i; r++) acc -= Lc[N * i + r] * step[r];
-            step[i] = acc / Lc[N * i + i];
+            min_diag = fmin(min_diag, hess[N * i + i]);
+            max_diag = fmax(max_diag, fabs(hess[N * i + i]));
         }
-        for (int i = N - 1; i >= 0; i--) {
-            double acc = step[i];
-            for (int r = i + 1; r < N; r++) acc -= Lc[N * r + i] * step[r];
-            step[i] = acc / Lc[N * i + i];
-        }
-    } else {
-        double *A = work, *Q = work + N * N, largest = 0.0;
-        memcpy(A, hess, sizeof(double) * (size_t)N * N);
-        jacobi_eigen(N, A, Q);
-        for (int i = 0; i < N; i++) largest = fmax(largest, fabs(A[N * i + i]));
-        for (int i = 0; i < N; i++) step[i] = 0.0;
-        for (int c = 0; c < N; c++) {
-            double proj = 0.0;
-            for (int r = 0; r < N; r++) proj += Q[N * r + c] * grad[r];
-            proj /= fmax(fabs(A[N * c + c]), 1e-8 * largest);
-            for (int r = 0; r < N; r++) step[r] -= Q[N * r + c] * proj;
-        }
+        double beta = max_diag > 0.0 ? 1e-3 * max_diag : 1e-3;
+        double tau = min_diag > 0.0 ? beta : beta - min_diag;
+        for (int attempt = 0; attempt < 100 && !cholesky(N, hess, tau, Lc); attempt++) tau = fmax(2.0 * tau, beta);
+    }
+    for (int i = 0; i < N; i++) { /* Lc Lc^T step = -grad */
+        double acc = -grad[i];
+        for (int r = 0; r < i; r++) acc -= Lc[N * i + r] * step[r];
+        step[i] = acc / Lc[N * i + i];
+    }
+    for (int i = N - 1; i >= 0; i--) {
+        double acc = step[i];
+        for (int r = i + 1; r < N; r++) acc -= Lc[N * r + i] * step[r];
+        step[i] = acc / Lc[N * i + i];
     }
     *dec = 0.0;
     for (int i = 0; i < N; i++) *dec -= grad[i] * step[i];
@@ -284,7 +247,7 @@ static int solve(Line *ln, int B, double *e, double tol, int max_iter, double *e
     size_t NN = (size_t)N * N;
     size_t row = 2 * (size_t)N + 2; /* one survivor in the compaction buffer: e, step, J, dec */
     double *mem = malloc(sizeof(double) * ((size_t)B * (2 * N + NN + 4) + (size_t)(B + 1) * N + 3 * (size_t)N
-                                           + (size_t)B * row + 2 * NN));
+                                           + (size_t)B * row + NN));
     int *order = malloc(sizeof(int) * (size_t)(2 * B));
     if (!mem || !order) {
         free(mem);
