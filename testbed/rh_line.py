@@ -148,7 +148,10 @@ def solve_newton(problem: LineProblem, e: np.ndarray, tol: float, max_iter: int)
     point lies within 10 % of an earlier one's, or of the best point so far
     (measured on ``e - e_nominal``, the part of the rates the excitation moves), heads for a
     minimum already covered and is dropped. The rest take a step with Armijo backtracking
-    (halving, sufficient decrease 1e-4, each candidate on its own) and iterate.
+    (halving, sufficient decrease 1e-4, each candidate on its own) and iterate. Where the
+    Hessian is not positive definite the step uses ``H + tau I`` with the smallest ``tau`` of
+    a doubling sequence that makes it so (Nocedal & Wright, Algorithm 3.3): still a descent
+    direction, so the line search can leave a saddle or a concave region.
 
     Returns
     -------
