@@ -280,10 +280,10 @@ class RecedingHorizon:
     solver : {"newton", "lbfgs"}
         See above; ``"newton"`` means L-BFGS-B for a criterion other than ``"trace"``.
     newton_tol : float
-        Decrement test of :func:`~testbed.rh_line.solve_newton`, relative to the cost. At 1e-3, on the 5000
-        states of a paper-case3 run, the cost reached was within 2.1e-9 (relative) of the fully
-        converged one (the model's predicted cost within 6e-7), and 4930 calls took one Hessian
-        evaluation.
+        Decrement test of :func:`~testbed.rh_line.solve_newton`, relative to the cost. At 1e-3, on
+        the 5000 states of a paper-case3 run, the cost reached was within 1.9e-9 (relative) of
+        the fully converged one (tol 1e-12, same starts; the model's predicted cost within
+        6.0e-7), and 4930 calls took one Hessian evaluation.
     criterion : {"trace", "logdet", "maxeig"}
         ``phi`` in (7); the paper's ``"trace"`` by default.
 
