@@ -13,9 +13,11 @@ paper-case3 run. On them this reports
 * ``rh_cost_rel_diff``: the largest ``|J_fast - J_naive| / J_naive`` there, both costs by the same
   exact function :func:`testbed.planners.joseph_cost` (``rh_fast_worse_rel`` keeps the sign:
   how much worse the fast planner's cost is, at most);
-* ``scaling_nc``: ``rh_step_ms`` for each horizon in ``horizons``.
+* ``scaling_nc``: ``rh_step_ms`` for each horizon in ``horizons``;
+* with ``--breakdown``: where one plan's time goes (:func:`testbed.benchmark.plan_breakdown`)
+  and the Hessian evaluations per plan for each horizon.
 
-    python benchmarks/bench_planner.py [--duration 200] [--naive-states 20] [--passes 5] [--json]
+    python benchmarks/bench_planner.py [--duration 200] [--naive-states 20] [--passes 5] [--breakdown] [--json]
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ from __future__ import annotations
 import argparse
 import json
 
-from testbed.benchmark import planner_benchmark
+from testbed.benchmark import plan_breakdown, planner_benchmark, run_states
 
 
 def main() -> None:
@@ -32,9 +34,12 @@ def main() -> None:
     p.add_argument("--naive-states", type=int, default=20)
     p.add_argument("--passes", type=int, default=5)
     p.add_argument("--plant", choices=("mujoco", "analytic"), default="mujoco")
+    p.add_argument("--breakdown", action="store_true", help="also time the parts of one plan")
     p.add_argument("--json", action="store_true")
     args = p.parse_args()
     out = planner_benchmark(args.duration, args.naive_states, args.passes, plant=args.plant)
+    if args.breakdown:
+        out["breakdown"] = plan_breakdown(run_states(args.duration, args.plant))
     if args.json:
         print(json.dumps(out, indent=2))
         return
@@ -51,6 +56,12 @@ def main() -> None:
         ("rh_fast_worse_rel", f"{out['rh_fast_worse_rel']:.2e}", "max (J_fast - J_naive) / J_naive"),
     ]
     rows += [(f"scaling_nc[{N}]", f"{ms:.4f}", "ms per step") for N, ms in out["scaling_nc"].items()]
+    if args.breakdown:
+        b = out["breakdown"]
+        rows += [(f"{key[:-3]} us", f"{b[key]:.1f}", "median, one warm state") for key in
+                 ("plan_us", "svd_us", "kron_guess_test_us", "kernel_us")]
+        rows += [(f"hessian_evals[{N}]", f"{h['median']:.0f} / {h['mean']:.2f}", "median / mean per plan")
+                 for N, h in b["hessian_evaluations"].items()]
     for name, value, note in rows:
         print(f"{name:<20}{value:>14}  {note}")
 

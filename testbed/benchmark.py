@@ -27,6 +27,7 @@ import mujoco
 import numpy as np
 
 from testbed.geometry import axes_from_theta, nullspace_projector
+from testbed import rh_line
 from testbed.plant_mujoco import MujocoPlant
 from testbed.planners import RecedingHorizon, joseph_cost, solve_naive
 from testbed.runner import make_planner, noise_covariance, run
@@ -128,6 +129,50 @@ def planner_benchmark(duration: float = 200.0, naive_states: int = 20, passes: i
         "scaling_nc": scaling,
         "load_average": [load_before, os.getloadavg()[0]],
     }
+
+
+def plan_breakdown(states: list, passes: int = 2000) -> dict:
+    """Where one plan's time goes [us], medians over ``passes`` repeats of one state halfway
+    through ``states`` (the planner warm, as in a run): the whole ``plan`` call, the SVD for the
+    null direction, the test of the guessed Kronecker form of ``P``, and the compiled
+    :func:`testbed.rh_line.plan` (wrapper included); the rest is the planner's Python.
+    Also the Hessian evaluations per plan over ``states`` for each horizon in :data:`HORIZONS`."""
+    def median_us(fn):
+        times = np.empty(passes)
+        for i in range(passes):
+            t0 = time.perf_counter()
+            fn()
+            times[i] = time.perf_counter() - t0
+        return 1e6 * float(np.median(times))
+
+    planner = make_case3_planner(10)
+    k = len(states) // 2
+    for state in states[:k]:
+        planner.plan(*state)
+    t, theta_hat, P, nu, D = states[k]
+    fit, n_seq = planner._fit, planner._n_seq
+
+    def whole():
+        planner._fit, planner._n_seq = fit, n_seq
+        planner.plan(t, theta_hat, P, nu, D)
+
+    basis, _ = rh_line.null_line_basis(theta_hat)
+    guess = (fit[0], fit[1] + np.outer(nu, nu))
+    warm = np.concatenate([n_seq[1:], n_seq[-1:]])
+    out = {"plan_us": median_us(whole), "svd_us": median_us(lambda: rh_line.null_line_basis(theta_hat)),
+           "kron_guess_test_us": median_us(lambda: planner._kron.fit(P, guess)),
+           "kernel_us": median_us(lambda: rh_line.plan(*guess, planner._a, basis, nu, D, planner.dT, planner.rho(t),
+                                                       np.trace(P), warm, 10, planner.newton_tol, planner.max_iter))}
+    hessian_evaluations = {}
+    for N in HORIZONS:
+        planner = make_case3_planner(N)
+        counts = []
+        for state in states:
+            planner.plan(*state)
+            counts.append(planner.last_result_.n_iter)
+        hessian_evaluations[str(N)] = {"median": float(np.median(counts)), "mean": float(np.mean(counts))}
+    out["hessian_evaluations"] = hessian_evaluations
+    return out
 
 
 def cpu_model() -> str:
