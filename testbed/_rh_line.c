@@ -2,7 +2,7 @@
  * Hessian in the Nc coordinates e_k = g^T nu_k, and the damped Newton solve of
  * testbed/rh_line.py, whose docstrings hold the mathematics. Python calls:
  *
- *   evaluate(c, G0, a, basis, b, e0, gD, dT, rho, trace_P0, E, J, grad, hess, derivatives)
+ *   evaluate(c, G0, a, basis, b, e0, gD, dT, rho, trace_P0, E, J, grad, hess, derivatives)  (hess dense)
  *   solve(c, G0, a, basis, b, e0, gD, dT, rho, trace_P0, starts, tol, max_iter, e_out) -> (J, n_iter, converged)
  *   plan(c, G0, a, basis, nu, D, dT, rho, trace_P0, warm, has_warm, tol, max_iter, s_out) -> (converged, J, n_iter)
  *
@@ -104,8 +104,15 @@ static int line_init(Line *ln, int N, int L, double c, const double *G0, const d
     return 0;
 }
 
-/* Cost (7) at e (N); with derivatives also its gradient (N) and Hessian (N x N). */
-static double evaluate(Line *ln, const double *e, double *grad, double *hess, int derivatives) {
+/* The Hessian in generator form (gen: 9 N doubles): for j < j', H_jj' = u_j . w_j' (minus pen where
+ * j' = j + 1, the penalty), H_jj = dg_j, with u_j = (p_j, e_j) and w_m = (C_m p_m - e_m v_m,
+ * e_m d_m - p_m . v_m), m = max(j, j'): rank-4 semiseparable plus tridiagonal. */
+#define GEN_U(gen, j) ((gen) + 4 * (size_t)(j))
+#define GEN_W(gen, N, j) ((gen) + 4 * (size_t)(N) + 4 * (size_t)(j))
+#define GEN_D(gen, N) ((gen) + 8 * (size_t)(N))
+
+/* Cost (7) at e (N); with derivatives also its gradient (N) and the Hessian's generators (gen). */
+static double evaluate(Line *ln, const double *e, double *grad, double *gen, int derivatives) {
     const int N = ln->N, L = ln->L;
     double beta[3], y[3], z[3], u[3];
     memcpy(beta, ln->beta0, sizeof beta);
@@ -160,74 +167,102 @@ static double evaluate(Line *ln, const double *e, double *grad, double *hess, in
         ln->d[k] += ln->d[k + 1];
     }
     const double rho = ln->rho, dT = ln->dT, pen = 2.0 * rho / (dT * dT);
-    for (int m = 0; m < N; m++) { /* column m of the upper triangle: m = max(j, m) for j <= m */
-        const double *pm = ln->p + 3 * m, *Cm = ln->C + 9 * m, *vm = ln->v + 3 * m;
-        double Cp[3], pv = pm[0] * vm[0] + pm[1] * vm[1] + pm[2] * vm[2];
-        for (int i = 0; i < 3; i++) Cp[i] = Cm[3 * i] * pm[0] + Cm[3 * i + 1] * pm[1] + Cm[3 * i + 2] * pm[2];
-        for (int j = 0; j <= m; j++) {
-            const double *pj = ln->p + 3 * j;
-            double pCp = pj[0] * Cp[0] + pj[1] * Cp[1] + pj[2] * Cp[2], pjv = pj[0] * vm[0] + pj[1] * vm[1] + pj[2] * vm[2];
-            hess[N * j + m] = hess[N * m + j] = pCp - e[m] * pjv - e[j] * pv + e[j] * e[m] * ln->d[m];
-        }
-    }
     for (int j = 0; j < N; j++) {
-        const double *pj = ln->p + 3 * j;
+        const double *pj = ln->p + 3 * j, *Cj = ln->C + 9 * j, *vj = ln->v + 3 * j;
+        double *u = GEN_U(gen, j), *w = GEN_W(gen, N, j), pv = pj[0] * vj[0] + pj[1] * vj[1] + pj[2] * vj[2];
         grad[j] = pj[0] * ln->gb[3 * j] + pj[1] * ln->gb[3 * j + 1] + pj[2] * ln->gb[3 * j + 2] - e[j] * ln->ga[j]
                   - 2.0 * rho * ln->s[j] / dT;
         if (j + 1 < N) grad[j] += 2.0 * rho * ln->s[j + 1] / dT;
-        hess[N * j + j] += pen * (j + 1 < N ? 2.0 : 1.0) - ln->ga[j];
-        if (j + 1 < N) {
-            hess[N * j + j + 1] -= pen;
-            hess[N * (j + 1) + j] -= pen;
+        for (int i = 0; i < 3; i++) {
+            u[i] = pj[i];
+            w[i] = Cj[3 * i] * pj[0] + Cj[3 * i + 1] * pj[1] + Cj[3 * i + 2] * pj[2] - e[j] * vj[i];
         }
+        u[3] = e[j];
+        w[3] = e[j] * ln->d[j] - pv;
+        GEN_D(gen, N)[j] = u[0] * w[0] + u[1] * w[1] + u[2] * w[2] + u[3] * w[3] + pen * (j + 1 < N ? 2.0 : 1.0)
+                           - ln->ga[j];
     }
     return J;
 }
 
-/* Cholesky factor Lc (lower, N x N) of hess + shift I; returns whether it exists. */
-static int cholesky(int N, const double *hess, double shift, double *Lc) {
-    memset(Lc, 0, sizeof(double) * (size_t)N * N);
+/* The dense Hessian from its generators (for Python's value_grad_hess). */
+static void dense_hessian(int N, const double *gen, double pen, double *hess) {
     for (int j = 0; j < N; j++) {
-        double acc = hess[N * j + j] + shift;
-        for (int r = 0; r < j; r++) acc -= Lc[N * j + r] * Lc[N * j + r];
-        if (!(acc > 0.0)) return 0;
-        Lc[N * j + j] = sqrt(acc);
-        for (int i = j + 1; i < N; i++) {
-            double a = hess[N * i + j];
-            for (int r = 0; r < j; r++) a -= Lc[N * i + r] * Lc[N * j + r];
-            Lc[N * i + j] = a / Lc[N * j + j];
+        const double *u = GEN_U(gen, j);
+        hess[N * j + j] = GEN_D(gen, N)[j];
+        for (int m = j + 1; m < N; m++) {
+            const double *w = GEN_W(gen, N, m);
+            hess[N * j + m] = hess[N * m + j] = u[0] * w[0] + u[1] * w[1] + u[2] * w[2] + u[3] * w[3]
+                                                - (m == j + 1 ? pen : 0.0);
         }
+    }
+}
+
+/* LDL^T of H + shift I in O(N), H in generator form, as a quasiseparable matrix: for i > j,
+ * H_ij = P_i^T A^(i-j-1) Q_j with P_i = (w_i, 1), Q_j = (u_j, -pen), A = diag(1, 1, 1, 1, 0)
+ * (the fifth component carries the penalty one step only). With S_j = A S_(j-1) A^T +
+ * gamma_j g_j g_j^T: gamma_j = H_jj + shift - P_j^T S_(j-1) P_j, g_j = (Q_j - A S_(j-1) P_j) / gamma_j,
+ * and L_ij = P_i^T A^(i-j-1) g_j (Eidelman & Gohberg's recursion, which is Cholesky's arithmetic
+ * regrouped). Writes gamma (N) and g (5 N); returns whether every pivot was positive. */
+static int ldl(int N, const double *gen, double pen, double shift, double *gamma, double *g) {
+    double S[25] = {0}, P[5], SP[5];
+    for (int j = 0; j < N; j++) {
+        const double *u = GEN_U(gen, j), *w = GEN_W(gen, N, j);
+        for (int i = 0; i < 4; i++) P[i] = w[i];
+        P[4] = 1.0;
+        double PSP = 0.0;
+        for (int r = 0; r < 5; r++) {
+            SP[r] = 0.0;
+            for (int c = 0; c < 5; c++) SP[r] += S[5 * r + c] * P[c];
+            PSP += P[r] * SP[r];
+        }
+        double gj = GEN_D(gen, N)[j] + shift - PSP;
+        if (!(gj > 0.0)) return 0;
+        gamma[j] = gj;
+        double *gv = g + 5 * (size_t)j;
+        for (int i = 0; i < 4; i++) gv[i] = (u[i] - SP[i]) / gj;
+        gv[4] = -pen / gj; /* (A S P)_5 = 0 */
+        for (int r = 0; r < 5; r++) /* S <- A S A^T + gamma g g^T */
+            for (int c = 0; c < 5; c++)
+                S[5 * r + c] = (r < 4 && c < 4 ? S[5 * r + c] : 0.0) + gj * gv[r] * gv[c];
     }
     return 1;
 }
 
-/* Newton step into step (N); returns whether hess was positive definite, the decrement
- * -grad . step in *dec. Where it is not, the step solves (hess + tau I) step = -grad with the
- * smallest tau of the sequence beta - min(diag), doubling, that makes the matrix positive
- * definite (Nocedal & Wright, Algorithm 3.3; beta = 1e-3 max |diag|): still a descent
- * direction, so the line search can leave a saddle or a concave region. work: N^2 doubles. */
-static int newton_step(int N, const double *grad, const double *hess, double *step, double *dec, double *work) {
-    double *Lc = work;
-    int pd = cholesky(N, hess, 0.0, Lc);
+/* Newton step into step (N); returns whether the Hessian (generators gen) was positive
+ * definite, the decrement -grad . step in *dec. Where it is not, the step solves
+ * (H + tau I) step = -grad with the smallest tau of the sequence beta - min(diag), doubling,
+ * that makes the matrix positive definite (Nocedal & Wright, Algorithm 3.3; beta = 1e-3
+ * max |diag|): still a descent direction, so the line search can leave a saddle or a concave
+ * region. work: 6 N doubles. O(N) throughout. */
+static int newton_step(int N, const double *grad, const double *gen, double pen, double *step, double *dec,
+                       double *work) {
+    double *gamma = work, *g = work + N, z[5] = {0}, h[5] = {0};
+    int pd = ldl(N, gen, pen, 0.0, gamma, g);
     if (!pd) {
+        const double *dg = GEN_D(gen, N);
         double min_diag = INFINITY, max_diag = 0.0;
         for (int i = 0; i < N; i++) {
-            min_diag = fmin(min_diag, hess[N * i + i]);
-            max_diag = fmax(max_diag, fabs(hess[N * i + i]));
+            min_diag = fmin(min_diag, dg[i]);
+            max_diag = fmax(max_diag, fabs(dg[i]));
         }
         double beta = max_diag > 0.0 ? 1e-3 * max_diag : 1e-3;
         double tau = min_diag > 0.0 ? beta : beta - min_diag;
-        for (int attempt = 0; attempt < 100 && !cholesky(N, hess, tau, Lc); attempt++) tau = fmax(2.0 * tau, beta);
+        for (int attempt = 0; attempt < 100 && !ldl(N, gen, pen, tau, gamma, g); attempt++) tau = fmax(2.0 * tau, beta);
     }
-    for (int i = 0; i < N; i++) { /* Lc Lc^T step = -grad */
-        double acc = -grad[i];
-        for (int r = 0; r < i; r++) acc -= Lc[N * i + r] * step[r];
-        step[i] = acc / Lc[N * i + i];
+    for (int j = 0; j < N; j++) { /* L y = -grad, z_j = A z_(j-1) + g_j y_j; then D^-1 */
+        const double *w = GEN_W(gen, N, j), *gv = g + 5 * (size_t)j;
+        double y = -grad[j] - (w[0] * z[0] + w[1] * z[1] + w[2] * z[2] + w[3] * z[3] + z[4]);
+        z[4] = 0.0;
+        for (int r = 0; r < 5; r++) z[r] += gv[r] * y;
+        step[j] = y / gamma[j];
     }
-    for (int i = N - 1; i >= 0; i--) {
-        double acc = step[i];
-        for (int r = i + 1; r < N; r++) acc -= Lc[N * r + i] * step[r];
-        step[i] = acc / Lc[N * i + i];
+    for (int j = N - 1; j >= 0; j--) { /* L^T x = y, h_j = P_(j+1) x_(j+1) + A^T h_(j+1) */
+        const double *gv = g + 5 * (size_t)j;
+        step[j] -= gv[0] * h[0] + gv[1] * h[1] + gv[2] * h[2] + gv[3] * h[3] + gv[4] * h[4];
+        const double *w = GEN_W(gen, N, j);
+        for (int i = 0; i < 4; i++) h[i] += w[i] * step[j];
+        h[4] = step[j];
     }
     *dec = 0.0;
     for (int i = 0; i < N; i++) *dec -= grad[i] * step[i];
@@ -244,17 +279,18 @@ static double sq_dist(int N, const double *a, const double *b) {
  * *J_out, Hessian evaluations into *n_iter; returns converged, or -1 if out of memory. */
 static int solve(Line *ln, int B, double *e, double tol, int max_iter, double *e_out, double *J_out, int *n_iter) {
     const int N = ln->N;
-    size_t NN = (size_t)N * N;
+    const double pen = 2.0 * ln->rho / (ln->dT * ln->dT);
+    size_t NG = 9 * (size_t)N;      /* Hessian generators per candidate */
     size_t row = 2 * (size_t)N + 2; /* one survivor in the compaction buffer: e, step, J, dec */
-    double *mem = malloc(sizeof(double) * ((size_t)B * (2 * N + NN + 4) + (size_t)(B + 1) * N + 3 * (size_t)N
-                                           + (size_t)B * row + NN));
+    double *mem = malloc(sizeof(double) * ((size_t)B * (2 * N + NG + 4) + (size_t)(B + 1) * N + 3 * (size_t)N
+                                           + (size_t)B * row + 6 * (size_t)N));
     int *order = malloc(sizeof(int) * (size_t)(2 * B));
     if (!mem || !order) {
         free(mem);
         free(order);
         return -1;
     }
-    double *grad = mem, *hess = grad + (size_t)B * N, *step = hess + (size_t)B * NN, *J = step + (size_t)B * N;
+    double *grad = mem, *gen = grad + (size_t)B * N, *step = gen + (size_t)B * NG, *J = step + (size_t)B * N;
     double *dec = J + B, *pred = dec + B, *pdv = pred + B, *heads = pdv + B, *best_dev = heads + (size_t)(B + 1) * N;
     double *trial = best_dev + N, *dev = trial + N, *tmp = dev + N, *work = tmp + (size_t)B * row;
     int *keep = order + B;
@@ -263,12 +299,13 @@ static int solve(Line *ln, int B, double *e, double tol, int max_iter, double *e
     for (it = 1; it <= max_iter; it++) {
         int finite = 1;
         for (int b = 0; b < n_active; b++) {
-            J[b] = evaluate(ln, e + (size_t)b * N, grad + (size_t)b * N, hess + (size_t)b * NN, 1);
+            J[b] = evaluate(ln, e + (size_t)b * N, grad + (size_t)b * N, gen + (size_t)b * NG, 1);
             finite = finite && isfinite(J[b]);
         }
         if (!finite) break;
         for (int b = 0; b < n_active; b++) {
-            pdv[b] = newton_step(N, grad + (size_t)b * N, hess + (size_t)b * NN, step + (size_t)b * N, &dec[b], work);
+            pdv[b] = newton_step(N, grad + (size_t)b * N, gen + (size_t)b * NG, pen, step + (size_t)b * N, &dec[b],
+                                 work);
             pred[b] = J[b] - 0.5 * dec[b];
         }
         for (int b = 0; b < n_active; b++) { /* stable insertion sort by predicted cost */
@@ -449,6 +486,7 @@ static PyObject *py_evaluate(PyObject *self, PyObject *args) {
     Buffers bs = {.held = 0};
     Line ln = {.mem = NULL};
     PyObject *result = NULL;
+    double *gen = NULL;
     if (line_from(&bs, &ln, c, oG0, oa, obasis, ob, e0, gD, dT, rho, trace_P0) < 0) goto done;
     Py_ssize_t N = ln.N, nE = -1;
     double *E = take(&bs, oE, &nE, 0, "E");
@@ -461,11 +499,18 @@ static PyObject *py_evaluate(PyObject *self, PyObject *args) {
     double *J = take(&bs, oJ, &nJ, 1, "J"), *grad = J ? take(&bs, og, &ng, 1, "grad") : NULL;
     double *hess = grad ? take(&bs, oh, &nh, 1, "hess") : NULL;
     if (!hess) goto done;
-    for (Py_ssize_t r = 0; r < B; r++)
-        J[r] = evaluate(&ln, E + r * N, grad + r * N, hess + r * N * N, derivatives);
+    if (!(gen = malloc(sizeof(double) * 9 * (size_t)N))) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    for (Py_ssize_t r = 0; r < B; r++) {
+        J[r] = evaluate(&ln, E + r * N, grad + r * N, gen, derivatives);
+        if (derivatives) dense_hessian((int)N, gen, 2.0 * rho / (dT * dT), hess + r * N * N);
+    }
     result = Py_None;
     Py_INCREF(result);
 done:
+    free(gen);
     line_free(&ln);
     release(&bs);
     return result;

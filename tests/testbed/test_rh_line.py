@@ -83,6 +83,17 @@ def test_penalty_is_rho_times_the_squared_excitation():
                                rtol=1e-12)
 
 
+@pytest.mark.parametrize("N", [1, 2, 10, 50])
+def test_newton_step_equals_the_dense_solve(N):
+    """The O(Nc) quasiseparable LDL^T step is H^-1 (-grad) with the dense Hessian."""
+    _, _, _, E, line = line_case(16, N=N, B=1, rho=0.3)
+    _, grad, hess = line.value_grad_hess(E)
+    assert np.all(np.linalg.eigvalsh(hess[0]) > 0)
+    e, J, n_iter, converged = solve_newton(line, E, 1e300, 1)  # any decrement passes: the first Newton point
+    assert converged and n_iter == 1
+    np.testing.assert_allclose(e - E[0], np.linalg.solve(hess[0], -grad[0]), rtol=1e-9, atol=1e-12)
+
+
 def test_newton_finds_the_minimum_from_far_starts():
     """From three scattered starts the solver reaches a point where the gradient vanishes and
     no candidate of a fine random search around it is lower."""
