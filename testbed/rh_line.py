@@ -32,8 +32,14 @@ over ``k >= m`` by reverse cumulative sums (capitals), for ``m = max(j, j')``:
     ``grad_j = p_j . GB_j - e_j GA_j``,
     ``hess_jj' = p_j^T C_m p_j' - (e_j' p_j + e_j p_j') . V_m + e_j e_j' D_m - delta_jj' GA_j``,
 
-O(N L + N^2) work per evaluation. The tests compare value, gradient and Hessian with the
-Joseph recursion, the Kronecker form, the full ``4 Nc`` problem and finite differences.
+plus the penalty's constant tridiagonal ``2 rho Delta^T Delta``. For ``j < j'`` the first part is
+``u_j . w_j'`` with ``u_j = (p_j, e_j)`` and ``w_m = (C_m p_m - e_m V_m, e_m D_m - p_m . V_m)``:
+the Hessian is rank-4 semiseparable plus tridiagonal, a quasiseparable matrix, and the
+kernel keeps it as the generators ``u``, ``w`` and its diagonal; its LDL^T (Eidelman and
+Gohberg's recursion, Cholesky's arithmetic regrouped) and the Newton step take O(N). A
+solve is O(N L) per evaluation, O(N) per step. The tests compare value, gradient and the
+Hessian (assembled from the generators) with the Joseph recursion, the Kronecker form, the
+full ``4 Nc`` problem and finite differences, and the step with a dense solve.
 """
 
 from __future__ import annotations
