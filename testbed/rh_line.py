@@ -47,7 +47,11 @@ from __future__ import annotations
 import numpy as np
 from scipy.linalg import lapack
 
-from testbed import _rh_line
+try:
+    from testbed import _rh_line
+except ImportError as exc:  # a checkout used without installing it
+    raise ImportError("the RH-NME kernel testbed/_rh_line.c is not compiled: run `pip install -e .` in the project "
+                      "root (it needs a C compiler and the Python headers)") from exc
 
 _EPS = float(np.finfo(float).eps)
 
