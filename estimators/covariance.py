@@ -258,8 +258,6 @@ class KronInformation:
         ``R^-1``, symmetrised.
     R_inv_eigvals : (3,) array
         Its eigenvalues ``r_l``, ascending.
-    W : (3, 3) array
-        ``I_w^2 R^-1``.
     """
 
     def __init__(self, R: np.ndarray, I_w: float, rtol: float = KRON_RTOL):
@@ -268,9 +266,9 @@ class KronInformation:
         self.R_inv_eigvals = np.linalg.eigvalsh(self.R_inv)
         self.I_w = require_positive("I_w", I_w)
         self.rtol = require_positive("rtol", rtol)
-        self.W = self.I_w**2 * self.R_inv
-        W2 = float(np.sum(self.W**2))
-        self._trW = float(np.trace(self.W))
+        self._W = self.I_w**2 * self.R_inv
+        W2 = float(np.sum(self._W**2))
+        self._trW = float(np.trace(self._W))
         self._W2 = W2
         self._c_scale = 3.0 - self._trW**2 / W2
 
@@ -293,7 +291,7 @@ class KronInformation:
             return None
         Lam = Lam + Lam.T
         Lam.flat[:: m + 1] *= 0.5
-        Pi = (Lam.reshape(n, 3, n, 3) * self.W[:, None, :]).sum(axis=(1, 3))
+        Pi = (Lam.reshape(n, 3, n, 3) * self._W[:, None, :]).sum(axis=(1, 3))
         c = (np.trace(Lam) - self._trW / self._W2 * np.trace(Pi)) / (n * self._c_scale)
         G = Pi / self._W2
         G.flat[:: n + 1] -= c * self._trW / self._W2
@@ -302,7 +300,7 @@ class KronInformation:
     def _accepts(self, P: np.ndarray, c: float, G: np.ndarray) -> bool:
         """``|P (c I + I_w^2 G kron R^-1) - I|_F <= rtol`` (False for NaN)."""
         m = P.shape[0]
-        Lam_fit = (G[:, None, :, None] * self.W[:, None, :]).reshape(m, m)
+        Lam_fit = (G[:, None, :, None] * self._W[:, None, :]).reshape(m, m)
         Lam_fit.flat[:: m + 1] += c
         resid = P @ Lam_fit
         resid.flat[:: m + 1] -= 1.0

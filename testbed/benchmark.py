@@ -158,7 +158,7 @@ def plan_breakdown(states: list, passes: int = 2000) -> dict:
 
     basis, _ = rh_line.null_line_basis(theta_hat)
     guess = (fit[0], fit[1] + np.outer(nu, nu))
-    warm = np.concatenate([n_seq[1:], n_seq[-1:]])
+    warm = planner._warm_start(4)  # n_seq shifted, as the timed plan call uses it
     out = {"plan_us": median_us(whole), "svd_us": median_us(lambda: rh_line.null_line_basis(theta_hat)),
            "kron_guess_test_us": median_us(lambda: planner._kron.fit(P, guess)),
            "kernel_us": median_us(lambda: rh_line.plan(*guess, planner._a, basis, nu, D, planner.dT, planner.rho(t),
