@@ -32,7 +32,7 @@ import time
 import numpy as np
 import pyarrow.parquet as pq
 
-from testbed.campaign import campaign_from_toml, dask_client, run_campaign
+from testbed.campaign.spec import campaign_from_toml, dask_client, run_campaign
 
 
 def peak_rss_bytes() -> int:
@@ -42,7 +42,7 @@ def peak_rss_bytes() -> int:
 
 def warm_up() -> None:
     """Import what a run needs, so that the timed campaign measures runs, not imports."""
-    import testbed.campaign  # noqa: F401
+    import testbed.campaign.spec  # noqa: F401
 
 
 def measure(campaign, workers: int) -> dict:

@@ -16,9 +16,9 @@ import time
 
 import mujoco
 
-from testbed.commands import paper_nominal
-from testbed.plant_mujoco import MujocoPlant
-from testbed.spacecraft import PAPER
+from testbed.physics.nominal import paper_nominal
+from testbed.physics.mujoco_plant import MujocoPlant
+from testbed.config.spacecraft import PAPER
 
 
 def drive_loop(duration: float, start: dict) -> tuple[float, int]:

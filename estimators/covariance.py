@@ -15,7 +15,7 @@ Implementations of the same recursion:
   ``B_l = c I + I_w^2 r_l G_k``, so with ``G_k = U diag(g) U^T`` the eigenvalues of
   ``Lambda_k`` are ``lambda_il = c + I_w^2 r_l g_i`` (eigenvectors ``u_i kron w_l``):
   :func:`criterion_horizon_kron` needs one n x n eigen-decomposition per step;
-* :mod:`testbed.rh_line`: the trace criterion for four wheels whose rates vary along one
+* :mod:`testbed.planning.rh_line`: the trace criterion for four wheels whose rates vary along one
   direction only (the planner's case, a 1-D null space), with a Hessian, in C.
 
 Design criteria (:data:`CRITERIA`), ``phi(P)`` in the cost (7) (the paper: the trace), all

@@ -1,6 +1,6 @@
 <mujoco model="spacecraft_paper">
 <!-- The bus <inertial> below is a placeholder: the configured inertia violates the
-     triangle inequality, which MuJoCo's compiler refuses. testbed.model.load_model_file
+     triangle inequality, which MuJoCo's compiler refuses. testbed.physics.mjcf.load_model_file
      writes the exact principal moments [ 9.766979200559685 19.72122800297823  59.76921677198951 ]
      into model.body_inertia after compiling. Weiss, Leve, Kolmanovsky, Jah (2015), Section 4. J = diag(10, 20, 60) kg m^2 violates the triangle inequality (10 + 20 < 60): no rigid body has it. It is simulated exactly anyway, by writing the bus inertia into the compiled MuJoCo model. -->
   <compiler angle="radian" inertiafromgeom="false"/>

@@ -27,11 +27,11 @@ import mujoco
 import numpy as np
 
 from testbed.geometry import axes_from_theta, nullspace_projector
-from testbed import rh_line
-from testbed.plant_mujoco import MujocoPlant
-from testbed.planners import RecedingHorizon, joseph_cost, solve_naive
-from testbed.runner import make_planner, noise_covariance, run
-from testbed.scenarios import get_scenario
+from testbed.planning import rh_line
+from testbed.physics.mujoco_plant import MujocoPlant
+from testbed.planning.receding_horizon import RecedingHorizon, joseph_cost, solve_naive
+from testbed.run.loop import make_planner, noise_covariance, run
+from testbed.config.scenario import get_scenario
 
 
 HORIZONS = (1, 5, 10, 20, 50)
@@ -135,7 +135,7 @@ def plan_breakdown(states: list, passes: int = 2000) -> dict:
     """Where one plan's time goes [us], medians over ``passes`` repeats of one state halfway
     through ``states`` (the planner warm, as in a run): the whole ``plan`` call, the SVD for the
     null direction, the test of the guessed Kronecker form of ``P``, and the compiled
-    :func:`testbed.rh_line.plan` (wrapper included); the rest is the planner's Python.
+    :func:`testbed.planning.rh_line.plan` (wrapper included); the rest is the planner's Python.
     Also the Hessian evaluations per plan over ``states`` for each horizon in :data:`HORIZONS`."""
     def median_us(fn):
         times = np.empty(passes)
@@ -234,7 +234,7 @@ def scaling_in_duration(durations: list[float]) -> dict:
 
 
 def crosscheck_accuracy(duration: float) -> dict:
-    from testbed.crosscheck import run_crosscheck
+    from testbed.run.crosscheck import run_crosscheck
 
     summaries, _ = run_crosscheck(duration)
     keys = ("max_omega_err", "max_omega", "max_nu_err", "max_attitude_err", "momentum_drift_rel", "passes")

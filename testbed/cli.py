@@ -29,16 +29,16 @@ def _positive_seconds(text: str) -> float:
 
 
 def _cmd_crosscheck(args: argparse.Namespace) -> int:
-    from testbed.crosscheck import TARGETS, run_crosscheck
+    from testbed.run.crosscheck import TARGETS, run_crosscheck
 
     out = None
     if args.out is not None:
-        from testbed.recording import check_output_path
+        from testbed.recording.write import check_output_path
 
         out = check_output_path(args.out)
     summaries, traces = run_crosscheck(args.duration)
     if out is not None:
-        from testbed.recording import shell_command, write_crosscheck_recording
+        from testbed.recording.write import shell_command, write_crosscheck_recording
 
         command = shell_command(["crosscheck", "--duration", repr(args.duration), "--out", str(out)])
         print(f"wrote {write_crosscheck_recording(summaries, traces, out, command)}", file=sys.stderr)
@@ -55,8 +55,8 @@ def _cmd_crosscheck(args: argparse.Namespace) -> int:
 
 
 def _cmd_export_model(args: argparse.Namespace) -> int:
-    from testbed.model import export_model
-    from testbed.spacecraft import PRESETS
+    from testbed.physics.mjcf import export_model
+    from testbed.config.spacecraft import PRESETS
 
     if args.preset not in PRESETS:
         raise UsageError(f"unknown spacecraft preset {args.preset!r}; choose from {sorted(PRESETS)}")
@@ -66,7 +66,7 @@ def _cmd_export_model(args: argparse.Namespace) -> int:
 
 
 def _cmd_list(args: argparse.Namespace) -> int:
-    from testbed.scenarios import SCENARIOS
+    from testbed.config.scenario import SCENARIOS
 
     width = max(len(n) for n in SCENARIOS)
     for name, scn in SCENARIOS.items():
@@ -96,8 +96,8 @@ class _Progress:
 
 def _resolve_scenario(ref: str):
     """A registered scenario by name, or a scenario file (``*.toml``)."""
-    from testbed.scenario_file import scenario_from_toml
-    from testbed.scenarios import get_scenario
+    from testbed.config.files import scenario_from_toml
+    from testbed.config.scenario import get_scenario
 
     return scenario_from_toml(ref) if ref.endswith(".toml") else get_scenario(ref)
 
@@ -110,12 +110,12 @@ def _cmd_validate(args: argparse.Namespace) -> int:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from testbed.runner import run
+    from testbed.run.loop import run
 
     scn = _resolve_scenario(args.scenario)
     changes = {k: v for k, v in (("seed", args.seed), ("duration", args.duration)) if v is not None}
     scn = scn.replace(**changes)
-    from testbed.recording import check_output_path, shell_command, write_run_recording
+    from testbed.recording.write import check_output_path, shell_command, write_run_recording
 
     out = check_output_path(args.out or f"runs/{scn.name}-seed{scn.seed}.rrd")
     result = run(scn, args.plant, progress=_Progress(scn.name))
@@ -126,7 +126,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     # The summary beside the recording: complete, or marked with why the run stopped early.
     out.with_suffix(".json").write_text(json.dumps(result.summary, indent=2) + "\n")
     if args.figures:
-        from testbed.figures import write_figures
+        from testbed.analysis.figures import write_figures
 
         paths = write_figures(result.summary, result.series, args.figures, scn.paper_figures)
         print(f"wrote {len(paths)} figures to {args.figures}", file=sys.stderr)
@@ -157,7 +157,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
 def _cmd_view(args: argparse.Namespace) -> int:
     import subprocess
 
-    from testbed.recording import viewer_command
+    from testbed.recording.write import viewer_command
 
     argv, url = viewer_command(args.paths, web=args.web, web_port=args.port, grpc_port=args.grpc_port)
     if url:
@@ -169,14 +169,14 @@ def _cmd_view(args: argparse.Namespace) -> int:
 
 
 def _cmd_info(args: argparse.Namespace) -> int:
-    from testbed.recording import describe, read_recording
+    from testbed.recording.write import describe, read_recording
 
     print(describe(read_recording(args.path)))
     return 0
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
-    from testbed.recording import check_output_path, shell_command, write_compare_recording
+    from testbed.recording.write import check_output_path, shell_command, write_compare_recording
 
     out = check_output_path(args.out)
     command = shell_command(["compare", *args.paths, "--out", str(out)])
@@ -192,7 +192,7 @@ def _campaign_progress(done: int, total: int, row: dict) -> None:
 
 
 def _cmd_campaign(args: argparse.Namespace) -> int:
-    from testbed.campaign import campaign_from_toml, dask_client, run_campaign
+    from testbed.campaign.spec import campaign_from_toml, dask_client, run_campaign
 
     campaign = campaign_from_toml(args.path)
     out = args.out or f"runs/campaigns/{campaign.name}"
@@ -207,7 +207,7 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
-    from testbed.campaign_report import write_report
+    from testbed.campaign.report import write_report
 
     table, paths = write_report(args.campaign_dir, args.out)
     print(table)
@@ -217,16 +217,16 @@ def _cmd_report(args: argparse.Namespace) -> int:
 
 
 def _cmd_identifiability(args: argparse.Namespace) -> int:
-    from testbed.identifiability import analyse_recording, analyse_run, format_analysis, format_comparison
+    from testbed.analysis.identifiability_report import analyse_recording, analyse_run, format_analysis, format_comparison
 
     analyses = []
     for source in args.sources:
         if source.endswith(".rrd"):
-            from testbed.recording import read_recording
+            from testbed.recording.write import read_recording
 
             analyses.append(analyse_recording(read_recording(source)))
             continue
-        from testbed.runner import run
+        from testbed.run.loop import run
 
         scn = _resolve_scenario(source)
         scn = scn.replace(**{k: v for k, v in (("seed", args.seed), ("duration", args.duration)) if v is not None})

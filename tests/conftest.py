@@ -9,7 +9,7 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 @pytest.fixture
 def stop_plant_at(monkeypatch):
     """``stop_plant_at(t, exc)``: MujocoPlant.step raises ``exc`` from simulated time ``t`` [s] on."""
-    from testbed.plant_mujoco import MujocoPlant
+    from testbed.physics.mujoco_plant import MujocoPlant
 
     real_step = MujocoPlant.step
 

@@ -1,0 +1,115 @@
+"""Scenario files: TOML that starts from a registered scenario and overrides its fields.
+
+Example (``examples/my_scenario.toml``)::
+
+    base = "paper-case3"
+    name = "case3-long-horizon"
+    duration = 2000
+    seed = 4
+
+    [planner]
+    horizon = 20
+
+Top-level keys: ``base`` (required), ``name``, ``description``, ``duration``, ``seed``,
+``control_dt``, ``omega0_BN_B``, ``nu0``. Tables: ``[spacecraft]``, ``[wheels]``,
+``[sensors]``, ``[estimator]``, ``[planner]``; their keys are the fields of the matching
+configuration dataclasses. ``[wheels]`` holds ``axes`` and ``positions`` (spin axes and
+wheel centres; new axes without positions put the wheels at the centre of mass),
+``max_torque`` [N m], ``max_speed`` [rad/s], ``coulomb_friction`` [N m] and
+``viscous_friction`` [N m s/rad]. Every value is validated by the dataclass it lands in;
+unknown keys are refused with the nearest valid name.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import tomllib
+from pathlib import Path
+
+from testbed.config.scenario import EstimatorConfig, PlannerConfig, Scenario, get_scenario
+from testbed.physics.sensors import SensorConfig
+from testbed.config.spacecraft import PRESETS, SpacecraftConfig
+
+TOP_LEVEL = ("base", "name", "description", "duration", "seed", "control_dt", "omega0_BN_B", "nu0")
+WHEEL_KEYS = {"axes": "spin_axes_B", "positions": "wheel_positions_B", "max_torque": "max_wheel_torque",
+              "max_speed": "max_wheel_speed", "coulomb_friction": "wheel_coulomb_friction",
+              "viscous_friction": "wheel_viscous_friction"}
+TABLES = {
+    "spacecraft": tuple(f.name for f in dataclasses.fields(SpacecraftConfig)
+                        if f.name not in WHEEL_KEYS.values()) + ("preset",),
+    "wheels": tuple(WHEEL_KEYS),
+    "sensors": tuple(f.name for f in dataclasses.fields(SensorConfig)),
+    "estimator": tuple(f.name for f in dataclasses.fields(EstimatorConfig)),
+    "planner": tuple(f.name for f in dataclasses.fields(PlannerConfig)),
+}
+
+
+class ScenarioFileError(ValueError):
+    """A scenario file that cannot be read or does not validate."""
+
+
+def check_keys(table: dict, allowed: tuple[str, ...], where: str) -> None:
+    for key in table:
+        if key not in allowed:
+            close = difflib.get_close_matches(key, allowed, n=1)
+            hint = f"; did you mean {close[0]!r}?" if close else f"; valid keys: {', '.join(allowed)}"
+            raise ScenarioFileError(f"{where}: unknown key {key!r}{hint}")
+
+
+def _table(doc: dict, name: str, path: Path) -> dict:
+    value = doc.get(name, {})
+    if not isinstance(value, dict):
+        raise ScenarioFileError(f"{path}: {name} must be a table ([{name}]), got {value!r}")
+    check_keys(value, TABLES[name], f"{path} [{name}]")
+    return value
+
+
+def validated(where: str, build):
+    try:
+        return build()
+    except ScenarioFileError:
+        raise
+    except (ValueError, TypeError) as e:
+        raise ScenarioFileError(f"{where}: {e}") from None
+
+
+def read_toml(path: Path, what: str) -> dict:
+    """The TOML document at ``path``; ``what`` ("scenario", "campaign") names it in errors."""
+    if not path.is_file():
+        raise ScenarioFileError(f"{what} file {str(path)!r} does not exist")
+    try:
+        return tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as e:
+        raise ScenarioFileError(f"{path}: malformed TOML: {e}") from None
+    except UnicodeDecodeError:
+        raise ScenarioFileError(f"{path}: not a text file") from None
+
+
+def scenario_from_toml(path: str | Path) -> Scenario:
+    """Read and validate a scenario file; raise :class:`ScenarioFileError` naming the problem."""
+    path = Path(path)
+    doc = read_toml(path, "scenario")
+    check_keys({k: v for k, v in doc.items() if not isinstance(v, dict) or k not in TABLES},
+                TOP_LEVEL + tuple(TABLES), str(path))
+    if "base" not in doc:
+        raise ScenarioFileError(f"{path}: missing 'base' (the registered scenario to start from, e.g. base = \"paper-case3\")")
+    base = validated(f"{path} base", lambda: get_scenario(doc["base"]))
+
+    sc_table = dict(_table(doc, "spacecraft", path))
+    wheels = _table(doc, "wheels", path)
+    preset = sc_table.pop("preset", None)
+    if preset is not None and preset not in PRESETS:
+        raise ScenarioFileError(f"{path} [spacecraft] preset: unknown {preset!r}; choose from {', '.join(PRESETS)}")
+    sc_base = PRESETS[preset] if preset else base.spacecraft
+    sc_changes = {**sc_table, **{WHEEL_KEYS[k]: v for k, v in wheels.items()}}
+    if "axes" in wheels and "positions" not in wheels:
+        sc_changes["wheel_positions_B"] = None  # the base's positions belong to its own axes
+    spacecraft = validated(f"{path} [spacecraft]/[wheels]", lambda: dataclasses.replace(sc_base, **sc_changes))
+
+    parts = {name: validated(f"{path} [{name}]", lambda n=name: dataclasses.replace(getattr(base, n), **_table(doc, n, path)))
+             for name in ("sensors", "estimator", "planner")}
+    top = {k: doc[k] for k in TOP_LEVEL if k in doc and k != "base"}
+    if "name" not in top:
+        top["name"] = path.stem
+    return validated(str(path), lambda: base.replace(spacecraft=spacecraft, **parts, **top))

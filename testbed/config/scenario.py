@@ -1,0 +1,191 @@
+"""Scenario configuration and the registry of the paper's runs (Section 4)."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from estimators.covariance import CRITERIA
+from testbed.physics.sensors import SensorConfig
+from testbed.config.spacecraft import PAPER, PAPER_AXES_ESTIMATE_0, SpacecraftConfig
+
+ESTIMATORS = ("rls", "gradient", "rls-bc", "rls-unknown-H")
+REGRESSOR_RATES = ("measured", "true")
+PLANNERS = ("none", "local-gradient", "receding-horizon")
+PLANTS = ("mujoco", "analytic")
+
+
+def require_number(value, name: str, positive: bool = True) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value):
+        raise ValueError(f"{name} must be a finite number, got {value!r}")
+    if positive and value <= 0:
+        raise ValueError(f"{name} must be > 0, got {value!r}")
+    return float(value)
+
+
+def require_integer(value, name: str, minimum: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
+        raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
+    return int(value)
+
+
+def require_choice(value, name: str, options: tuple[str, ...]) -> str:
+    if value not in options:
+        raise ValueError(f"{name} must be one of {', '.join(options)}; got {value!r}")
+    return value
+
+
+@dataclass(frozen=True)
+class EstimatorConfig:
+    """Which identifier and its tuning.
+
+    kind : 'rls' (eqs. 9-10), 'gradient' (eq. 12), 'rls-bc' (bias-compensated least squares,
+        estimators.bias_compensated) or 'rls-unknown-H' (RLS over theta and the total momentum
+        H_N, which the filter is not told; estimators.augmented_momentum)
+    gamma : gradient-law gain (gamma I_12), the paper's 10
+    p0 : initial covariance P(0) = p0 I (RLS), the paper's 1/3
+    theta0 : initial estimate of the axes, (n, 3) rows
+    R_wheel_model : 'paper' (I_w^2 sigma_wheel^2 I_3 per axis, reproduces the paper's R) or
+        'axes' (I_w^2 sigma_wheel^2 G G^T with the initial estimate's axes)
+    regressor_rates : 'measured' (the paper: the wheel-rate sensor, noise and all) or 'true'
+        (the plant's rates, the errors-in-variables reference; R is left as it is)
+    pH0 : 'rls-unknown-H' prior variance of each component of H_N [(N m s)^2], prior mean 0
+    """
+
+    kind: str = "rls"
+    gamma: float = 10.0
+    p0: float = 1.0 / 3.0
+    theta0: tuple = PAPER_AXES_ESTIMATE_0
+    R_wheel_model: str = "paper"
+    regressor_rates: str = "measured"
+    pH0: float = 1.0
+
+    def __post_init__(self) -> None:
+        require_choice(self.kind, "estimator.kind", ESTIMATORS)
+        require_choice(self.regressor_rates, "estimator.regressor_rates", REGRESSOR_RATES)
+        require_number(self.pH0, "estimator.pH0")
+        require_number(self.gamma, "estimator.gamma")
+        require_number(self.p0, "estimator.p0")
+        require_choice(self.R_wheel_model, "estimator.R_wheel_model", ("paper", "axes"))
+        a = np.array(self.theta0, dtype=float)
+        if a.ndim != 2 or a.shape[1] != 3 or not np.all(np.isfinite(a)):
+            raise ValueError(f"estimator.theta0 must be a list of finite 3-vectors, got {self.theta0!r}")
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """Which null motion excitation and its tuning.
+
+    kind : 'none', 'local-gradient' (eqs. 13-14) or 'receding-horizon' (eqs. 6-7)
+    gain : local-gradient |n| [rad/s^2]
+    window : local-gradient Nb [samples]
+    horizon : RH-NME Nc [steps of control_dt]
+    rho_start, rho_floor, rho_t_floor : RH weight, linear from start at t = 0 to floor at
+        rho_t_floor [s], constant after
+    criterion : RH design criterion phi(P) in (7): 'trace' (A-optimal, the paper's), 'logdet'
+        (D-optimal) or 'maxeig' (E-optimal, largest eigenvalue); the same rho for all
+    """
+
+    kind: str = "none"
+    gain: float = 1.0
+    window: int = 10
+    horizon: int = 10
+    rho_start: float = 1.0
+    rho_floor: float = 0.1
+    rho_t_floor: float = 1000.0
+    criterion: str = "trace"
+
+    def __post_init__(self) -> None:
+        require_choice(self.kind, "planner.kind", PLANNERS)
+        require_number(self.gain, "planner.gain")
+        require_integer(self.window, "planner.window", 1)
+        require_integer(self.horizon, "planner.horizon", 1)
+        require_number(self.rho_start, "planner.rho_start")
+        require_number(self.rho_floor, "planner.rho_floor")
+        require_number(self.rho_t_floor, "planner.rho_t_floor")
+        require_choice(self.criterion, "planner.criterion", tuple(CRITERIA))
+        if self.rho_floor > self.rho_start:
+            raise ValueError(f"planner.rho_floor = {self.rho_floor} must not exceed planner.rho_start = {self.rho_start}")
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """Everything one run needs. ``duration`` and ``control_dt`` in seconds."""
+
+    name: str
+    description: str
+    spacecraft: SpacecraftConfig = PAPER
+    sensors: SensorConfig = SensorConfig()
+    estimator: EstimatorConfig = EstimatorConfig()
+    planner: PlannerConfig = PlannerConfig()
+    duration: float = 5000.0
+    control_dt: float = 1.0
+    seed: int = 0
+    omega0_BN_B: tuple = (0.0, 0.0, 0.0)
+    nu0: tuple | None = None
+    paper_figures: dict = field(default_factory=dict, compare=False)
+
+    def __post_init__(self) -> None:
+        require_number(self.duration, "duration")
+        require_number(self.control_dt, "control_dt")
+        require_integer(self.seed, "seed", 0)
+        n = self.spacecraft.n_wheels
+        if len(self.estimator.theta0) != n:
+            raise ValueError(f"estimator.theta0 has {len(self.estimator.theta0)} axes for {n} wheels")
+        if self.planner.kind == "receding-horizon" and self.estimator.kind == "gradient":
+            raise ValueError("planner.kind = 'receding-horizon' predicts the covariance P: use estimator.kind = 'rls' "
+                             "(or 'rls-bc', 'rls-unknown-H')")
+        if self.nu0 is not None and len(self.nu0) != n:
+            raise ValueError(f"nu0 has {len(self.nu0)} rates for {n} wheels")
+
+    def replace(self, **changes) -> "Scenario":
+        return dataclasses.replace(self, **changes)
+
+
+SCENARIOS: dict[str, Scenario] = {s.name: s for s in (
+    Scenario("paper-case1", "Gradient adaptation (12), no excitation (Section 4.1)",
+             estimator=EstimatorConfig(kind="gradient"), planner=PlannerConfig(kind="none"),
+             paper_figures={"bus_rate": 2, "wheel_rates": 3, "param_error": 4, "momentum_error": 5}),
+    Scenario("paper-case2", "Gradient adaptation (12) + local-gradient NME (13)-(14) (Section 4.2)",
+             estimator=EstimatorConfig(kind="gradient"), planner=PlannerConfig(kind="local-gradient"),
+             paper_figures={"bus_rate": 6, "wheel_rates": 7, "param_error": 8, "momentum_error": 9, "excitation": 10}),
+    Scenario("paper-case3", "RLS (9)-(10) + receding-horizon NME (6)-(7) (Section 4.3)",
+             estimator=EstimatorConfig(kind="rls"), planner=PlannerConfig(kind="receding-horizon"),
+             paper_figures={"rho": 11, "bus_rate": 12, "wheel_rates": 13, "param_error": 14, "momentum_error": 15,
+                            "excitation": 16, "max_sigma": 17}),
+    Scenario("paper-fig18", "RLS (10) without excitation (Fig. 18)",
+             estimator=EstimatorConfig(kind="rls"), planner=PlannerConfig(kind="none"),
+             paper_figures={"param_error": 18}),
+)}
+# Beyond the paper: the errors-in-variables reference (true rates in the regressor), the
+# bias-compensated estimator, and an unknown total momentum.
+SCENARIOS.update({s.name: s for s in (
+    *(base.replace(name=f"{base.name}-true-rates", description=f"{base.description}; true wheel rates in the "
+                   "regressor (errors-in-variables reference)",
+                   estimator=dataclasses.replace(base.estimator, regressor_rates="true"))
+      for base in (SCENARIOS["paper-fig18"], SCENARIOS["paper-case3"])),
+    *(base.replace(name=f"{base.name}-bc", description=f"{base.description}; bias-compensated least squares",
+                   estimator=dataclasses.replace(base.estimator, kind="rls-bc"))
+      for base in (SCENARIOS["paper-fig18"], SCENARIOS["paper-case3"])),
+    SCENARIOS["paper-case3"].replace(
+        name="tumble-unknown-H",
+        description="Case 3 from a tumble with spinning wheels; H_N unknown, estimated with theta",
+        estimator=EstimatorConfig(kind="rls-unknown-H"), omega0_BN_B=(0.01, -0.02, 0.015),
+        nu0=(20.0, -30.0, 40.0, 10.0)),
+)})
+# Beyond the paper: Case 3 with the D- and E-optimal design criteria in place of trace P in (7).
+SCENARIOS.update({s.name: s for s in (
+    SCENARIOS["paper-case3"].replace(
+        name=f"paper-case3-{suffix}", description=f"{SCENARIOS['paper-case3'].description}; {phi} in place of trace P",
+        planner=dataclasses.replace(SCENARIOS["paper-case3"].planner, criterion=criterion))
+    for suffix, phi, criterion in (("dopt", "D-optimal log det P", "logdet"),
+                                   ("eopt", "E-optimal lambda_max(P)", "maxeig"))
+)})
+
+
+def get_scenario(name: str) -> Scenario:
+    if name not in SCENARIOS:
+        raise ValueError(f"unknown scenario {name!r}; `testbed list` shows: {', '.join(SCENARIOS)}")
+    return SCENARIOS[name]

@@ -1,0 +1,160 @@
+"""MuJoCo truth plant: the bus moves only through the physics of the driven hinges.
+
+Wheel drive
+-----------
+A command is a relative wheel acceleration ``u = nu_dot`` (eq. 5). The drive is a
+computed-torque controller on MuJoCo's own dynamics: after ``mj_forward`` the hinge
+accelerations under the present torques ``tau`` are ``qacc_w``, and they are affine in
+``tau`` with the gain ``(E_w^T M^-1 E_w)`` (the wheel block of the inverse mass matrix,
+constant for axisymmetric wheels). So
+
+    tau_new = tau + W (a_des - qacc_w),   W = (E_w^T M^-1 E_w)^-1
+
+makes the instantaneous hinge acceleration exactly ``a_des``. To stop round-off and the
+within-step variation of the gyroscopic torque from accumulating, ``a_des`` adds a deadbeat
+correction of the wheel-rate error against the integral of the commands:
+``a_des = u + (nu_ref - nu) / h`` over the update interval ``h``.
+
+When the total angular momentum is zero, ``omega x H_B = 0`` and the torque that gives a
+constant ``u`` is itself constant, so the plant holds it over the whole command with
+``mj_step(..., nstep)``. Otherwise (H != 0, or hinge friction) the torque is recomputed every
+physics step.
+
+Limits (beyond the paper, off in its presets): the drive compensates hinge friction
+(MuJoCo ``frictionloss``/``damping``: it is inside ``qacc_w``) as a real wheel controller
+would, lowers ``a_des`` so no wheel ends an update beyond ``max_wheel_speed``, and clips the
+torque to ``max_wheel_torque``. A clipped command is counted, its achieved acceleration
+differs from the commanded one (``last_drive_error_``), and the rate reference is reset to
+the achieved rate (anti-windup) so the drive does not chase the lost motion afterwards.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from testbed.physics.mjcf import build_model, spin_axes_from_model, wheel_name
+from testbed.physics.plant import PlantState, initial_state, steps_in
+from testbed.config.spacecraft import SpacecraftConfig
+
+ZERO_MOMENTUM = 1e-12  # |H| [N m s] below which the hold-torque path is exact
+
+
+class PlantInstability(RuntimeError):
+    """MuJoCo raised a warning (non-finite state, bad acceleration, ...)."""
+
+
+class MujocoPlant:
+    """Free bus plus hinge wheels in MuJoCo, driven by wheel-acceleration commands."""
+
+    def __init__(self, cfg: SpacecraftConfig, dt: float = 0.01, integrator: str = "RK4"):
+        self.cfg = cfg
+        self.dt = dt
+        self.model = build_model(cfg, dt, integrator)
+        self.data = mujoco.MjData(self.model)
+        n = cfg.n_wheels
+        self._dofs = np.array([self.model.jnt_dofadr[self.model.joint(f"{wheel_name(i)}_hinge").id]
+                               for i in range(n)])
+        self._qpos_w = np.array([self.model.jnt_qposadr[self.model.joint(f"{wheel_name(i)}_hinge").id]
+                                 for i in range(n)])
+        self._H_adr = self.model.sensor_adr[self.model.sensor("H_N").id]
+        self._passive = bool(np.any(self.model.dof_damping) or np.any(self.model.dof_frictionloss))
+        #: True spin axes (3, n) as MuJoCo compiled them; the truth for the estimators.
+        self.G_B = spin_axes_from_model(self.model)
+        self.reset()
+
+    # ------------------------------------------------------------------ state
+    def reset(self, omega_BN_B=None, nu=None, q_BN=None) -> PlantState:
+        omega, nu, q = initial_state(self.cfg, omega_BN_B, nu, q_BN)
+        m, d = self.model, self.data
+        mujoco.mj_resetData(m, d)
+        d.qpos[3:7] = q
+        d.qvel[3:6] = omega
+        d.qvel[self._dofs] = nu
+        mujoco.mj_forward(m, d)
+        self._forwarded = True
+        E = np.zeros((len(self._dofs), m.nv))
+        E[np.arange(len(self._dofs)), self._dofs] = 1.0
+        X = np.zeros_like(E)
+        mujoco.mj_solveM(m, d, X, E)
+        self._W = np.linalg.inv(X[:, self._dofs])
+        self._nu_ref = nu.copy()
+        self._hold = (not self._passive) and np.linalg.norm(self._H_N()) <= ZERO_MOMENTUM
+        #: Largest |achieved - commanded| mean wheel acceleration over one command [rad/s^2].
+        self.drive_error_max_ = 0.0
+        #: The same for the last command [rad/s^2].
+        self.last_drive_error_ = 0.0
+        #: Commands in which a speed or torque limit clipped the drive.
+        self.clipped_commands_ = 0
+        self._warnings = self._warning_counts()
+        return self.state
+
+    def _forward(self) -> None:
+        if not self._forwarded:
+            mujoco.mj_forward(self.model, self.data)
+            self._forwarded = True
+
+    def _H_N(self) -> np.ndarray:
+        return self.data.sensordata[self._H_adr:self._H_adr + 3].copy()
+
+    @property
+    def state(self) -> PlantState:
+        self._forward()
+        d = self.data
+        return PlantState(float(d.time), d.qvel[3:6].copy(), d.qvel[self._dofs].copy(),
+                          d.qpos[3:7].copy(), self._H_N())
+
+    # ------------------------------------------------------------------ drive
+    def _set_torque(self, a_des: np.ndarray, h: float) -> bool:
+        """Set hinge torques for the instantaneous wheel acceleration ``a_des``, within limits.
+
+        ``h`` [s] is the time until the next update (for the speed limit). Returns whether a
+        limit clipped the command.
+        """
+        self._forward()
+        cfg, d = self.cfg, self.data
+        nu = d.qvel[self._dofs]
+        a = np.clip(a_des, (-cfg.max_wheel_speed - nu) / h, (cfg.max_wheel_speed - nu) / h)
+        tau = d.ctrl + self._W @ (a - d.qacc[self._dofs])
+        d.ctrl[:] = np.clip(tau, -cfg.max_wheel_torque, cfg.max_wheel_torque)
+        return bool(np.any(a != a_des) or np.any(d.ctrl != tau))
+
+    def step(self, nu_dot_cmd, duration: float) -> PlantState:
+        u = np.asarray(nu_dot_cmd, dtype=float)
+        if u.shape != (self.cfg.n_wheels,) or not np.all(np.isfinite(u)):
+            raise ValueError(f"wheel command must be {self.cfg.n_wheels} finite numbers, got {u}")
+        nsteps = steps_in(duration, self.dt)
+        m, d = self.model, self.data
+        nu_start = d.qvel[self._dofs].copy()
+        if self._hold:
+            clipped = self._set_torque(u + (self._nu_ref - nu_start) / duration, duration)
+            mujoco.mj_step(m, d, nstep=nsteps)
+            self._forwarded = False
+        else:
+            clipped = False
+            nu_ref = self._nu_ref.copy()
+            for _ in range(nsteps):
+                clipped |= self._set_torque(u + (nu_ref - d.qvel[self._dofs]) / self.dt, self.dt)
+                mujoco.mj_step(m, d)
+                self._forwarded = False
+                nu_ref += u * self.dt
+        self._check_warnings()
+        nu_end = d.qvel[self._dofs]
+        # Anti-windup: after a clipped command, track from where the wheels really are.
+        self._nu_ref = nu_end.copy() if clipped else self._nu_ref + u * duration
+        self.clipped_commands_ += clipped
+        self.last_drive_error_ = float(np.abs((nu_end - nu_start) / duration - u).max())
+        self.drive_error_max_ = max(self.drive_error_max_, self.last_drive_error_)
+        return self.state
+
+    # ------------------------------------------------------------------ health
+    def _warning_counts(self) -> np.ndarray:
+        return self.data.warning.number.copy()
+
+    def _check_warnings(self) -> None:
+        counts = self._warning_counts()
+        new = np.flatnonzero(counts > self._warnings)
+        self._warnings = counts
+        if new.size:
+            names = ", ".join(mujoco.mjtWarning(int(i)).name for i in new)
+            raise PlantInstability(f"MuJoCo warning at t = {self.data.time:.3f} s: {names}")

@@ -1,0 +1,531 @@
+"""Null-motion excitation (NME) planners: none, local gradient (eqs. 13-14), receding horizon (eqs. 6-7).
+
+Every planner answers one call, ``plan(t, theta_hat, P, nu, D) -> n``: the excitation
+``n`` (n,) [rad/s^2] that the runner applies as ``nu_dot = D - Gamma(theta_hat) n`` (eq. 5),
+with ``t`` [s], ``theta_hat`` (3n,) the current estimate, ``P`` (3n, 3n) its covariance (None
+from an estimator without one), ``nu`` (n,) the measured wheel rates [rad/s] and ``D`` (n,)
+the nominal command at ``t`` [rad/s^2]. ``reset()`` forgets what a planner kept between calls.
+The planners never see the true axes.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+from scipy.optimize import minimize
+
+from estimators.covariance import (
+    CriterionHorizon,
+    KronInformation,
+    as_criterion,
+    criterion_horizon_fn,
+    criterion_horizon_kron,
+    criterion_value,
+    joseph_step,
+)
+from estimators.regressor import as_covariance, as_theta, as_wheel_rates, regressor, require_positive
+from testbed.geometry import axes_from_theta, nullspace_projector
+from testbed.planning import rh_line
+from testbed.planning.rh_line import LineProblem
+
+
+class Planner(Protocol):
+    """What the runner calls: see the module docstring."""
+
+    def plan(self, t: float, theta_hat: np.ndarray, P: np.ndarray | None, nu: np.ndarray, D: np.ndarray) -> np.ndarray: ...
+
+    def reset(self) -> None: ...
+
+
+def _as_command(D: np.ndarray, n_wheels: int) -> np.ndarray:
+    D = np.asarray(D, dtype=float)
+    if D.shape != (n_wheels,) or not np.all(np.isfinite(D)):
+        raise ValueError(f"D must be a finite ({n_wheels},) wheel acceleration command [rad/s^2], got shape {D.shape}")
+    return D
+
+
+class NoExcitation:
+    """``n = 0``: the nominal command alone (the paper's Case 1 and Fig. 18)."""
+
+    def plan(self, t: float, theta_hat: np.ndarray, P: np.ndarray | None, nu: np.ndarray, D: np.ndarray) -> np.ndarray:
+        return np.zeros(as_wheel_rates(nu).size)
+
+    def reset(self) -> None:
+        pass
+
+
+def excitation_objective(nu_window: np.ndarray, I_w: float) -> tuple[float, np.ndarray]:
+    """Leve & Jah's ``f = sum_ij q_i^T q_j`` (eq. 13) and its gradient w.r.t. the newest rates.
+
+    ``q_i`` are the columns of ``Q = sum_s Y_1(nu_s)^T Y_1(nu_s)`` over the window (eq. 14), so
+    ``f = |Q 1|^2``. With ``Y_1^T Y_1 = I_w^2 (nu nu^T) kron I_3`` and
+    ``(nu nu^T kron I_3) 1 = (1^T nu) (nu kron 1_3)``: ``Q 1 = I_w^2 v kron 1_3`` with
+    ``v = sum_s (1^T nu_s) nu_s``, hence ``f = 3 I_w^4 |v|^2`` and, for the newest sample
+    ``nu``, ``df/dnu = 6 I_w^4 [(1^T nu) v + (v^T nu) 1]``.
+
+    Parameters
+    ----------
+    nu_window : (Nb, n) array
+        Wheel rates [rad/s] of the window, oldest first; the last row is ``nu(t)``.
+    I_w : float
+        Wheel spin inertia [kg m^2].
+
+    Returns
+    -------
+    f : float [(N m s)^4]
+    grad : (n,) array
+        ``df / dnu(t)``.
+    """
+    v = nu_window.T @ nu_window.sum(axis=1)
+    nu = nu_window[-1]
+    I_w4 = I_w**4
+    return 3.0 * I_w4 * float(v @ v), 6.0 * I_w4 * (nu.sum() * v + (v @ nu) * np.ones(nu.size))
+
+
+class LocalGradient:
+    """Local-gradient NME of Leve & Jah (eqs. 13-14, the paper's Case 2).
+
+    ``n = -gain * grad / |grad|``, ``grad = df/dnu(t)`` from :func:`excitation_objective` over
+    the last ``window`` calls (current one included). The paper gives neither gain, window
+    nor normalisation; these choices are ours:
+
+    * sign: with ``nu_dot = D - Gamma n`` the excitation adds ``gain Gamma grad / |grad|`` to
+      ``nu_dot``, whose rate of change of ``f`` is ``grad^T Gamma grad / |grad| >= 0``: it
+      climbs ``f`` within the null space;
+    * ``n`` lies along the full gradient as the paper states; ``Gamma`` removes the part the
+      bus would feel. Unit normalisation makes ``|n| = gain``; ``gain = 1`` gives the order-1
+      excitation of the paper's Fig. 10;
+    * ``window = 10`` samples; ``n = 0`` where the gradient vanishes (all rates zero).
+
+    Parameters
+    ----------
+    I_w : float
+        Wheel spin inertia [kg m^2].
+    gain : float
+        ``|n|`` [rad/s^2], > 0.
+    window : int
+        ``Nb``, the number of samples in ``Q`` (eq. 14), >= 1.
+    """
+
+    def __init__(self, I_w: float, gain: float = 1.0, window: int = 10):
+        self.I_w = require_positive("I_w", I_w)
+        self.gain = require_positive("gain", gain)
+        if not isinstance(window, (int, np.integer)) or window < 1:
+            raise ValueError(f"window must be an integer >= 1 (samples), got {window!r}")
+        self.window = int(window)
+        self._history: deque[np.ndarray] = deque(maxlen=self.window)
+
+    def plan(self, t: float, theta_hat: np.ndarray, P: np.ndarray | None, nu: np.ndarray, D: np.ndarray) -> np.ndarray:
+        """Excitation for this sample; only ``nu`` is used (``f`` does not depend on the rest)."""
+        nu = as_wheel_rates(nu)
+        if self._history and self._history[-1].size != nu.size:
+            raise ValueError(f"nu has {nu.size} wheel rates; earlier calls had {self._history[-1].size} (call reset())")
+        self._history.append(nu.copy())
+        _, grad = excitation_objective(np.array(self._history), self.I_w)
+        norm = np.linalg.norm(grad)
+        return np.zeros(nu.size) if norm == 0.0 else -self.gain / norm * grad
+
+    def reset(self) -> None:
+        self._history.clear()
+
+
+@dataclass(frozen=True)
+class RhoSchedule:
+    """Excitation weight ``rho(t)`` of (7): linear from ``start`` at t = 0 to ``floor`` at
+    ``t_floor`` [s], constant after (the paper's Fig. 11 gives the shape, not the numbers)."""
+
+    start: float = 1.0
+    floor: float = 0.1
+    t_floor: float = 1000.0
+
+    def __post_init__(self):
+        if not (np.isfinite(self.start) and np.isfinite(self.floor) and self.start >= self.floor > 0):
+            raise ValueError(f"need start >= floor > 0, got start={self.start!r}, floor={self.floor!r}")
+        require_positive("t_floor", self.t_floor)
+
+    def __call__(self, t: float) -> float:
+        if not np.isfinite(t) or t < 0:
+            raise ValueError(f"t must be a finite time >= 0 [s], got {t!r}")
+        return self.start + (self.floor - self.start) * min(t / self.t_floor, 1.0)
+
+
+@dataclass(frozen=True, eq=False)
+class HorizonProblem:
+    """One receding-horizon NME problem (eqs. 6-7), frozen at time t.
+
+    Decision variables ``n_k = n(t+k|t)``, k = 0..Nc-1, flattened row-wise to (Nc n,).
+    Prediction (6): ``nu_{k+1} = nu_k + D dT - Gamma n_k dT`` from the measured ``nu_0``;
+    ``P_k`` follows (9) at ``nu_k`` from the filter's ``P_0`` (k = 1..Nc). Cost (7):
+    ``sum_{k=0..Nc} phi(P_k) + rho sum_k |n_k|^2``, ``phi`` the design criterion (the paper:
+    ``trace``; see :data:`estimators.covariance.CRITERIA`). ``n(t+Nc|t)`` would only add
+    penalty (no ``P_k`` in the horizon depends on it), so it is zero and left out.
+
+    Attributes
+    ----------
+    nu0 : (n,) array
+        Measured wheel rates [rad/s].
+    D : (n,) array
+        Nominal command, held over the horizon [rad/s^2].
+    Gamma : (n, n) array
+        Null-space projector at the estimate, held over the horizon.
+    dT : float
+        Step [s].
+    rho : float
+        Excitation weight [(s^2/rad)^2 per unit of phi].
+    phi_P0 : float
+        ``phi(P_0)`` (a constant of the cost).
+    horizon : callable
+        ``nus (Nc, n) -> (phi(P_k) (Nc,), gradient (Nc, n))``, see
+        :func:`estimators.covariance.criterion_horizon_fn`.
+    """
+
+    nu0: np.ndarray
+    D: np.ndarray
+    Gamma: np.ndarray
+    dT: float
+    rho: float
+    phi_P0: float
+    horizon: CriterionHorizon
+
+    def predicted_rates(self, n_seq: np.ndarray) -> np.ndarray:
+        """``nu_1 .. nu_Nc`` (Nc, n) [rad/s] under the excitation sequence ``n_seq`` (Nc, n) (eq. 6)."""
+        k = np.arange(1, n_seq.shape[0] + 1)[:, None]
+        # Gamma is symmetric, so the rows n_k @ Gamma are (Gamma n_k)^T.
+        return self.nu0 + self.dT * (k * self.D - np.cumsum(n_seq @ self.Gamma, axis=0))
+
+    def cost_and_grad(self, n_flat: np.ndarray) -> tuple[float, np.ndarray]:
+        """Cost (7) and its exact gradient w.r.t. ``n_flat`` (Nc n,).
+
+        ``nu_k`` depends on ``n_m`` for m < k through ``-dT Gamma``, so
+        ``dJ/dn_m = -dT Gamma sum_{k>m} dJ/dnu_k + 2 rho n_m``.
+        """
+        n_seq = np.reshape(n_flat, (-1, self.nu0.size))
+        values, grad_nu = self.horizon(self.predicted_rates(n_seq))
+        grad_tail = np.cumsum(grad_nu[::-1], axis=0)[::-1]  # row m: sum over nu_{m+1} .. nu_Nc
+        cost = self.phi_P0 + values.sum() + self.rho * float(np.sum(n_seq**2))
+        grad = -self.dT * grad_tail @ self.Gamma + 2.0 * self.rho * n_seq
+        return cost, grad.ravel()
+
+
+@dataclass(frozen=True, eq=False)
+class PlanResult:
+    """Diagnostics of the last receding-horizon solve."""
+
+    cost: float  # cost (7) at the solution, planner's criterion (Newton: J - lambda^2 / 2 of the last quadratic model)
+    n_iter: int  # Newton: Hessian evaluations; L-BFGS-B: iterations, both starts
+    success: bool  # whether the optimiser reported convergence
+    kron_path: bool  # whether the covariance prediction used the Kronecker structure
+    solver: str  # "newton" (4 wheels, 1-D null space, Kronecker structure) or "lbfgs"
+    n_seq: np.ndarray  # (Nc, n) optimal sequence n(t+k|t) [rad/s^2]
+
+
+class RecedingHorizon:
+    """Receding-horizon NME (Section 3, eqs. 6-7, the paper's Case 3).
+
+    Each call solves (6)-(7) from the filter's covariance, warm-started from the previous
+    solution shifted by one step (last step repeated) and projected on the current null
+    space, and returns ``n_0``.
+
+    The cost is not convex: moving the wheels one way or the other along the null space
+    gives two basins, and a local solve stays in the one it starts in. Each call therefore
+    also starts from the reflected sequence ``-n`` and keeps the better solution (in the
+    brute-force test case a start from zero finds the worse basin).
+
+    The design criterion ``phi`` of (7) is ``trace P`` (A-optimal, the paper's), ``log det P``
+    (D-optimal) or ``lambda_max(P)`` (E-optimal), see :data:`estimators.covariance.CRITERIA`.
+    Their scales differ (``log det P`` is not on the scale of ``trace P`` and its gradient,
+    ``-trace(P dLambda)``, does not shrink with ``P`` as ``-trace(P^2 dLambda)`` does), so one
+    ``rho`` schedule weighs the excitation differently against each; none is rescaled here.
+
+    Two solvers, the same problem:
+
+    * ``"newton"`` (default), for the trace criterion where it applies: four wheels with a
+      1-D estimated null space ``Gamma = g g^T`` and ``P^-1 = c I + I_w^2 G kron R^-1`` (any
+      RLS run with ``P(0) = p0 I``, see :class:`~estimators.covariance.KronInformation`). The
+      problem is then :class:`~testbed.planning.rh_line.LineProblem`, ``Nc`` scalars with an exact
+      gradient and Hessian, solved by :func:`~testbed.planning.rh_line.solve_newton` from both starts,
+      all in one compiled call (:func:`testbed.planning.rh_line.plan`). From the warm start one Newton
+      step usually meets the decrement test. This path checks shapes only: the fit of ``P`` is its
+      test (a ``P`` that is not symmetric positive definite fails it), and any NaN or inf
+      makes the fit, the SVD or the cost fail; then the L-BFGS-B path, which checks every
+      argument, takes over.
+    * ``"lbfgs"``, and the fallback otherwise (the ``"logdet"`` and ``"maxeig"`` criteria,
+      more wheels, no Kronecker structure, a Newton solve that did not converge):
+      :class:`HorizonProblem` in all ``Nc n`` variables (the gradient's criterion part lies in
+      the range of ``Gamma`` and the penalty pulls the rest to zero, so the optimum has
+      ``Gamma n_k = n_k``), L-BFGS-B on the exact gradient from the
+      warm start, then from the reflection of its solution. The objective is divided by its
+      magnitude at the start point: L-BFGS-B's tolerances are absolute below 1, ``trace P``
+      falls by orders of magnitude during a run and ``log det P`` is negative.
+
+    Parameters
+    ----------
+    I_w : float
+        Wheel spin inertia [kg m^2].
+    R : (3, 3) array
+        Measurement noise covariance used in the prediction (9).
+    horizon : int
+        ``Nc`` >= 1 (the paper: 10).
+    dT : float
+        Prediction step [s] (the paper: 1).
+    rho : RhoSchedule
+        Excitation weight over time.
+    max_iter : int
+        Iteration limit per call and start (Newton steps; L-BFGS-B iterations).
+    gtol, ftol : float
+        L-BFGS-B tolerances on the normalised objective.
+    solver : {"newton", "lbfgs"}
+        See above; ``"newton"`` means L-BFGS-B for a criterion other than ``"trace"``.
+    newton_tol : float
+        Decrement test of :func:`~testbed.planning.rh_line.solve_newton`, relative to the cost. At 1e-3, on
+        the 5000 states of a paper-case3 run, the cost reached was within 1.9e-9 (relative) of
+        the fully converged one (tol 1e-12, same starts; the model's predicted cost within
+        6.0e-7), and 4930 calls took one Hessian evaluation.
+    criterion : {"trace", "logdet", "maxeig"}
+        ``phi`` in (7); the paper's ``"trace"`` by default.
+
+    Attributes
+    ----------
+    last_result_ : PlanResult or None
+    """
+
+    def __init__(
+        self,
+        I_w: float,
+        R: np.ndarray,
+        horizon: int = 10,
+        dT: float = 1.0,
+        rho: RhoSchedule = RhoSchedule(),
+        max_iter: int = 200,
+        gtol: float = 1e-10,
+        ftol: float = 1e-13,
+        solver: str = "newton",
+        newton_tol: float = 1e-3,
+        criterion: str = "trace",
+    ):
+        self.I_w = require_positive("I_w", I_w)
+        self.R = as_covariance(R, 3, "R")
+        self._kron = KronInformation(self.R, self.I_w)
+        if not isinstance(horizon, (int, np.integer)) or horizon < 1:
+            raise ValueError(f"horizon must be an integer >= 1 (steps), got {horizon!r}")
+        self.horizon = int(horizon)
+        self.dT = require_positive("dT", dT)
+        if not isinstance(rho, RhoSchedule):
+            raise ValueError(f"rho must be a RhoSchedule, got {rho!r}")
+        self.rho = rho
+        if not isinstance(max_iter, (int, np.integer)) or max_iter < 1:
+            raise ValueError(f"max_iter must be an integer >= 1, got {max_iter!r}")
+        self.max_iter = int(max_iter)
+        self.gtol = require_positive("gtol", gtol)
+        self.ftol = require_positive("ftol", ftol)
+        if solver not in ("newton", "lbfgs"):
+            raise ValueError(f"solver must be 'newton' or 'lbfgs', got {solver!r}")
+        self.solver = solver
+        self.newton_tol = require_positive("newton_tol", newton_tol)
+        as_criterion(criterion)
+        self.criterion = criterion
+        self._steps = np.arange(1, self.horizon + 1)[:, None] * self.dT
+        self._a = self.I_w**2 * self._kron.R_inv_eigvals
+        self.reset()
+
+    def reset(self) -> None:
+        self._n_seq: np.ndarray | None = None
+        self._fit: tuple[float, np.ndarray] | None = None  # (c, G0) of the last Newton-path call
+        self.last_result_: PlanResult | None = None
+
+    def _check(self, theta_hat, P, nu, D) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        nu = as_wheel_rates(nu)
+        n = nu.size
+        theta_hat = as_theta(theta_hat, n, "theta_hat")
+        if P is None:
+            raise ValueError("P is None: RecedingHorizon predicts the covariance, so pair it with an estimator that has one (RLS)")
+        if np.shape(P) != (3 * n, 3 * n):
+            raise ValueError(f"P must have shape ({3 * n}, {3 * n}) for {n} wheels, got shape {np.shape(P)}")
+        return theta_hat, nu, _as_command(D, n)
+
+    def problem(self, t: float, theta_hat: np.ndarray, P: np.ndarray | None, nu: np.ndarray, D: np.ndarray) -> HorizonProblem:
+        """The problem (6)-(7) at time ``t`` [s] in all ``Nc n`` variables; arguments as in :meth:`plan`."""
+        theta_hat, nu, D = self._check(theta_hat, P, nu, D)
+        horizon = criterion_horizon_fn(P, self._kron, self.criterion)
+        return HorizonProblem(
+            nu0=nu,
+            D=D,
+            Gamma=nullspace_projector(axes_from_theta(theta_hat)),
+            dT=self.dT,
+            rho=self.rho(t),
+            horizon=horizon,
+            phi_P0=criterion_value(P, self.criterion),  # after criterion_horizon_fn has checked P
+        )
+
+    def line_problem(self, t: float, theta_hat: np.ndarray, P: np.ndarray | None, nu: np.ndarray,
+                     D: np.ndarray) -> tuple[LineProblem, np.ndarray] | None:
+        """:class:`~testbed.planning.rh_line.LineProblem` (trace criterion) at time ``t`` [s] and the null
+        vector ``g`` (4,), or None where the Newton path does not apply; arguments as in :meth:`plan`.
+        :func:`testbed.planning.rh_line.plan` solves it in one compiled call."""
+        theta_hat, P, nu, D = (np.asarray(x, dtype=float) for x in (theta_hat, P, nu, D))
+        if nu.shape != (4,) or theta_hat.shape != (12,) or D.shape != (4,) or P.shape != (12, 12):
+            return None
+        basis, is_line = rh_line.null_line_basis(theta_hat)
+        fit = self._kron.fit(P) if is_line else None
+        if fit is None:
+            return None
+        g = basis[:, 3]
+        problem = LineProblem(*fit, self._a, basis, nu + self._steps * D, float(g @ nu), float(g @ D), self.dT,
+                              self.rho(t), float(np.trace(P)))
+        return problem, g
+
+    def plan(self, t: float, theta_hat: np.ndarray, P: np.ndarray | None, nu: np.ndarray, D: np.ndarray) -> np.ndarray:
+        """Solve (6)-(7) and return ``n(t|t)`` (n,) [rad/s^2]."""
+        newton = self.solver == "newton" and self.criterion == "trace"
+        result = self._plan_newton(t, theta_hat, P, nu, D) if newton else None
+        if result is None:
+            result = self._plan_lbfgs(t, theta_hat, P, nu, D)
+        self._n_seq = result.n_seq
+        self.last_result_ = result
+        return result.n_seq[0].copy()
+
+    def _warm_start(self, n: int) -> np.ndarray | None:
+        """The previous solution shifted by one step, last step repeated (Nc, n), or None."""
+        if self._n_seq is None or self._n_seq.shape[1] != n:
+            return None
+        return np.concatenate([self._n_seq[1:], self._n_seq[-1:]])
+
+    def _plan_newton(self, t, theta_hat, P, nu, D) -> PlanResult | None:
+        """:func:`testbed.planning.rh_line.plan` where it applies. The fit of ``P`` first tests the guess
+        that the filter's ``P`` is the last fit plus one update at ``nu`` (``G0 + nu nu^T``).
+
+        Only shapes are checked here: a NaN or inf anywhere makes the fit, the SVD or the
+        cost fail, and the L-BFGS-B path, which checks every argument, takes over.
+        """
+        theta_hat, P, nu, D = (np.asarray(x, dtype=float) for x in (theta_hat, P, nu, D))
+        fit = None
+        if nu.shape == (4,) and theta_hat.shape == (12,) and D.shape == (4,) and P.shape == (12, 12):
+            basis, is_line = rh_line.null_line_basis(theta_hat)
+            guess = None if self._fit is None else (self._fit[0], self._fit[1] + np.outer(nu, nu))
+            fit = self._kron.fit(P, guess) if is_line else None
+        self._fit = fit
+        if fit is None:
+            return None
+        s, cost, n_iter, converged = rh_line.plan(*fit, self._a, basis, nu, D, self.dT, self.rho(t), np.trace(P),
+                                                  self._warm_start(4), self.horizon, self.newton_tol, self.max_iter)
+        if not converged:
+            return None
+        return PlanResult(cost=cost, n_iter=n_iter, success=True, kron_path=True, solver="newton",
+                          n_seq=np.outer(s, basis[:, 3]))
+
+    def _plan_lbfgs(self, t, theta_hat, P, nu, D) -> PlanResult:
+        problem = self.problem(t, theta_hat, P, nu, D)
+        n = problem.nu0.size
+        warm = self._warm_start(n)
+        x0 = np.zeros((self.horizon, n)) if warm is None else warm @ problem.Gamma
+        scale = abs(problem.cost_and_grad(x0)[0]) or 1.0
+
+        def normalised(x):
+            cost, grad = problem.cost_and_grad(x)
+            return cost / scale, grad / scale
+
+        def solve(start):
+            return minimize(normalised, start, jac=True, method="L-BFGS-B",
+                            options={"maxiter": self.max_iter, "gtol": self.gtol, "ftol": self.ftol})
+
+        first = solve(x0.ravel())
+        # Pushing the wheels either way along the null space gives two basins; try the other.
+        second = solve(-first.x)
+        res = min((first, second), key=lambda r: r.fun)
+        return PlanResult(
+            cost=float(res.fun) * scale,
+            n_iter=int(first.nit + second.nit),
+            success=bool(res.success),
+            kron_path=problem.horizon.func is criterion_horizon_kron,
+            solver="lbfgs",
+            n_seq=res.x.reshape(self.horizon, n),
+        )
+
+
+def joseph_cost(P: np.ndarray, nu: np.ndarray, D: np.ndarray, Gamma: np.ndarray, R: np.ndarray, I_w: float,
+                rho: float, dT: float, n_seq: np.ndarray) -> float:
+    """Cost (7) of ``n_seq`` (Nc, n) [rad/s^2] the plain way: (6) and the Joseph form (9), step by step.
+
+    Parameters
+    ----------
+    P : (3n, 3n) array
+        ``P_0``.
+    nu : (n,) array
+        ``nu_0`` [rad/s].
+    D : (n,) array
+        Nominal command [rad/s^2].
+    Gamma : (n, n) array
+        Null-space projector.
+    R : (3, 3) array
+        Measurement noise covariance.
+    I_w : float
+        Wheel spin inertia [kg m^2].
+    rho : float
+        Excitation weight.
+    dT : float
+        Step [s].
+    n_seq : (Nc, n) array
+        Excitation sequence.
+    """
+    cost = float(np.trace(P))
+    for n_k in n_seq:
+        nu = nu + dT * (D - Gamma @ n_k)
+        P = joseph_step(P, regressor(nu, I_w), R)
+        cost += float(np.trace(P)) + rho * float(n_k @ n_k)
+    return cost
+
+
+def solve_naive(planner: RecedingHorizon, t: float, theta_hat: np.ndarray, P: np.ndarray, nu: np.ndarray,
+                D: np.ndarray) -> tuple[np.ndarray, float]:
+    """The reference: (6)-(7) solved the way the paper states it, with none of the structure.
+
+    ``scipy.optimize.minimize`` (BFGS, forward-difference gradient) over the ``Nc n`` values of
+    the excitation sequence, each cost by :func:`joseph_cost`, with the planner's settings and
+    ``rho(t)``. As in :class:`RecedingHorizon`, a start from zero is followed by a start from
+    the reflection of its solution and the better solution is kept, and the objective is
+    divided by its value at the start (BFGS's ``gtol`` is absolute).
+
+    Returns
+    -------
+    n_seq : (Nc, n) array
+    cost : float
+        :func:`joseph_cost` of ``n_seq``.
+    """
+    theta_hat, nu, D = planner._check(theta_hat, P, nu, D)
+    n = nu.size
+    Gamma = nullspace_projector(axes_from_theta(theta_hat))
+    args = (np.asarray(P, dtype=float), nu, D, Gamma, planner.R, planner.I_w, planner.rho(t), planner.dT)
+    x0 = np.zeros(planner.horizon * n)
+    scale = joseph_cost(*args, x0.reshape(-1, n))
+
+    def objective(x):
+        return joseph_cost(*args, x.reshape(-1, n)) / scale
+
+    first = minimize(objective, x0, method="BFGS")
+    second = minimize(objective, -first.x, method="BFGS")
+    best = min((first, second), key=lambda r: r.fun)
+    return best.x.reshape(-1, n), float(best.fun) * scale
+
+
+def limit_excitation(n: np.ndarray, Gamma: np.ndarray, nu: np.ndarray, D: np.ndarray, dT: float,
+                     max_speed: float) -> tuple[np.ndarray, bool]:
+    """Scale ``n`` down so the excitation drives no wheel past ``max_speed`` by the next sample.
+
+    The one-step prediction (6), ``nu + dT (D - alpha Gamma n)``, must stay within
+    ``+-max_speed`` [rad/s] for every wheel the nominal command alone keeps within it (a wheel
+    that D drives past the limit is the drive's to clip, not the excitation's). Returns
+    ``alpha n`` with the largest ``alpha`` in [0, 1] that does so, and whether ``alpha < 1``.
+    """
+    base = nu + dT * D
+    step = -dT * (Gamma @ n)
+    alpha = 1.0
+    for b, d in zip(base, step):
+        if abs(b) > max_speed or d == 0.0:
+            continue
+        bound = max_speed if d > 0 else -max_speed
+        alpha = min(alpha, (bound - b) / d)
+    alpha = max(alpha, 0.0)
+    return alpha * n, alpha < 1.0

@@ -1,0 +1,115 @@
+"""MuJoCo truth against the analytic twin under the same wheel command.
+
+Both plants receive, every ``command_dt`` seconds, the zero-order-hold command
+``nu_dot = D(t_k) - Gamma(theta_hat_0) n(t_k)`` with the paper's nominal ``D``, a fixed
+excitation ``n`` and the paper's *initial estimate* of the axes in ``Gamma`` (so the
+excitation does move the bus). Two starts: from rest (H = 0, the paper's case) and from a
+tumble with spinning wheels (H != 0).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from testbed.physics.nominal import paper_nominal, test_excitation
+from testbed.geometry import nullspace_projector, quat_angle
+from testbed.physics.analytic_plant import AnalyticPlant
+from testbed.physics.mujoco_plant import MujocoPlant
+from testbed.config.spacecraft import PAPER, PAPER_AXES_ESTIMATE_0, SpacecraftConfig
+
+STARTS = {
+    "rest": {"omega_BN_B": None, "nu": None},
+    "tumble": {"omega_BN_B": [0.01, -0.02, 0.015], "nu": [20.0, -30.0, 40.0, 10.0]},
+}
+
+#: Acceptance targets over the run (issue 2).
+TARGETS = {
+    "max_omega_err_rel": 1e-6,  # max |omega_mj - omega_an| / max |omega|
+    "max_nu_err": 1e-6,  # [rad/s]
+    "max_attitude_err": 1e-6,  # [rad]
+    "momentum_drift_rel_tumble": 1e-10,
+}
+
+
+@dataclass
+class CrosscheckTrace:
+    """Sampled traces of one start, at the command instants t_k (k = 0..N)."""
+
+    t: np.ndarray  # (N+1,) [s]
+    omega_mj: np.ndarray  # (N+1, 3) [rad/s]
+    omega_an: np.ndarray
+    nu_mj: np.ndarray  # (N+1, n) [rad/s]
+    nu_an: np.ndarray
+    attitude_err: np.ndarray  # (N+1,) [rad]
+    H_N_mj: np.ndarray  # (N+1, 3) [N m s]
+
+
+def run_start(start: str, duration: float, cfg: SpacecraftConfig = PAPER,
+              command_dt: float = 1.0) -> tuple[dict, CrosscheckTrace]:
+    """Drive both plants from ``start`` for ``duration`` seconds; return summary and traces."""
+    if start not in STARTS:
+        raise ValueError(f"unknown start {start!r}; choose from {sorted(STARTS)}")
+    if not np.isfinite(duration) or duration <= 0:
+        raise ValueError(f"--duration must be a positive number of seconds, got {duration}")
+    gamma = nullspace_projector(np.array(PAPER_AXES_ESTIMATE_0).T)
+    truth, twin = MujocoPlant(cfg), AnalyticPlant(cfg)
+    states = [(truth.reset(**STARTS[start]), twin.reset(**STARTS[start]))]
+    wall = {"mujoco": 0.0, "analytic": 0.0}
+    n_cmd = int(np.ceil(duration / command_dt - 1e-9))
+    for k in range(n_cmd):
+        t = k * command_dt
+        h = min(command_dt, duration - t)
+        u = paper_nominal(t) - gamma @ test_excitation(t)
+        t0 = time.perf_counter()
+        s_mj = truth.step(u, h)
+        t1 = time.perf_counter()
+        s_an = twin.step(u, h)
+        wall["mujoco"] += t1 - t0
+        wall["analytic"] += time.perf_counter() - t1
+        states.append((s_mj, s_an))
+
+    mj, an = zip(*states)
+    tr = CrosscheckTrace(
+        t=np.array([s.t for s in mj]),
+        omega_mj=np.array([s.omega_BN_B for s in mj]), omega_an=np.array([s.omega_BN_B for s in an]),
+        nu_mj=np.array([s.nu for s in mj]), nu_an=np.array([s.nu for s in an]),
+        attitude_err=np.array([quat_angle(a.q_BN, b.q_BN) for a, b in states]),
+        H_N_mj=np.array([s.H_N for s in mj]),
+    )
+    H0 = tr.H_N_mj[0]
+    drift = np.linalg.norm(tr.H_N_mj - H0, axis=1).max()
+    scale = np.linalg.norm(H0) if np.linalg.norm(H0) > 0 else cfg.I_spin * np.abs(tr.nu_mj).max()
+    max_omega = float(np.linalg.norm(tr.omega_mj, axis=1).max())
+    summary = {
+        "duration_s": float(duration),
+        "max_omega_err": float(np.linalg.norm(tr.omega_mj - tr.omega_an, axis=1).max()),
+        "max_omega": max_omega,
+        "max_nu_err": float(np.abs(tr.nu_mj - tr.nu_an).max()),
+        "max_attitude_err": float(tr.attitude_err.max()),
+        "momentum_drift_rel": float(drift / scale),
+        "H0_norm": float(np.linalg.norm(H0)),
+        "max_drive_accel_err": truth.drive_error_max_,
+        "mujoco_wall_s": wall["mujoco"],
+        "analytic_wall_s": wall["analytic"],
+    }
+    summary["passes"] = passes(start, summary)
+    return summary, tr
+
+
+def passes(start: str, s: dict) -> bool:
+    """Whether one start's summary meets every target in :data:`TARGETS`."""
+    ok = (s["max_omega_err"] <= TARGETS["max_omega_err_rel"] * s["max_omega"]
+          and s["max_nu_err"] <= TARGETS["max_nu_err"]
+          and s["max_attitude_err"] <= TARGETS["max_attitude_err"])
+    if start == "tumble":
+        ok = ok and s["momentum_drift_rel"] <= TARGETS["momentum_drift_rel_tumble"]
+    return bool(ok)
+
+
+def run_crosscheck(duration: float, cfg: SpacecraftConfig = PAPER) -> tuple[dict, dict]:
+    """Both starts: ``({start: summary}, {start: trace})``."""
+    results = {s: run_start(s, duration, cfg) for s in STARTS}
+    return {s: r[0] for s, r in results.items()}, {s: r[1] for s, r in results.items()}

@@ -1,0 +1,84 @@
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from testbed.physics.mjcf import (MODELS_DIR, build_model, export_model, load_model_file, locked_inertia,
+                           spin_axes_from_model)
+from testbed.config.spacecraft import PAPER, PRESETS, SpacecraftConfig
+
+REL = 1e-12
+
+
+def composite_inertia_from_bodies(model: mujoco.MjModel) -> np.ndarray:
+    """Independent locked inertia: sum of body inertias and parallel-axis terms about the subtree COM."""
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    bus = model.body("bus").id
+    c = data.subtree_com[bus]
+    R_bus = data.xmat[bus].reshape(3, 3)
+    J_N = np.zeros((3, 3))
+    for b in range(1, model.nbody):
+        R = data.ximat[b].reshape(3, 3)
+        r = data.xipos[b] - c
+        J_N += R @ np.diag(model.body_inertia[b]) @ R.T + model.body_mass[b] * (r @ r * np.eye(3) - np.outer(r, r))
+    return R_bus.T @ J_N @ R_bus
+
+
+@pytest.mark.parametrize("cfg", list(PRESETS.values()), ids=list(PRESETS))
+def test_locked_inertia_equals_configured_J(cfg):
+    model = build_model(cfg)
+    J = cfg.J_B_array
+    assert np.abs(locked_inertia(model) - J).max() <= REL * np.abs(J).max()
+    assert np.abs(composite_inertia_from_bodies(model) - J).max() <= REL * np.abs(J).max()
+    assert np.allclose(spin_axes_from_model(model), cfg.G_B, rtol=0, atol=1e-15)
+
+
+@settings(max_examples=15, deadline=None)
+@given(n=st.integers(4, 7), seed=st.integers(0, 2**32 - 1))
+def test_variants_from_configuration(n, seed):
+    rng = np.random.default_rng(seed)
+    Q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+    moments = np.sort(rng.uniform(30, 60, 3))  # any three in [30, 60] satisfy A + B >= C
+    J = Q @ np.diag(moments) @ Q.T
+    cfg = SpacecraftConfig(name="random", J_B=J.tolist(), spin_axes_B=rng.normal(size=(n, 3)).tolist(),
+                           I_spin=float(rng.uniform(5e-4, 5e-3)), I_transverse=0.006,
+                           wheel_positions_B=rng.uniform(-0.5, 0.5, (n, 3)).tolist(),
+                           wheel_mass=float(rng.uniform(0.5, 3)), bus_mass=float(rng.uniform(50, 500)))
+    model = build_model(cfg)
+    assert model.nu == n
+    assert np.abs(locked_inertia(model) - J).max() <= REL * moments.max()
+    assert np.abs(composite_inertia_from_bodies(model) - J).max() <= REL * moments.max()
+
+
+@pytest.mark.parametrize("name", list(PRESETS))
+def test_shipped_mjcf_is_current_and_steps_without_warnings(name, tmp_path):
+    shipped = MODELS_DIR / f"{name}_spacecraft.xml"
+    fresh = tmp_path / "fresh.xml"
+    export_model(PRESETS[name], fresh)
+    assert shipped.read_text() == fresh.read_text(), "regenerate with: testbed export-model NAME models/NAME_spacecraft.xml"
+    model = load_model_file(shipped, PRESETS[name])
+    # MJCF keeps 6 significant digits, so the file reproduces J to ~1e-6 relative.
+    assert np.abs(locked_inertia(model) - PRESETS[name].J_B_array).max() <= 1e-5 * 60
+    data = mujoco.MjData(model)
+    data.qvel[6:] = [50.0, -80.0, 120.0, 10.0]
+    data.ctrl[:] = [0.01, -0.02, 0.005, 0.0]
+    mujoco.mj_step(model, data, nstep=2000)
+    assert all(w.number == 0 for w in data.warning)
+    assert np.all(np.isfinite(data.qvel))
+
+
+def test_paper_mjcf_says_its_bus_inertia_is_a_placeholder():
+    text = (MODELS_DIR / "paper_spacecraft.xml").read_text()
+    assert "placeholder" in text and "triangle inequality" in text
+    assert "placeholder" not in (MODELS_DIR / "realizable_spacecraft.xml").read_text()
+
+
+def test_sensors_present():
+    model = build_model(PAPER)
+    names = {model.sensor(i).name for i in range(model.nsensor)}
+    assert {"omega_BN_B", "q_BN", "H_N", "wheel1_rate", "wheel4_rate"} <= names
+    assert Path(MODELS_DIR).is_dir()
