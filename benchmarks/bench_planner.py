@@ -7,11 +7,11 @@ paper-case3 run. On them this reports
   (default solver), the states replayed in order as in the run (so warm starts are the run's);
   each state is timed in ``passes`` replays and its best time kept, which takes out the
   interference of other processes (the plain median over all timings is ``rh_step_ms_all``);
-* ``rh_naive_step_ms``: median time of :func:`testbed.planning.receding_horizon.solve_naive` (the paper's
+* ``rh_naive_step_ms``: median time of :func:`testbed.planning.reference.solve_naive` (the paper's
   formulation: scipy's BFGS with finite differences over the 4 Nc excitation values, the Joseph
   recursion step by step) on ``naive_states`` of the states, evenly spaced; ``rh_speedup``;
 * ``rh_cost_rel_diff``: the largest ``|J_fast - J_naive| / J_naive`` there, both costs by the same
-  exact function :func:`testbed.planning.receding_horizon.joseph_cost` (``rh_fast_worse_rel`` keeps the sign:
+  exact function :func:`testbed.planning.reference.joseph_cost` (``rh_fast_worse_rel`` keeps the sign:
   how much worse the fast planner's cost is, at most);
 * ``scaling_nc``: ``rh_step_ms`` for each horizon in ``horizons``;
 * with ``--breakdown``: where one plan's time goes (:func:`testbed.benchmark.plan_breakdown`)

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import rerun as rr
 
-from testbed.recording.write import write_run_recording
+from testbed.recording import write_run_recording
 from testbed.run.loop import run
 from testbed.config.scenario import get_scenario
 

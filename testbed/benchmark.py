@@ -29,7 +29,8 @@ import numpy as np
 from testbed.geometry import axes_from_theta, nullspace_projector
 from testbed.planning import rh_line
 from testbed.physics.mujoco_plant import MujocoPlant
-from testbed.planning.receding_horizon import RecedingHorizon, joseph_cost, solve_naive
+from testbed.planning import RecedingHorizon
+from testbed.planning.reference import joseph_cost, solve_naive
 from testbed.run.loop import make_planner, noise_covariance, run
 from testbed.config.scenario import get_scenario
 

@@ -33,12 +33,12 @@ def _cmd_crosscheck(args: argparse.Namespace) -> int:
 
     out = None
     if args.out is not None:
-        from testbed.recording.write import check_output_path
+        from testbed.outputs import check_output_path
 
         out = check_output_path(args.out)
     summaries, traces = run_crosscheck(args.duration)
     if out is not None:
-        from testbed.recording.write import shell_command, write_crosscheck_recording
+        from testbed.recording import shell_command, write_crosscheck_recording
 
         command = shell_command(["crosscheck", "--duration", repr(args.duration), "--out", str(out)])
         print(f"wrote {write_crosscheck_recording(summaries, traces, out, command)}", file=sys.stderr)
@@ -115,7 +115,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     scn = _resolve_scenario(args.scenario)
     changes = {k: v for k, v in (("seed", args.seed), ("duration", args.duration)) if v is not None}
     scn = scn.replace(**changes)
-    from testbed.recording.write import check_output_path, shell_command, write_run_recording
+    from testbed.outputs import check_output_path
+    from testbed.recording import shell_command, write_run_recording
 
     out = check_output_path(args.out or f"runs/{scn.name}-seed{scn.seed}.rrd")
     result = run(scn, args.plant, progress=_Progress(scn.name))
@@ -157,7 +158,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
 def _cmd_view(args: argparse.Namespace) -> int:
     import subprocess
 
-    from testbed.recording.write import viewer_command
+    from testbed.recording import viewer_command
 
     argv, url = viewer_command(args.paths, web=args.web, web_port=args.port, grpc_port=args.grpc_port)
     if url:
@@ -169,14 +170,15 @@ def _cmd_view(args: argparse.Namespace) -> int:
 
 
 def _cmd_info(args: argparse.Namespace) -> int:
-    from testbed.recording.write import describe, read_recording
+    from testbed.recording import describe, read_recording
 
     print(describe(read_recording(args.path)))
     return 0
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
-    from testbed.recording.write import check_output_path, shell_command, write_compare_recording
+    from testbed.outputs import check_output_path
+    from testbed.recording import shell_command, write_compare_recording
 
     out = check_output_path(args.out)
     command = shell_command(["compare", *args.paths, "--out", str(out)])
@@ -222,7 +224,7 @@ def _cmd_identifiability(args: argparse.Namespace) -> int:
     analyses = []
     for source in args.sources:
         if source.endswith(".rrd"):
-            from testbed.recording.write import read_recording
+            from testbed.recording import read_recording
 
             analyses.append(analyse_recording(read_recording(source)))
             continue

@@ -119,7 +119,7 @@ def analyse_run(result, scn) -> dict:
 
 
 def analyse_recording(rec) -> dict:
-    """:func:`analyse` of a run recording (:class:`testbed.recording.write.Recording`).
+    """:func:`analyse` of a run recording (:class:`testbed.recording.read.Recording`).
 
     A recording keeps the true wheel rates and the scenario but not the measured rates, so
     the regressor's Gram is the expected one, and every sample after t = 0 counts as absorbed.

@@ -1,18 +1,8 @@
-"""Null-motion excitation (NME) planners: none, local gradient (eqs. 13-14), receding horizon (eqs. 6-7).
-
-Every planner answers one call, ``plan(t, theta_hat, P, nu, D) -> n``: the excitation
-``n`` (n,) [rad/s^2] that the runner applies as ``nu_dot = D - Gamma(theta_hat) n`` (eq. 5),
-with ``t`` [s], ``theta_hat`` (3n,) the current estimate, ``P`` (3n, 3n) its covariance (None
-from an estimator without one), ``nu`` (n,) the measured wheel rates [rad/s] and ``D`` (n,)
-the nominal command at ``t`` [rad/s^2]. ``reset()`` forgets what a planner kept between calls.
-The planners never see the true axes.
-"""
+"""Receding-horizon null motion excitation, RH-NME (Section 3, eqs. 6-7, the paper's Case 3)."""
 
 from __future__ import annotations
 
-from collections import deque
 from dataclasses import dataclass
-from typing import Protocol
 
 import numpy as np
 from scipy.optimize import minimize
@@ -24,112 +14,12 @@ from estimators.covariance import (
     criterion_horizon_fn,
     criterion_horizon_kron,
     criterion_value,
-    joseph_step,
 )
-from estimators.regressor import as_covariance, as_theta, as_wheel_rates, regressor, require_positive
+from estimators.regressor import as_covariance, as_theta, as_wheel_rates, require_positive
 from testbed.geometry import axes_from_theta, nullspace_projector
 from testbed.planning import rh_line
+from testbed.planning.protocol import as_command
 from testbed.planning.rh_line import LineProblem
-
-
-class Planner(Protocol):
-    """What the runner calls: see the module docstring."""
-
-    def plan(self, t: float, theta_hat: np.ndarray, P: np.ndarray | None, nu: np.ndarray, D: np.ndarray) -> np.ndarray: ...
-
-    def reset(self) -> None: ...
-
-
-def _as_command(D: np.ndarray, n_wheels: int) -> np.ndarray:
-    D = np.asarray(D, dtype=float)
-    if D.shape != (n_wheels,) or not np.all(np.isfinite(D)):
-        raise ValueError(f"D must be a finite ({n_wheels},) wheel acceleration command [rad/s^2], got shape {D.shape}")
-    return D
-
-
-class NoExcitation:
-    """``n = 0``: the nominal command alone (the paper's Case 1 and Fig. 18)."""
-
-    def plan(self, t: float, theta_hat: np.ndarray, P: np.ndarray | None, nu: np.ndarray, D: np.ndarray) -> np.ndarray:
-        return np.zeros(as_wheel_rates(nu).size)
-
-    def reset(self) -> None:
-        pass
-
-
-def excitation_objective(nu_window: np.ndarray, I_w: float) -> tuple[float, np.ndarray]:
-    """Leve & Jah's ``f = sum_ij q_i^T q_j`` (eq. 13) and its gradient w.r.t. the newest rates.
-
-    ``q_i`` are the columns of ``Q = sum_s Y_1(nu_s)^T Y_1(nu_s)`` over the window (eq. 14), so
-    ``f = |Q 1|^2``. With ``Y_1^T Y_1 = I_w^2 (nu nu^T) kron I_3`` and
-    ``(nu nu^T kron I_3) 1 = (1^T nu) (nu kron 1_3)``: ``Q 1 = I_w^2 v kron 1_3`` with
-    ``v = sum_s (1^T nu_s) nu_s``, hence ``f = 3 I_w^4 |v|^2`` and, for the newest sample
-    ``nu``, ``df/dnu = 6 I_w^4 [(1^T nu) v + (v^T nu) 1]``.
-
-    Parameters
-    ----------
-    nu_window : (Nb, n) array
-        Wheel rates [rad/s] of the window, oldest first; the last row is ``nu(t)``.
-    I_w : float
-        Wheel spin inertia [kg m^2].
-
-    Returns
-    -------
-    f : float [(N m s)^4]
-    grad : (n,) array
-        ``df / dnu(t)``.
-    """
-    v = nu_window.T @ nu_window.sum(axis=1)
-    nu = nu_window[-1]
-    I_w4 = I_w**4
-    return 3.0 * I_w4 * float(v @ v), 6.0 * I_w4 * (nu.sum() * v + (v @ nu) * np.ones(nu.size))
-
-
-class LocalGradient:
-    """Local-gradient NME of Leve & Jah (eqs. 13-14, the paper's Case 2).
-
-    ``n = -gain * grad / |grad|``, ``grad = df/dnu(t)`` from :func:`excitation_objective` over
-    the last ``window`` calls (current one included). The paper gives neither gain, window
-    nor normalisation; these choices are ours:
-
-    * sign: with ``nu_dot = D - Gamma n`` the excitation adds ``gain Gamma grad / |grad|`` to
-      ``nu_dot``, whose rate of change of ``f`` is ``grad^T Gamma grad / |grad| >= 0``: it
-      climbs ``f`` within the null space;
-    * ``n`` lies along the full gradient as the paper states; ``Gamma`` removes the part the
-      bus would feel. Unit normalisation makes ``|n| = gain``; ``gain = 1`` gives the order-1
-      excitation of the paper's Fig. 10;
-    * ``window = 10`` samples; ``n = 0`` where the gradient vanishes (all rates zero).
-
-    Parameters
-    ----------
-    I_w : float
-        Wheel spin inertia [kg m^2].
-    gain : float
-        ``|n|`` [rad/s^2], > 0.
-    window : int
-        ``Nb``, the number of samples in ``Q`` (eq. 14), >= 1.
-    """
-
-    def __init__(self, I_w: float, gain: float = 1.0, window: int = 10):
-        self.I_w = require_positive("I_w", I_w)
-        self.gain = require_positive("gain", gain)
-        if not isinstance(window, (int, np.integer)) or window < 1:
-            raise ValueError(f"window must be an integer >= 1 (samples), got {window!r}")
-        self.window = int(window)
-        self._history: deque[np.ndarray] = deque(maxlen=self.window)
-
-    def plan(self, t: float, theta_hat: np.ndarray, P: np.ndarray | None, nu: np.ndarray, D: np.ndarray) -> np.ndarray:
-        """Excitation for this sample; only ``nu`` is used (``f`` does not depend on the rest)."""
-        nu = as_wheel_rates(nu)
-        if self._history and self._history[-1].size != nu.size:
-            raise ValueError(f"nu has {nu.size} wheel rates; earlier calls had {self._history[-1].size} (call reset())")
-        self._history.append(nu.copy())
-        _, grad = excitation_objective(np.array(self._history), self.I_w)
-        norm = np.linalg.norm(grad)
-        return np.zeros(nu.size) if norm == 0.0 else -self.gain / norm * grad
-
-    def reset(self) -> None:
-        self._history.clear()
 
 
 @dataclass(frozen=True)
@@ -331,12 +221,15 @@ class RecedingHorizon:
         self._a = self.I_w**2 * self._kron.R_inv_eigvals
         self.reset()
 
+    def excitation_weight(self, t: float) -> float:
+        return self.rho(t)
+
     def reset(self) -> None:
         self._n_seq: np.ndarray | None = None
         self._fit: tuple[float, np.ndarray] | None = None  # (c, G0) of the last Newton-path call
         self.last_result_: PlanResult | None = None
 
-    def _check(self, theta_hat, P, nu, D) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def check_arguments(self, theta_hat, P, nu, D) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         nu = as_wheel_rates(nu)
         n = nu.size
         theta_hat = as_theta(theta_hat, n, "theta_hat")
@@ -344,11 +237,11 @@ class RecedingHorizon:
             raise ValueError("P is None: RecedingHorizon predicts the covariance, so pair it with an estimator that has one (RLS)")
         if np.shape(P) != (3 * n, 3 * n):
             raise ValueError(f"P must have shape ({3 * n}, {3 * n}) for {n} wheels, got shape {np.shape(P)}")
-        return theta_hat, nu, _as_command(D, n)
+        return theta_hat, nu, as_command(D, n)
 
     def problem(self, t: float, theta_hat: np.ndarray, P: np.ndarray | None, nu: np.ndarray, D: np.ndarray) -> HorizonProblem:
         """The problem (6)-(7) at time ``t`` [s] in all ``Nc n`` variables; arguments as in :meth:`plan`."""
-        theta_hat, nu, D = self._check(theta_hat, P, nu, D)
+        theta_hat, nu, D = self.check_arguments(theta_hat, P, nu, D)
         horizon = criterion_horizon_fn(P, self._kron, self.criterion)
         return HorizonProblem(
             nu0=nu,
@@ -443,89 +336,3 @@ class RecedingHorizon:
             solver="lbfgs",
             n_seq=res.x.reshape(self.horizon, n),
         )
-
-
-def joseph_cost(P: np.ndarray, nu: np.ndarray, D: np.ndarray, Gamma: np.ndarray, R: np.ndarray, I_w: float,
-                rho: float, dT: float, n_seq: np.ndarray) -> float:
-    """Cost (7) of ``n_seq`` (Nc, n) [rad/s^2] the plain way: (6) and the Joseph form (9), step by step.
-
-    Parameters
-    ----------
-    P : (3n, 3n) array
-        ``P_0``.
-    nu : (n,) array
-        ``nu_0`` [rad/s].
-    D : (n,) array
-        Nominal command [rad/s^2].
-    Gamma : (n, n) array
-        Null-space projector.
-    R : (3, 3) array
-        Measurement noise covariance.
-    I_w : float
-        Wheel spin inertia [kg m^2].
-    rho : float
-        Excitation weight.
-    dT : float
-        Step [s].
-    n_seq : (Nc, n) array
-        Excitation sequence.
-    """
-    cost = float(np.trace(P))
-    for n_k in n_seq:
-        nu = nu + dT * (D - Gamma @ n_k)
-        P = joseph_step(P, regressor(nu, I_w), R)
-        cost += float(np.trace(P)) + rho * float(n_k @ n_k)
-    return cost
-
-
-def solve_naive(planner: RecedingHorizon, t: float, theta_hat: np.ndarray, P: np.ndarray, nu: np.ndarray,
-                D: np.ndarray) -> tuple[np.ndarray, float]:
-    """The reference: (6)-(7) solved the way the paper states it, with none of the structure.
-
-    ``scipy.optimize.minimize`` (BFGS, forward-difference gradient) over the ``Nc n`` values of
-    the excitation sequence, each cost by :func:`joseph_cost`, with the planner's settings and
-    ``rho(t)``. As in :class:`RecedingHorizon`, a start from zero is followed by a start from
-    the reflection of its solution and the better solution is kept, and the objective is
-    divided by its value at the start (BFGS's ``gtol`` is absolute).
-
-    Returns
-    -------
-    n_seq : (Nc, n) array
-    cost : float
-        :func:`joseph_cost` of ``n_seq``.
-    """
-    theta_hat, nu, D = planner._check(theta_hat, P, nu, D)
-    n = nu.size
-    Gamma = nullspace_projector(axes_from_theta(theta_hat))
-    args = (np.asarray(P, dtype=float), nu, D, Gamma, planner.R, planner.I_w, planner.rho(t), planner.dT)
-    x0 = np.zeros(planner.horizon * n)
-    scale = joseph_cost(*args, x0.reshape(-1, n))
-
-    def objective(x):
-        return joseph_cost(*args, x.reshape(-1, n)) / scale
-
-    first = minimize(objective, x0, method="BFGS")
-    second = minimize(objective, -first.x, method="BFGS")
-    best = min((first, second), key=lambda r: r.fun)
-    return best.x.reshape(-1, n), float(best.fun) * scale
-
-
-def limit_excitation(n: np.ndarray, Gamma: np.ndarray, nu: np.ndarray, D: np.ndarray, dT: float,
-                     max_speed: float) -> tuple[np.ndarray, bool]:
-    """Scale ``n`` down so the excitation drives no wheel past ``max_speed`` by the next sample.
-
-    The one-step prediction (6), ``nu + dT (D - alpha Gamma n)``, must stay within
-    ``+-max_speed`` [rad/s] for every wheel the nominal command alone keeps within it (a wheel
-    that D drives past the limit is the drive's to clip, not the excitation's). Returns
-    ``alpha n`` with the largest ``alpha`` in [0, 1] that does so, and whether ``alpha < 1``.
-    """
-    base = nu + dT * D
-    step = -dT * (Gamma @ n)
-    alpha = 1.0
-    for b, d in zip(base, step):
-        if abs(b) > max_speed or d == 0.0:
-            continue
-        bound = max_speed if d > 0 else -max_speed
-        alpha = min(alpha, (bound - b) / d)
-    alpha = max(alpha, 0.0)
-    return alpha * n, alpha < 1.0

@@ -1,4 +1,4 @@
-"""Rerun recordings of runs, cross-checks and comparisons, and reading them back.
+"""Rerun recordings of runs, cross-checks and comparisons.
 
 Every recording lives on the timeline ``sim_time`` (a duration, seconds of simulated time)
 and carries a recording property ``testbed`` (``kind``, the summary as JSON, the command
@@ -67,75 +67,22 @@ hand on, and keeps each run's own layout intact. Opening several run recordings 
 switches between them.
 """
 
+
 from __future__ import annotations
 
 import dataclasses
-import importlib
-import json
-import os
-import platform
-import shlex
-import subprocess
-import sys
-import uuid
-import warnings
-from dataclasses import dataclass
 from pathlib import Path
-from urllib.parse import quote
 
 import numpy as np
-import pyarrow as pa
 import rerun as rr
-import rerun.blueprint as rrb
-from rerun.chunk import RrdReader
 from scipy.spatial.transform import Rotation
 
-TIMELINE = "sim_time"
-APP_RUN, APP_CROSSCHECK, APP_COMPARE = "testbed-run", "testbed-crosscheck", "testbed-compare"
-PROPERTY = "testbed"  # the recording property that holds kind, summary and command
-MOMENTUM_DISPLAY_M_PER_NMS = 5.0  # 0.2 N m s (a wheel at 200 rad/s) draws 1 m long
-BUS_HALF_SIZE_M = 0.4
-PACKAGES = {"mujoco": "mujoco", "numpy": "numpy", "scipy": "scipy", "filterpy": "filterpy",
-            "rerun-sdk": "rerun"}  # distribution -> module
-
-GREEN, ORANGE, BLUE, PURPLE, WHITE, GREY = ((80, 200, 120), (255, 150, 40), (80, 160, 255),
-                                            (200, 120, 255), (235, 235, 235), (160, 160, 160))
-XYZ_COLORS = ((230, 80, 80), (80, 190, 80), (80, 130, 240))
-PALETTE = ((31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189),
-           (140, 86, 75), (227, 119, 194), (127, 127, 127), (188, 189, 34), (23, 190, 207))
-
-
-# ----------------------------------------------------------------------------- writing
-
-
-def check_output_path(path) -> Path:
-    """Create the folder of an ``.rrd`` output path and make sure it can be written.
-
-    Called before a run so that a bad ``--out`` is refused before minutes of simulation.
-
-    Raises
-    ------
-    ValueError
-        The path does not end in ``.rrd``, is a directory, or cannot be created or written.
-    """
-    path = Path(path)
-    if path.suffix != ".rrd":
-        raise ValueError(f"--out {path} must end in .rrd (the Rerun viewer recognises recordings by it)")
-    if path.is_dir():
-        raise ValueError(f"--out {path} is a directory; give a file name ending in .rrd")
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-    except OSError as e:
-        raise ValueError(f"--out {path}: cannot create folder {path.parent}: {e.strerror}") from None
-    probe = path.parent / f".{path.name}.{uuid.uuid4().hex[:8]}.probe"
-    try:
-        probe.touch()
-        probe.unlink()
-    except OSError as e:
-        raise ValueError(f"--out {path}: cannot write into {path.parent}: {e.strerror}") from None
-    if path.exists() and not (path.is_file() and os.access(path, os.W_OK)):
-        raise ValueError(f"--out {path} exists and is not a writable regular file")
-    return path
+from testbed.recording.blueprints import compare_blueprint, crosscheck_blueprint, run_blueprint
+from testbed.recording.documents import compare_document, crosscheck_document, plain, run_document
+from testbed.recording.read import read_recording
+from testbed.recording.streams import (APP_COMPARE, APP_CROSSCHECK, APP_RUN, BLUE, BUS_HALF_SIZE_M, GREEN, GREY,
+                                       MOMENTUM_DISPLAY_M_PER_NMS, ORANGE, PALETTE, PURPLE, TIMELINE, WHITE,
+                                       XYZ_COLORS, close_stream, open_stream, send_scalars)
 
 
 def write_run_recording(result, scn, path, command: str) -> Path:
@@ -193,8 +140,8 @@ def write_run_recording(result, scn, path, command: str) -> Path:
     plots = [p for p in plots if len(p[1]) and np.isfinite(p[2]).any()]
     logged = {p[0] for p in plots}
 
-    rec = _open(path, APP_RUN, f"{s['scenario']} seed {s['seed']} ({s['plant']})", _run_blueprint(logged),
-                kind="run", summary=s, command=command, extra={"scenario": _plain(dataclasses.asdict(scn))})
+    rec = open_stream(path, APP_RUN, f"{s['scenario']} seed {s['seed']} ({s['plant']})", run_blueprint(logged),
+                kind="run", summary=s, command=command, extra={"scenario": plain(dataclasses.asdict(scn))})
     rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
     rec.log("world/bus", rr.TransformAxes3D(axis_length=0.6), static=True)
     rec.log("world/bus/box", rr.Boxes3D(half_sizes=[BUS_HALF_SIZE_M] * 3, colors=[GREY],
@@ -216,10 +163,10 @@ def write_run_recording(result, scn, path, command: str) -> Path:
         rec.log(entity, rr.Arrows3D.from_fields(colors=[color], labels=[f"{label} (1 m = {1 / scale:g} N m s)"]),
                 static=True)
     for entity, times, values, names, colors, step in plots:
-        _send_scalars(rec, entity, times, values, names, colors=colors, step=step)
-    rec.log("run/metadata", rr.TextDocument(_run_document(result, scn, command), media_type=rr.MediaType.MARKDOWN),
+        send_scalars(rec, entity, times, values, names, colors=colors, step=step)
+    rec.log("run/metadata", rr.TextDocument(run_document(result, scn, command), media_type=rr.MediaType.MARKDOWN),
             static=True)
-    return _close(rec, path)
+    return close_stream(rec, path)
 
 
 def write_crosscheck_recording(summaries: dict, traces: dict, path, command: str) -> Path:
@@ -241,7 +188,7 @@ def write_crosscheck_recording(summaries: dict, traces: dict, path, command: str
     """
     from testbed.run.crosscheck import TARGETS
 
-    rec = _open(path, APP_CROSSCHECK, "cross-check MuJoCo vs analytic", _crosscheck_blueprint(list(traces)),
+    rec = open_stream(path, APP_CROSSCHECK, "cross-check MuJoCo vs analytic", crosscheck_blueprint(list(traces)),
                 kind="crosscheck", summary=summaries, command=command)
     for start, tr in traces.items():
         wheels = [f"{i + 1}" for i in range(tr.nu_mj.shape[1])]
@@ -250,24 +197,15 @@ def write_crosscheck_recording(summaries: dict, traces: dict, path, command: str
                                                  XYZ_COLORS),
                                                 ("nu", tr.nu_mj, tr.nu_an, [f"ν_{w}" for w in wheels], wheel_colors)):
             for plant, values, width in (("mujoco", mj, 3.0), ("analytic", an, 1.0)):
-                _send_scalars(rec, f"{start}/{quantity}/{plant}", tr.t, values, [f"{n} {plant}" for n in names],
+                send_scalars(rec, f"{start}/{quantity}/{plant}", tr.t, values, [f"{n} {plant}" for n in names],
                               colors=colors, widths=[width] * len(names))
-            _send_scalars(rec, f"{start}/error/{quantity}", tr.t, mj - an, [f"Δ{n}" for n in names], colors=colors)
-        _send_scalars(rec, f"{start}/error/attitude_rad", tr.t, tr.attitude_err, ["attitude error [rad]"])
-        _send_scalars(rec, f"{start}/error/momentum_drift", tr.t, np.linalg.norm(tr.H_N_mj - tr.H_N_mj[0], axis=1),
+            send_scalars(rec, f"{start}/error/{quantity}", tr.t, mj - an, [f"Δ{n}" for n in names], colors=colors)
+        send_scalars(rec, f"{start}/error/attitude_rad", tr.t, tr.attitude_err, ["attitude error [rad]"])
+        send_scalars(rec, f"{start}/error/momentum_drift", tr.t, np.linalg.norm(tr.H_N_mj - tr.H_N_mj[0], axis=1),
                       ["|H_N − H_N(0)| [N m s]"])
-    doc = "\n".join([
-        "# Cross-check: MuJoCo truth vs the analytic twin", "",
-        "Both plants receive the same zero-order-hold wheel command; differences are MuJoCo minus analytic.", "",
-        "## Reproduce", "", "```sh", command, "```", "", f"git revision: {_git_revision()}", "",
-        "## Summary per start", "",
-        _table(["quantity", *summaries], [[k, *(_fmt(s[k]) for s in summaries.values())]
-                                          for k in next(iter(summaries.values()))]), "",
-        "## Targets", "", _table(["target", "value"], [[k, _fmt(v)] for k, v in TARGETS.items()]), "",
-        "## Package versions", "", _versions_table(),
-    ])
+    doc = crosscheck_document(summaries, TARGETS, command)
     rec.log("crosscheck/metadata", rr.TextDocument(doc, media_type=rr.MediaType.MARKDOWN), static=True)
-    return _close(rec, path)
+    return close_stream(rec, path)
 
 
 #: compare entity -> (run entity it comes from, reduction over the components of a sample)
@@ -277,10 +215,6 @@ COMPARED = {
     "excitation_norm": ("excitation/n", lambda v: np.linalg.norm(v, axis=1)),
     "trace_P": ("estimate/trace_P", lambda v: v[:, 0]),
     "h_error_norm": ("estimate/h_error", lambda v: np.linalg.norm(v, axis=1)),
-}
-COMPARE_TITLES = {
-    "param_error_norm": "|θ̂ − θ|", "max_axis_error_deg": "worst axis error [deg]",
-    "excitation_norm": "|n| [rad/s²]", "trace_P": "trace P", "h_error_norm": "|ĥ − h| [N m s]",
 }
 
 
@@ -313,26 +247,17 @@ def write_compare_recording(paths, out, command: str) -> Path:
             raise ValueError(f"{p} is a {r.kind or 'non-testbed'} recording; compare takes `testbed run` recordings")
     labels = _unique_labels([r.summary for r in runs])
     present = [q for q, (src, _) in COMPARED.items() if any(src in r.scalars for r in runs)]
-    rec = _open(out, APP_COMPARE, "compare " + " ".join(labels), _compare_blueprint(present),
+    rec = open_stream(out, APP_COMPARE, "compare " + " ".join(labels), compare_blueprint(present),
                 kind="compare", summary={label: r.summary for label, r in zip(labels, runs)}, command=command)
     for i, (label, r) in enumerate(zip(labels, runs)):
         color = [PALETTE[i % len(PALETTE)]]
         for quantity, (source, reduce) in COMPARED.items():
             if source in r.scalars:
                 t_s, values = r.scalars[source]
-                _send_scalars(rec, f"compare/{quantity}/{label}", t_s, reduce(values), [label], colors=color)
-    rows = [[label, r.summary["scenario"], r.summary["plant"], r.summary["seed"], r.summary["status"],
-             _fmt(r.summary["param_error_norm"]), _fmt(max(r.summary["axis_error_deg"])),
-             _fmt(r.summary["trace_P"]), f"`{p}`"] for label, r, p in zip(labels, runs, paths)]
-    doc = "\n".join([
-        "# Runs side by side", "", "One line per run, the same colour in every plot.", "",
-        _table(["label", "scenario", "plant", "seed", "status", "final |θ̂ − θ|", "worst axis [deg]",
-                "trace P", "file"], rows), "",
-        "## Reproduce", "", "```sh", command, "```", "", "Each run:", "", "```sh",
-        *(r.command for r in runs), "```",
-    ])
+                send_scalars(rec, f"compare/{quantity}/{label}", t_s, reduce(values), [label], colors=color)
+    doc = compare_document(labels, runs, paths, command)
     rec.log("compare/metadata", rr.TextDocument(doc, media_type=rr.MediaType.MARKDOWN), static=True)
-    return _close(rec, out)
+    return close_stream(rec, out)
 
 
 def _unique_labels(summaries: list[dict]) -> list[str]:
@@ -346,368 +271,3 @@ def _unique_labels(summaries: list[dict]) -> list[str]:
         seen[lab] = seen.get(lab, 0) + 1
         out.append(lab if labels.count(lab) == 1 else f"{lab}-{seen[lab]}")
     return out
-
-
-def _open(path, application_id: str, name: str, blueprint, *, kind: str, summary, command: str, extra=None):
-    """A recording stream saving to ``path`` with the blueprint and the ``testbed`` property."""
-    rec = rr.RecordingStream(application_id, recording_id=f"{kind}-{uuid.uuid4().hex}")
-    rec.save(str(path), default_blueprint=blueprint)
-    rec.send_recording_name(name)
-    fields = {"kind": kind, "summary_json": json.dumps(summary), "command": command}
-    fields.update({f"{k}_json": json.dumps(v) for k, v in (extra or {}).items()})
-    rec.send_property(PROPERTY, rr.AnyValues(**fields))
-    return rec
-
-
-def _close(rec, path) -> Path:
-    """Flush everything (the footer included) to the file."""
-    rec.flush()
-    rec.disconnect()
-    return Path(path)
-
-
-def _send_scalars(rec, entity: str, t_s: np.ndarray, values: np.ndarray, names: list[str], *,
-                  colors=None, widths=None, step: bool = False) -> None:
-    """One column batch of scalars (T, k) on ``sim_time`` plus its static legend and style."""
-    values = np.asarray(values, dtype=float).reshape(len(t_s), -1)
-    rec.send_columns(entity, indexes=[rr.TimeColumn(TIMELINE, duration=t_s)],
-                     columns=rr.Scalars.columns(scalars=values))
-    rec.log(entity, rr.SeriesLines(names=names, colors=colors, widths=widths,
-                                   interpolation_mode="StepAfter" if step else None), static=True)
-
-
-# ---------------------------------------------------------------------------- blueprints
-
-
-def _series_view(entity: str, title: str):
-    return rrb.TimeSeriesView(origin=entity, name=title)
-
-
-def _run_blueprint(logged: set[str]):
-    """3D and document left; the identification story right, most telling plots on top."""
-
-    def views(*pairs):
-        return [_series_view(e, title) for e, title in pairs if e in logged]
-
-    def row(*cells):
-        cells = [c for c in cells if c]
-        return rrb.Horizontal(*[c[0] if len(c) == 1 else rrb.Tabs(*c) for c in cells])
-
-    estimate = row(views(("estimate/theta_error_norm", "parameter error |θ̂ − θ|")),
-                   views(("estimate/axis_error_deg", "axis errors [deg]")),
-                   views(("estimate/trace_P", "trace P"), ("estimate/max_sigma", "max 1σ of P")))
-    motion = row(views(("telemetry/nu", "wheel rates ν [rad/s]")),
-                 views(("telemetry/omega_BN_B", "bus rate ω_BN_B [rad/s]")),
-                 views(("excitation/n", "excitation n [rad/s²]"), ("excitation/n_norm", "|n| [rad/s²]"),
-                       ("excitation/rho", "RH weight ρ")))
-    details = row(views(("estimate/theta_error", "θ̂ − θ components")),
-                  views(("estimate/h_error", "momentum estimate error ĥ − h [N m s]")),
-                  views(("telemetry/H_N", "total momentum H_N [N m s]")),
-                  views(("estimate/gram_eig", "wheel-rate Gram eigenvalues [rad²/s²]"),
-                        ("estimate/info_min_eig", "weakest information eigenvalues"),
-                        ("health/drive_accel_error", "drive error [rad/s²]")))
-    left = rrb.Vertical(
-        rrb.Spatial3DView(origin="world", name="bus, spin axes (true green, estimated orange), momentum"),
-        rrb.TextDocumentView(origin="run/metadata", name="run"), row_shares=[3, 2])
-    right = rrb.Vertical(estimate, motion, details, row_shares=[3, 3, 2])
-    return rrb.Blueprint(rrb.Horizontal(left, right, column_shares=[2, 3]))
-
-
-def _crosscheck_blueprint(starts: list[str]):
-    tabs = []
-    for start in starts:
-        tabs.append(rrb.Grid(
-            _series_view(f"{start}/omega_BN_B", f"{start}: ω_BN_B [rad/s], MuJoCo wide, analytic thin"),
-            _series_view(f"{start}/nu", f"{start}: ν [rad/s], MuJoCo wide, analytic thin"),
-            _series_view(f"{start}/error/omega_BN_B", f"{start}: ω error [rad/s]"),
-            _series_view(f"{start}/error/nu", f"{start}: ν error [rad/s]"),
-            _series_view(f"{start}/error/attitude_rad", f"{start}: attitude error [rad]"),
-            _series_view(f"{start}/error/momentum_drift", f"{start}: momentum drift [N m s]"),
-            grid_columns=2, name=start))
-    return rrb.Blueprint(rrb.Horizontal(rrb.Tabs(*tabs), rrb.TextDocumentView(origin="crosscheck/metadata",
-                                                                             name="cross-check"),
-                                        column_shares=[3, 1]))
-
-
-def _compare_blueprint(present: list[str]):
-    plots = [_series_view(f"compare/{q}", COMPARE_TITLES[q]) for q in present]
-    return rrb.Blueprint(rrb.Vertical(rrb.Grid(*plots, grid_columns=2),
-                                      rrb.TextDocumentView(origin="compare/metadata", name="runs"),
-                                      row_shares=[4, 1]))
-
-
-# ---------------------------------------------------------------------------- documents
-
-
-def _run_document(result, scn, command: str) -> str:
-    s = result.summary
-    config = _plain(dataclasses.asdict(scn))
-    top = {k: v for k, v in config.items() if not isinstance(v, dict)}
-    sections = [f"### {k}\n\n{_table(['field', 'value'], [[f, _fmt(x, exact=True)] for f, x in v.items()])}\n"
-                for k, v in config.items() if isinstance(v, dict) and v]
-    status = s["status"] if s["status"] == "completed" else f"**{s['status']}**"
-    return "\n".join([
-        f"# {s['scenario']}: seed {s['seed']}, {s['plant']} plant", "", _escape(scn.description), "",
-        f"Status: {status}; {s['completed_s']:g} s of {s['duration_s']:g} s simulated.", "",
-        "## Reproduce", "", "```sh", command, "```", "", f"git revision: {_git_revision()}", "",
-        "## Final summary", "", _table(["quantity", "value"], [[k, _fmt(v)] for k, v in s.items()]), "",
-        "## What the views show", "",
-        "- 3D: the bus box turns with the true attitude q_BN; green arrows are the true spin axes, orange ones "
-        "the estimate θ̂ (they move as it converges); blue is the wheel momentum h, purple the bus momentum J ω, "
-        f"white the total H_N, drawn at {MOMENTUM_DISPLAY_M_PER_NMS:g} m per N m s.",
-        "- Plots: parameter error, axis errors and covariance on top; wheel rates, bus rate and excitation "
-        "below; error components and momentum at the bottom. Time is `sim_time`, seconds of simulated time.", "",
-        "## Scenario configuration", "",
-        _table(["field", "value"], [[k, _fmt(v, exact=True)] for k, v in top.items()]), "",
-        *sections,
-        "## Package versions", "", _versions_table(),
-    ])
-
-
-def _plain(x):
-    """Dataclass dicts with numpy scalars turned into Python numbers (JSON- and table-ready)."""
-    if isinstance(x, dict):
-        return {k: _plain(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_plain(v) for v in x]
-    if isinstance(x, np.generic):
-        return x.item()
-    return x
-
-
-def _fmt(v, exact: bool = False) -> str:
-    """A table cell: floats to 6 digits, or round-trip exact (configuration) with ``exact``."""
-    if isinstance(v, float):
-        return repr(v) if exact else f"{v:.6g}"
-    if isinstance(v, (list, tuple)):
-        return "(" + ", ".join(_fmt(x, exact) for x in v) + ")"
-    return _escape(str(v))
-
-
-def _escape(text: str) -> str:
-    return text.replace("|", "\\|").replace("\n", " ")
-
-
-def _table(header: list[str], rows: list[list]) -> str:
-    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    lines += ["| " + " | ".join(str(c) for c in r) + " |" for r in rows]
-    return "\n".join(lines)
-
-
-def package_versions() -> dict[str, str]:
-    """Versions of Python and the packages a run depends on (their ``__version__``: a run has them imported)."""
-    out = {"python": platform.python_version()}
-    for dist, module in PACKAGES.items():
-        try:
-            out[dist] = importlib.import_module(module).__version__
-        except (ImportError, AttributeError):
-            out[dist] = "unknown"
-    return out
-
-
-def _versions_table() -> str:
-    return _table(["package", "version"], [[k, v] for k, v in package_versions().items()])
-
-
-def _git_revision() -> str:
-    """``git rev-parse HEAD`` of the checkout holding this file, marked when it has local changes."""
-    here = Path(__file__).resolve().parent
-
-    def git(*args):
-        return subprocess.run(["git", *args], cwd=here, capture_output=True, text=True, timeout=10)
-
-    try:
-        head = git("rev-parse", "HEAD")
-        if head.returncode != 0:
-            return "unknown"
-        dirty = git("status", "--porcelain", "--untracked-files=no").stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        return "unknown"
-    return head.stdout.strip() + (" (with uncommitted changes)" if dirty else "")
-
-
-def shell_command(argv: list[str]) -> str:
-    """A ``testbed ...`` command line, quoted for a POSIX shell."""
-    return shlex.join(["testbed", *argv])
-
-
-# ---------------------------------------------------------------------------- reading
-
-
-@dataclass
-class Recording:
-    """What a recording file holds, read back with ``rerun.chunk.RrdReader``.
-
-    Attributes
-    ----------
-    path : Path
-    application_id, recording_id : str
-    kind : str or None
-        "run", "crosscheck" or "compare"; None for a file not written by the testbed.
-    summary : dict or None
-        The summary stored in the ``testbed`` property.
-    command : str or None
-        The command that reproduces the recording.
-    properties : dict
-        Every field of the ``testbed`` property (JSON fields decoded, ``_json`` dropped).
-    scalars : dict
-        ``{entity: (t_s (T,), values (T, k))}`` for every ``Scalars`` entity on ``sim_time``,
-        sorted by time; entity paths without the leading "/".
-    temporal : dict
-        ``{(entity, component): (t_s (T,), values (T, m))}`` for every numeric component on
-        ``sim_time`` (e.g. ``("world/bus", "Transform3D:quaternion")``, float32 as stored).
-    static : dict
-        ``{(entity, component): list}`` of static components (e.g. the document text).
-    views : list of dict
-        The blueprint's views: ``class`` (e.g. "3D", "TimeSeries"), ``origin``, ``name``.
-    """
-
-    path: Path
-    application_id: str
-    recording_id: str
-    kind: str | None
-    summary: dict | None
-    command: str | None
-    properties: dict
-    scalars: dict
-    temporal: dict
-    static: dict
-    views: list
-
-    @property
-    def entities(self) -> set[str]:
-        return {e for e, _ in self.temporal} | {e for e, _ in self.static}
-
-    @property
-    def time_range_s(self) -> tuple[float, float] | None:
-        ts = [t for t, _ in self.temporal.values() if len(t)]
-        return (min(t[0] for t in ts), max(t[-1] for t in ts)) if ts else None
-
-
-def read_recording(path) -> Recording:
-    """Read a whole ``.rrd`` file (recording and blueprint stores).
-
-    Raises
-    ------
-    FileNotFoundError
-        No such file.
-    ValueError
-        Not a Rerun recording, corrupt, or truncated (no footer: the writer did not finish).
-    """
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"{path}: no such recording file")
-    try:
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always")
-            reader = RrdReader(path)
-            recordings, blueprints = reader.recordings(), reader.blueprints()
-        if any("no footer" in str(w.message) for w in caught):
-            raise ValueError(f"{path} is truncated (no footer): the writer did not finish; record it again")
-        if not recordings:
-            raise ValueError(f"{path} holds no recording")
-        store = recordings[0]
-        chunks = [c.to_record_batch() for c in reader.stream(store=store)]
-        bp_chunks = [c.to_record_batch() for c in reader.stream(store=blueprints[0])] if blueprints else []
-    except RuntimeError as e:
-        raise ValueError(f"{path} is not a readable Rerun recording: {str(e).splitlines()[0]}") from None
-
-    temporal_parts: dict = {}
-    static: dict = {}
-    props: dict = {}
-    for rb in chunks:
-        entity = rb.schema.metadata[b"rerun:entity_path"].decode().lstrip("/")
-        data = [f for f in rb.schema if (f.metadata or {}).get(b"rerun:kind") == b"data"]
-        if entity == f"__properties/{PROPERTY}":
-            props = {f.name: rb.column(f.name).to_pylist()[0][0] for f in data}
-            continue
-        if TIMELINE not in rb.schema.names:
-            for f in data:
-                static[(entity, f.name)] = rb.column(f.name).to_pylist()
-            continue
-        t_s = rb.column(TIMELINE).cast(pa.int64()).to_numpy() * 1e-9
-        for f in data:
-            col = rb.column(f.name)
-            valid = col.is_valid().to_numpy(zero_copy_only=False)
-            flat = col.filter(pa.array(valid))
-            while pa.types.is_list(flat.type) or pa.types.is_fixed_size_list(flat.type):
-                flat = flat.flatten()
-            if not (pa.types.is_floating(flat.type) or pa.types.is_integer(flat.type)):
-                continue
-            temporal_parts.setdefault((entity, f.name), []).append(
-                (t_s[valid], flat.to_numpy(zero_copy_only=False).reshape(int(valid.sum()), -1)))
-    temporal = {}
-    for key, parts in temporal_parts.items():
-        t_s = np.concatenate([p[0] for p in parts])
-        order = np.argsort(t_s, kind="stable")
-        temporal[key] = (t_s[order], np.concatenate([p[1] for p in parts])[order])
-    scalars = {e: v for (e, c), v in temporal.items() if c == "Scalars:scalars"}
-
-    views = []
-    for rb in bp_chunks:
-        entity = rb.schema.metadata[b"rerun:entity_path"].decode()
-        if entity.startswith("/view/") and "ViewBlueprint:class_identifier" in rb.schema.names:
-            get = {n: rb.column(n).to_pylist()[-1] for n in rb.schema.names if n.startswith("ViewBlueprint:")}
-            views.append({"class": get["ViewBlueprint:class_identifier"][0],
-                          "origin": (get.get("ViewBlueprint:space_origin") or ["/"])[0].lstrip("/"),
-                          "name": (get.get("ViewBlueprint:display_name") or [None])[0]})
-
-    decoded = {k.removesuffix("_json"): json.loads(v) if k.endswith("_json") else v for k, v in props.items()}
-    return Recording(path=path, application_id=store.application_id, recording_id=store.recording_id,
-                     kind=decoded.get("kind"), summary=decoded.get("summary"), command=decoded.get("command"),
-                     properties=decoded, scalars=scalars, temporal=temporal, static=static, views=views)
-
-
-def describe(rec: Recording) -> str:
-    """A few lines about a recording for ``testbed info``."""
-    size_mib = rec.path.stat().st_size / 2**20
-    span = rec.time_range_s
-    span_txt = f"{span[0]:g} .. {span[1]:g} s of {TIMELINE}" if span else "no time series"
-    head = [f"{rec.path}: {rec.kind or 'not a testbed'} recording ({rec.application_id}), "
-            f"{size_mib:.2f} MiB, {len(rec.entities)} entities, {len(rec.views)} views in the blueprint"]
-    s = rec.summary
-    if rec.kind == "run":
-        samples = len(rec.scalars["telemetry/nu"][0]) if "telemetry/nu" in rec.scalars else 0
-        head += [
-            f"  scenario {s['scenario']} on {s['plant']}, seed {s['seed']}, status {s['status']}",
-            f"  simulated {s['completed_s']:g} s of {s['duration_s']:g} s ({samples} samples, {span_txt})",
-            f"  final |theta_hat - theta|     {s['param_error_norm']:.4g}",
-            "  final axis errors [deg]       " + ", ".join(f"{a:.3g}" for a in s["axis_error_deg"]),
-            f"  final |h_hat - h| [N m s]     {s['momentum_error_norm']:.3g}",
-        ]
-        if s["trace_P"] is not None:
-            head.append(f"  final trace P, max 1-sigma    {s['trace_P']:.3g}, {s['max_sigma']:.3g}")
-    elif rec.kind == "crosscheck":
-        head.append(f"  {span_txt}")
-        head += [f"  {start}: passes {v['passes']}, max omega err {v['max_omega_err']:.3e} rad/s, "
-                 f"max nu err {v['max_nu_err']:.3e} rad/s, attitude err {v['max_attitude_err']:.3e} rad"
-                 for start, v in s.items()]
-    elif rec.kind == "compare":
-        head += [f"  {label}: {v['scenario']} on {v['plant']}, seed {v['seed']}, final |theta_hat - theta| "
-                 f"{v['param_error_norm']:.4g}" for label, v in s.items()]
-    else:
-        head.append(f"  {span_txt}")
-    if rec.command:
-        head.append(f"  reproduce: {rec.command}")
-    return "\n".join(head)
-
-
-def viewer_command(paths, web: bool = False, web_port: int = 9090,
-                   grpc_port: int = 9876) -> tuple[list[str], str | None]:
-    """The command line of the Rerun viewer shipped in the ``rerun-sdk`` wheel, and the URL with ``web``.
-
-    Every file is read first, so a missing or corrupt one is refused before a viewer starts.
-
-    Raises
-    ------
-    FileNotFoundError, ValueError
-        As :func:`read_recording`.
-    """
-    for p in paths:
-        read_recording(p)
-    argv = [sys.executable, "-m", "rerun_cli", *(str(p) for p in paths)]
-    if not web:
-        return argv, None
-    argv += ["--serve-web", "--bind", "127.0.0.1", "--web-viewer-port", str(web_port), "--port", str(grpc_port)]
-    proxy = quote(f"rerun+http://127.0.0.1:{grpc_port}/proxy", safe="")
-    return argv, f"http://127.0.0.1:{web_port}/?url={proxy}"

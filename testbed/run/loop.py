@@ -36,7 +36,7 @@ from testbed.physics.nominal import paper_nominal
 from testbed.geometry import axes_from_theta, axis_angles_deg, nullspace_projector, quat_to_dcm, theta_from_axes, unit_axes
 from testbed.physics.analytic_plant import AnalyticPlant
 from testbed.physics.mujoco_plant import MujocoPlant, PlantInstability
-from testbed.planning.receding_horizon import LocalGradient, NoExcitation, RecedingHorizon, RhoSchedule, limit_excitation
+from testbed.planning import LocalGradient, NoExcitation, RecedingHorizon, RhoSchedule, limit_excitation
 from testbed.config.scenario import PLANTS, Scenario
 from testbed.physics.sensors import Sensors
 

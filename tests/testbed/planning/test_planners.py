@@ -6,15 +6,9 @@ from estimators.covariance import CRITERIA, predict_covariance_joseph
 from estimators.measurement import measurement_covariance
 from estimators.regressor import regressor
 from testbed.geometry import axes_from_theta, nullspace_projector
-from testbed.planning.receding_horizon import (
-    LocalGradient,
-    NoExcitation,
-    RecedingHorizon,
-    RhoSchedule,
-    excitation_objective,
-    joseph_cost,
-    solve_naive,
-)
+from testbed.planning import LocalGradient, NoExcitation, RecedingHorizon, RhoSchedule
+from testbed.planning.local_gradient import excitation_objective
+from testbed.planning.reference import joseph_cost, solve_naive
 from testbed.run.loop import run
 from testbed.config.scenario import PlannerConfig, get_scenario
 

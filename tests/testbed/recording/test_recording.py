@@ -10,9 +10,11 @@ from rerun.chunk import RrdReader
 from testbed import cli
 from testbed.run.crosscheck import run_crosscheck
 from testbed.physics.mujoco_plant import PlantInstability
-from testbed.recording.write import (APP_COMPARE, APP_RUN, MOMENTUM_DISPLAY_M_PER_NMS, PACKAGES, check_output_path,
-                               read_recording, viewer_command, write_compare_recording, write_crosscheck_recording,
+from testbed.outputs import check_output_path
+from testbed.recording import (read_recording, viewer_command, write_compare_recording, write_crosscheck_recording,
                                write_run_recording)
+from testbed.recording.provenance import PACKAGES
+from testbed.recording.streams import APP_COMPARE, APP_RUN, MOMENTUM_DISPLAY_M_PER_NMS
 from testbed.run.loop import run
 from testbed.config.scenario import get_scenario
 
@@ -276,7 +278,7 @@ def test_cli_crosscheck_and_compare_write_recordings(tmp_path, case3):
 
 
 def test_health_series_are_recorded(tmp_path):
-    from testbed.recording.write import read_recording, write_run_recording
+    from testbed.recording import read_recording, write_run_recording
     from testbed.run.loop import run
     from testbed.config.scenario import get_scenario
 

@@ -8,7 +8,7 @@ import time
 
 import pytest
 
-from testbed.recording.write import read_recording
+from testbed.recording import read_recording
 
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])

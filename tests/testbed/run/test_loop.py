@@ -167,7 +167,7 @@ def test_broken_covariance_is_repaired_and_counted(monkeypatch):
 
 
 def test_speed_limit_constrains_the_excitation():
-    from testbed.planning.receding_horizon import limit_excitation
+    from testbed.planning import limit_excitation
 
     Gamma = nullspace_projector(PAPER.G_B)
     nu, D = np.array([95.0, 0.0, -20.0, 0.0]), np.zeros(4)
@@ -189,7 +189,7 @@ def test_speed_limit_constrains_the_excitation():
 
 
 def test_same_seed_gives_bit_identical_series_and_recordings(tmp_path):
-    from testbed.recording.write import read_recording, write_run_recording
+    from testbed.recording import read_recording, write_run_recording
 
     scn = get_scenario("paper-case3").replace(duration=12.0, seed=5)
     a, b = run(scn), run(scn)

@@ -1,0 +1,33 @@
+"""What every null motion excitation planner answers.
+
+A planner's ``plan(t, theta_hat, P, nu, D) -> n`` returns the excitation ``n`` (n,) [rad/s^2]
+that the loop applies as ``nu_dot = D - Gamma(theta_hat) n`` (eq. 5), with ``t`` [s],
+``theta_hat`` (3n,) the current estimate, ``P`` (3n, 3n) its covariance (None from an
+estimator without one), ``nu`` (n,) the measured wheel rates [rad/s] and ``D`` (n,) the nominal
+command at ``t`` [rad/s^2]. ``reset()`` forgets what a planner kept between calls, and
+``excitation_weight(t)`` is the weight rho(t) of the excitation in its cost (None for a planner
+without one), recorded beside ``n``. The planners never see the true axes.
+"""
+
+from __future__ import annotations
+
+from typing import Protocol
+
+import numpy as np
+
+
+class Planner(Protocol):
+    """What the loop calls: see the module docstring."""
+
+    def plan(self, t: float, theta_hat: np.ndarray, P: np.ndarray | None, nu: np.ndarray, D: np.ndarray) -> np.ndarray: ...
+
+    def reset(self) -> None: ...
+
+    def excitation_weight(self, t: float) -> float | None: ...
+
+
+def as_command(D: np.ndarray, n_wheels: int) -> np.ndarray:
+    D = np.asarray(D, dtype=float)
+    if D.shape != (n_wheels,) or not np.all(np.isfinite(D)):
+        raise ValueError(f"D must be a finite ({n_wheels},) wheel acceleration command [rad/s^2], got shape {D.shape}")
+    return D
