@@ -25,7 +25,7 @@ import rerun as rr
 
 from testbed.recording import write_run_recording
 from testbed.run.loop import run
-from testbed.config.scenario import get_scenario
+from testbed.config import get_scenario
 
 IMPORT_PROBE = ("import time, numpy, scipy.spatial.transform; t = time.perf_counter(); "
                 "import rerun, rerun.blueprint; print(time.perf_counter() - t)")

@@ -32,7 +32,7 @@ from testbed.physics.mujoco_plant import MujocoPlant
 from testbed.planning import RecedingHorizon
 from testbed.planning.reference import joseph_cost, solve_naive
 from testbed.run.loop import make_planner, noise_covariance, run
-from testbed.config.scenario import get_scenario
+from testbed.config import get_scenario
 
 
 HORIZONS = (1, 5, 10, 20, 50)

@@ -66,7 +66,7 @@ def _cmd_export_model(args: argparse.Namespace) -> int:
 
 
 def _cmd_list(args: argparse.Namespace) -> int:
-    from testbed.config.scenario import SCENARIOS
+    from testbed.config import SCENARIOS
 
     width = max(len(n) for n in SCENARIOS)
     for name, scn in SCENARIOS.items():
@@ -97,7 +97,7 @@ class _Progress:
 def _resolve_scenario(ref: str):
     """A registered scenario by name, or a scenario file (``*.toml``)."""
     from testbed.config.files import scenario_from_toml
-    from testbed.config.scenario import get_scenario
+    from testbed.config import get_scenario
 
     return scenario_from_toml(ref) if ref.endswith(".toml") else get_scenario(ref)
 

@@ -76,7 +76,9 @@ import pyarrow.parquet as pq
 from testbed.geometry import unit_axes
 from testbed.run.loop import run
 from testbed.config.files import ScenarioFileError, check_keys, read_toml, scenario_from_toml, validated
-from testbed.config.scenario import PLANTS, Scenario, get_scenario, require_choice, require_integer, require_number
+from testbed.config import Scenario, get_scenario
+from testbed.config.scenario import PLANTS
+from testbed.config.validation import require_choice, require_integer, require_number
 
 TOP_LEVEL = ("name", "scenarios", "runs", "seed", "duration", "plant", "series_interval", "dispersions")
 INITIAL_ESTIMATES = ("base", "truth")

@@ -1,0 +1,14 @@
+"""Configuration, the ground floor of the harness: plain frozen dataclasses validated on construction.
+
+:mod:`~testbed.config.validation` (shared validators), :mod:`~testbed.config.spacecraft`
+(the spacecraft and its presets), :mod:`~testbed.config.scenario` (sensors, estimator,
+planner, the run), :mod:`~testbed.config.registry` (registered scenarios) and
+:mod:`~testbed.config.files` (scenario TOML files).
+"""
+
+from testbed.config.registry import SCENARIOS, get_scenario
+from testbed.config.scenario import EstimatorConfig, PlannerConfig, Scenario, SensorConfig
+from testbed.config.spacecraft import PAPER, PRESETS, REALIZABLE, SpacecraftConfig
+
+__all__ = ["PAPER", "PRESETS", "REALIZABLE", "SCENARIOS", "EstimatorConfig", "PlannerConfig", "Scenario",
+           "SensorConfig", "SpacecraftConfig", "get_scenario"]

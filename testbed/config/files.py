@@ -27,8 +27,8 @@ import difflib
 import tomllib
 from pathlib import Path
 
-from testbed.config.scenario import EstimatorConfig, PlannerConfig, Scenario, get_scenario
-from testbed.physics.sensors import SensorConfig
+from testbed.config.registry import get_scenario
+from testbed.config.scenario import EstimatorConfig, PlannerConfig, Scenario, SensorConfig
 from testbed.config.spacecraft import PRESETS, SpacecraftConfig
 
 TOP_LEVEL = ("base", "name", "description", "duration", "seed", "control_dt", "omega0_BN_B", "nu0")

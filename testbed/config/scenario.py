@@ -1,4 +1,4 @@
-"""Scenario configuration and the registry of the paper's runs (Section 4)."""
+"""Scenario configuration: sensors, estimator, planner and the run itself."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from estimators.covariance import CRITERIA
-from testbed.physics.sensors import SensorConfig
+from testbed.config.validation import require_choice, require_integer, require_nonnegative, require_number
 from testbed.config.spacecraft import PAPER, PAPER_AXES_ESTIMATE_0, SpacecraftConfig
 
 ESTIMATORS = ("rls", "gradient", "rls-bc", "rls-unknown-H")
@@ -17,24 +17,26 @@ PLANNERS = ("none", "local-gradient", "receding-horizon")
 PLANTS = ("mujoco", "analytic")
 
 
-def require_number(value, name: str, positive: bool = True) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value):
-        raise ValueError(f"{name} must be a finite number, got {value!r}")
-    if positive and value <= 0:
-        raise ValueError(f"{name} must be > 0, got {value!r}")
-    return float(value)
+@dataclass(frozen=True)
+class SensorConfig:
+    """1-sigma noise levels (the paper's Section 4 values by default).
 
+    sigma_gyro [rad/s] per axis, sigma_wheel [rad/s] per wheel, sigma_attitude [rad] per
+    axis of a small rotation. The paper assumes the attitude is measured but gives no
+    noise level; with H = 0 it does not enter the measurement (8), so it defaults to 0.
+    dropout_probability is the chance that a sample is lost (beyond the paper: 0).
+    """
 
-def require_integer(value, name: str, minimum: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
-        raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
-    return int(value)
+    sigma_gyro: float = 5e-4
+    sigma_wheel: float = 2.0
+    sigma_attitude: float = 0.0
+    dropout_probability: float = 0.0
 
-
-def require_choice(value, name: str, options: tuple[str, ...]) -> str:
-    if value not in options:
-        raise ValueError(f"{name} must be one of {', '.join(options)}; got {value!r}")
-    return value
+    def __post_init__(self) -> None:
+        for name in ("sigma_gyro", "sigma_wheel", "sigma_attitude", "dropout_probability"):
+            require_nonnegative(getattr(self, name), f"sensors.{name}")
+        if self.dropout_probability >= 1:
+            raise ValueError(f"sensors.dropout_probability must be in [0, 1), got {self.dropout_probability!r}")
 
 
 @dataclass(frozen=True)
@@ -142,50 +144,3 @@ class Scenario:
 
     def replace(self, **changes) -> "Scenario":
         return dataclasses.replace(self, **changes)
-
-
-SCENARIOS: dict[str, Scenario] = {s.name: s for s in (
-    Scenario("paper-case1", "Gradient adaptation (12), no excitation (Section 4.1)",
-             estimator=EstimatorConfig(kind="gradient"), planner=PlannerConfig(kind="none"),
-             paper_figures={"bus_rate": 2, "wheel_rates": 3, "param_error": 4, "momentum_error": 5}),
-    Scenario("paper-case2", "Gradient adaptation (12) + local-gradient NME (13)-(14) (Section 4.2)",
-             estimator=EstimatorConfig(kind="gradient"), planner=PlannerConfig(kind="local-gradient"),
-             paper_figures={"bus_rate": 6, "wheel_rates": 7, "param_error": 8, "momentum_error": 9, "excitation": 10}),
-    Scenario("paper-case3", "RLS (9)-(10) + receding-horizon NME (6)-(7) (Section 4.3)",
-             estimator=EstimatorConfig(kind="rls"), planner=PlannerConfig(kind="receding-horizon"),
-             paper_figures={"rho": 11, "bus_rate": 12, "wheel_rates": 13, "param_error": 14, "momentum_error": 15,
-                            "excitation": 16, "max_sigma": 17}),
-    Scenario("paper-fig18", "RLS (10) without excitation (Fig. 18)",
-             estimator=EstimatorConfig(kind="rls"), planner=PlannerConfig(kind="none"),
-             paper_figures={"param_error": 18}),
-)}
-# Beyond the paper: the errors-in-variables reference (true rates in the regressor), the
-# bias-compensated estimator, and an unknown total momentum.
-SCENARIOS.update({s.name: s for s in (
-    *(base.replace(name=f"{base.name}-true-rates", description=f"{base.description}; true wheel rates in the "
-                   "regressor (errors-in-variables reference)",
-                   estimator=dataclasses.replace(base.estimator, regressor_rates="true"))
-      for base in (SCENARIOS["paper-fig18"], SCENARIOS["paper-case3"])),
-    *(base.replace(name=f"{base.name}-bc", description=f"{base.description}; bias-compensated least squares",
-                   estimator=dataclasses.replace(base.estimator, kind="rls-bc"))
-      for base in (SCENARIOS["paper-fig18"], SCENARIOS["paper-case3"])),
-    SCENARIOS["paper-case3"].replace(
-        name="tumble-unknown-H",
-        description="Case 3 from a tumble with spinning wheels; H_N unknown, estimated with theta",
-        estimator=EstimatorConfig(kind="rls-unknown-H"), omega0_BN_B=(0.01, -0.02, 0.015),
-        nu0=(20.0, -30.0, 40.0, 10.0)),
-)})
-# Beyond the paper: Case 3 with the D- and E-optimal design criteria in place of trace P in (7).
-SCENARIOS.update({s.name: s for s in (
-    SCENARIOS["paper-case3"].replace(
-        name=f"paper-case3-{suffix}", description=f"{SCENARIOS['paper-case3'].description}; {phi} in place of trace P",
-        planner=dataclasses.replace(SCENARIOS["paper-case3"].planner, criterion=criterion))
-    for suffix, phi, criterion in (("dopt", "D-optimal log det P", "logdet"),
-                                   ("eopt", "E-optimal lambda_max(P)", "maxeig"))
-)})
-
-
-def get_scenario(name: str) -> Scenario:
-    if name not in SCENARIOS:
-        raise ValueError(f"unknown scenario {name!r}; `testbed list` shows: {', '.join(SCENARIOS)}")
-    return SCENARIOS[name]

@@ -11,28 +11,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from testbed.config.validation import is_numeric, require_limit, require_matrix, require_nonnegative, require_number
 from testbed.geometry import check_wheel_set, inertia_problem, triangle_problem, unit_axes
-
-
-def _matrix(value, shape: tuple[int, ...], name: str) -> np.ndarray:
-    try:
-        a = np.array(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be numeric, got {value!r}") from None
-    if a.shape != shape:
-        raise ValueError(f"{name} must have shape {shape}, got {a.shape}")
-    if not np.all(np.isfinite(a)):
-        raise ValueError(f"{name} contains NaN or inf: {value!r}")
-    return a
-
-
-def _positive(value, name: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
-        raise ValueError(f"{name} must be a number, got {value!r}")
-    v = float(value)
-    if not np.isfinite(v) or v <= 0:
-        raise ValueError(f"{name} must be a positive finite number, got {value!r}")
-    return v
 
 
 @dataclass(frozen=True)
@@ -87,22 +67,18 @@ class SpacecraftConfig:
     note: str = field(default="", compare=False)
 
     def __post_init__(self) -> None:
-        J = _matrix(self.J_B, (3, 3), "J_B")
-        axes = np.array(self.spin_axes_B, dtype=float) if _is_numeric(self.spin_axes_B) else None
+        J = require_matrix(self.J_B, (3, 3), "J_B")
+        axes = np.array(self.spin_axes_B, dtype=float) if is_numeric(self.spin_axes_B) else None
         if axes is None or axes.ndim != 2 or axes.shape[1] != 3:
             raise ValueError(f"spin_axes_B must be a list of 3-vectors, got {self.spin_axes_B!r}")
         check_wheel_set(unit_axes(axes.T))
         n = axes.shape[0]
         for name in ("I_spin", "I_transverse", "wheel_mass", "bus_mass"):
-            _positive(getattr(self, name), name)
+            require_number(getattr(self, name), name)
         for name in ("max_wheel_torque", "max_wheel_speed"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or np.isnan(v) or v <= 0:
-                raise ValueError(f"{name} must be a positive number or inf (no limit), got {v!r}")
+            require_limit(getattr(self, name), name)
         for name in ("wheel_coulomb_friction", "wheel_viscous_friction"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v) or v < 0:
-                raise ValueError(f"{name} must be a finite number >= 0, got {v!r}")
+            require_nonnegative(getattr(self, name), name)
         if self.wheel_coulomb_friction >= self.max_wheel_torque:
             raise ValueError(f"wheel_coulomb_friction = {self.wheel_coulomb_friction} N m must be below "
                              f"max_wheel_torque = {self.max_wheel_torque} N m, or the wheels can never turn")
@@ -112,7 +88,7 @@ class SpacecraftConfig:
                 "no rigid axisymmetric wheel has that; raise I_transverse"
             )
         if self.wheel_positions_B is not None:
-            _matrix(self.wheel_positions_B, (n, 3), "wheel_positions_B")
+            require_matrix(self.wheel_positions_B, (n, 3), "wheel_positions_B")
         if not isinstance(self.allow_nonphysical_inertia, bool):
             raise ValueError(f"allow_nonphysical_inertia must be true or false, got {self.allow_nonphysical_inertia!r}")
         for label, M in (("J_B", J), ("the bus (J_B minus the wheels)", self.bus_inertia_B())):
@@ -171,14 +147,6 @@ class SpacecraftConfig:
         for i, r in enumerate(self.positions_B):
             J -= self.wheel_inertia_B(i) + shift(self.wheel_mass, r)
         return J - shift(self.bus_mass, self.bus_com_B())
-
-
-def _is_numeric(value) -> bool:
-    try:
-        np.array(value, dtype=float)
-    except (TypeError, ValueError):
-        return False
-    return True
 
 
 PAPER_AXES = (

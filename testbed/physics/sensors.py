@@ -6,36 +6,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from testbed.config import SensorConfig
 from testbed.geometry import quat_mul
 from testbed.physics.plant import PlantState
-
-
-def _nonnegative(value, name: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value) or value < 0:
-        raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
-    return float(value)
-
-
-@dataclass(frozen=True)
-class SensorConfig:
-    """1-sigma noise levels (the paper's Section 4 values by default).
-
-    sigma_gyro [rad/s] per axis, sigma_wheel [rad/s] per wheel, sigma_attitude [rad] per
-    axis of a small rotation. The paper assumes the attitude is measured but gives no
-    noise level; with H = 0 it does not enter the measurement (8), so it defaults to 0.
-    dropout_probability is the chance that a sample is lost (beyond the paper: 0).
-    """
-
-    sigma_gyro: float = 5e-4
-    sigma_wheel: float = 2.0
-    sigma_attitude: float = 0.0
-    dropout_probability: float = 0.0
-
-    def __post_init__(self) -> None:
-        for name in ("sigma_gyro", "sigma_wheel", "sigma_attitude", "dropout_probability"):
-            _nonnegative(getattr(self, name), f"sensors.{name}")
-        if self.dropout_probability >= 1:
-            raise ValueError(f"sensors.dropout_probability must be in [0, 1), got {self.dropout_probability!r}")
 
 
 @dataclass(frozen=True)

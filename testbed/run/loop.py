@@ -37,7 +37,8 @@ from testbed.geometry import axes_from_theta, axis_angles_deg, nullspace_project
 from testbed.physics.analytic_plant import AnalyticPlant
 from testbed.physics.mujoco_plant import MujocoPlant, PlantInstability
 from testbed.planning import LocalGradient, NoExcitation, RecedingHorizon, RhoSchedule, limit_excitation
-from testbed.config.scenario import PLANTS, Scenario
+from testbed.config import Scenario
+from testbed.config.scenario import PLANTS
 from testbed.physics.sensors import Sensors
 
 

@@ -9,7 +9,7 @@ from testbed.campaign.spec import (Campaign, Dispersions, campaign_from_toml, da
 from testbed.campaign.report import PERCENTILES, scenario_statistics, write_report
 from testbed.cli import main
 from testbed.geometry import axis_angles_deg
-from testbed.config.scenario import get_scenario
+from testbed.config import get_scenario
 
 SMALL = """
     name = "small"

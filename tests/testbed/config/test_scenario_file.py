@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from testbed.config.files import ScenarioFileError, scenario_from_toml
-from testbed.config.scenario import get_scenario
+from testbed.config import get_scenario
 
 
 def write(tmp_path, text, name="s.toml"):

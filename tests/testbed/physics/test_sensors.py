@@ -2,7 +2,8 @@ import numpy as np
 import pytest
 
 from testbed.physics.plant import PlantState
-from testbed.physics.sensors import SensorConfig, Sensors
+from testbed.config import SensorConfig
+from testbed.physics.sensors import Sensors
 
 
 def state():

@@ -10,7 +10,7 @@ from testbed.planning import LocalGradient, NoExcitation, RecedingHorizon, RhoSc
 from testbed.planning.local_gradient import excitation_objective
 from testbed.planning.reference import joseph_cost, solve_naive
 from testbed.run.loop import run
-from testbed.config.scenario import PlannerConfig, get_scenario
+from testbed.config import PlannerConfig, get_scenario
 
 I_W = 1e-3
 R = measurement_covariance(np.diag([10.0, 20.0, 60.0]), 5e-4, 2.0, I_W)

@@ -16,7 +16,7 @@ from testbed.recording import (read_recording, viewer_command, write_compare_rec
 from testbed.recording.provenance import PACKAGES
 from testbed.recording.streams import APP_COMPARE, APP_RUN, MOMENTUM_DISPLAY_M_PER_NMS
 from testbed.run.loop import run
-from testbed.config.scenario import get_scenario
+from testbed.config import get_scenario
 
 F32 = dict(rtol=1e-6, atol=1e-7)  # transforms and arrows are stored float32
 RUN_SCALARS = {"telemetry/omega_BN_B", "telemetry/nu", "telemetry/H_N", "excitation/n", "excitation/n_norm",
@@ -280,7 +280,7 @@ def test_cli_crosscheck_and_compare_write_recordings(tmp_path, case3):
 def test_health_series_are_recorded(tmp_path):
     from testbed.recording import read_recording, write_run_recording
     from testbed.run.loop import run
-    from testbed.config.scenario import get_scenario
+    from testbed.config import get_scenario
 
     scn = get_scenario("paper-case1").replace(duration=6.0)
     result = run(scn)

@@ -9,7 +9,7 @@ import pytest
 
 from estimators.identifiability import information_matrix
 from testbed.run.loop import noise_covariance, run
-from testbed.config.scenario import EstimatorConfig, PlannerConfig, Scenario, get_scenario
+from testbed.config import EstimatorConfig, PlannerConfig, Scenario, get_scenario
 
 FIG18_S = 300.0
 

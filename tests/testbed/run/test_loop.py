@@ -8,7 +8,7 @@ import pytest
 from testbed.geometry import nullspace_projector, theta_from_axes
 from testbed.physics.mujoco_plant import MujocoPlant, PlantInstability
 from testbed.run.loop import noise_covariance, run
-from testbed.config.scenario import SCENARIOS, get_scenario
+from testbed.config import SCENARIOS, get_scenario
 from testbed.config.spacecraft import PAPER, PAPER_AXES_ESTIMATE_0
 
 SUMMARY_KEYS = {"scenario", "plant", "duration_s", "seed", "param_error_norm", "axis_error_deg",

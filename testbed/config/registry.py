@@ -1,0 +1,53 @@
+"""The registered scenarios: the paper's four runs (Section 4) and the testbed's own beside them."""
+
+from __future__ import annotations
+
+import dataclasses
+
+from testbed.config.scenario import EstimatorConfig, PlannerConfig, Scenario
+
+SCENARIOS: dict[str, Scenario] = {s.name: s for s in (
+    Scenario("paper-case1", "Gradient adaptation (12), no excitation (Section 4.1)",
+             estimator=EstimatorConfig(kind="gradient"), planner=PlannerConfig(kind="none"),
+             paper_figures={"bus_rate": 2, "wheel_rates": 3, "param_error": 4, "momentum_error": 5}),
+    Scenario("paper-case2", "Gradient adaptation (12) + local-gradient NME (13)-(14) (Section 4.2)",
+             estimator=EstimatorConfig(kind="gradient"), planner=PlannerConfig(kind="local-gradient"),
+             paper_figures={"bus_rate": 6, "wheel_rates": 7, "param_error": 8, "momentum_error": 9, "excitation": 10}),
+    Scenario("paper-case3", "RLS (9)-(10) + receding-horizon NME (6)-(7) (Section 4.3)",
+             estimator=EstimatorConfig(kind="rls"), planner=PlannerConfig(kind="receding-horizon"),
+             paper_figures={"rho": 11, "bus_rate": 12, "wheel_rates": 13, "param_error": 14, "momentum_error": 15,
+                            "excitation": 16, "max_sigma": 17}),
+    Scenario("paper-fig18", "RLS (10) without excitation (Fig. 18)",
+             estimator=EstimatorConfig(kind="rls"), planner=PlannerConfig(kind="none"),
+             paper_figures={"param_error": 18}),
+)}
+# Beyond the paper: the errors-in-variables reference (true rates in the regressor), the
+# bias-compensated estimator, and an unknown total momentum.
+SCENARIOS.update({s.name: s for s in (
+    *(base.replace(name=f"{base.name}-true-rates", description=f"{base.description}; true wheel rates in the "
+                   "regressor (errors-in-variables reference)",
+                   estimator=dataclasses.replace(base.estimator, regressor_rates="true"))
+      for base in (SCENARIOS["paper-fig18"], SCENARIOS["paper-case3"])),
+    *(base.replace(name=f"{base.name}-bc", description=f"{base.description}; bias-compensated least squares",
+                   estimator=dataclasses.replace(base.estimator, kind="rls-bc"))
+      for base in (SCENARIOS["paper-fig18"], SCENARIOS["paper-case3"])),
+    SCENARIOS["paper-case3"].replace(
+        name="tumble-unknown-H",
+        description="Case 3 from a tumble with spinning wheels; H_N unknown, estimated with theta",
+        estimator=EstimatorConfig(kind="rls-unknown-H"), omega0_BN_B=(0.01, -0.02, 0.015),
+        nu0=(20.0, -30.0, 40.0, 10.0)),
+)})
+# Beyond the paper: Case 3 with the D- and E-optimal design criteria in place of trace P in (7).
+SCENARIOS.update({s.name: s for s in (
+    SCENARIOS["paper-case3"].replace(
+        name=f"paper-case3-{suffix}", description=f"{SCENARIOS['paper-case3'].description}; {phi} in place of trace P",
+        planner=dataclasses.replace(SCENARIOS["paper-case3"].planner, criterion=criterion))
+    for suffix, phi, criterion in (("dopt", "D-optimal log det P", "logdet"),
+                                   ("eopt", "E-optimal lambda_max(P)", "maxeig"))
+)})
+
+
+def get_scenario(name: str) -> Scenario:
+    if name not in SCENARIOS:
+        raise ValueError(f"unknown scenario {name!r}; `testbed list` shows: {', '.join(SCENARIOS)}")
+    return SCENARIOS[name]
