@@ -32,7 +32,9 @@ import time
 import numpy as np
 import pyarrow.parquet as pq
 
-from testbed.campaign.spec import campaign_from_toml, dask_client, run_campaign
+from testbed.campaign.cluster import dask_client
+from testbed.campaign.execute import run_campaign
+from testbed.campaign.spec import campaign_from_toml
 
 
 def peak_rss_bytes() -> int:
@@ -42,7 +44,7 @@ def peak_rss_bytes() -> int:
 
 def warm_up() -> None:
     """Import what a run needs, so that the timed campaign measures runs, not imports."""
-    import testbed.campaign.spec  # noqa: F401
+    import testbed.campaign.execute  # noqa: F401
 
 
 def measure(campaign, workers: int) -> dict:

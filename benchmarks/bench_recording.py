@@ -24,7 +24,7 @@ from pathlib import Path
 import rerun as rr
 
 from testbed.recording import write_run_recording
-from testbed.run.loop import run
+from testbed.run import run
 from testbed.config import get_scenario
 
 IMPORT_PROBE = ("import time, numpy, scipy.spatial.transform; t = time.perf_counter(); "

@@ -17,6 +17,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.linalg import block_diag
 
+from estimators.protocol import UpdateContext
 from estimators.regressor import as_covariance, as_theta, regressor, require_positive
 from estimators.rls import RecursiveLeastSquares
 
@@ -51,6 +52,8 @@ class AugmentedMomentumRLS(RecursiveLeastSquares):
         Joint covariance of ``[theta; H_N]``.
     """
 
+    estimates_momentum = True
+
     def __init__(self, theta0: np.ndarray, P0: np.ndarray, R: np.ndarray, I_w: float,
                  H0_N: np.ndarray = (0.0, 0.0, 0.0), pH0: float = 1.0):
         theta0 = as_theta(theta0, name="theta0")
@@ -78,7 +81,8 @@ class AugmentedMomentumRLS(RecursiveLeastSquares):
     def P_full_(self) -> np.ndarray:
         return self._kf.P.copy()
 
-    def update(self, nu: np.ndarray, y: np.ndarray, dt: float | None = None, C_BN: np.ndarray | None = None) -> None:
+    def update(self, nu: np.ndarray, y: np.ndarray, dt: float | None = None,
+               context: UpdateContext | None = None) -> None:
         """Absorb one measurement.
 
         Parameters
@@ -89,17 +93,19 @@ class AugmentedMomentumRLS(RecursiveLeastSquares):
             ``-J omega_meas`` [N m s]: eq. (8) without the momentum term.
         dt : float, optional
             Ignored (the common estimator call).
-        C_BN : (3, 3) array
-            ``C(q_BN)``, bus to inertial (``v_N = C_BN v_B``), at the sample; required.
+        context : UpdateContext
+            ``context.C_BN``, ``C(q_BN)`` bus to inertial (``v_N = C_BN v_B``) at the sample,
+            is required; ``context.R`` replaces ``R`` for this sample.
         """
         y = np.asarray(y, dtype=float)
         if y.shape != (3,) or not np.all(np.isfinite(y)):
             raise ValueError(f"y must be a finite (3,) measurement [N m s], got {y!r}")
-        C_BN = np.asarray(C_BN, dtype=float) if C_BN is not None else None
+        C_BN = None if context is None or context.C_BN is None else np.asarray(context.C_BN, dtype=float)
         if C_BN is None or C_BN.shape != (3, 3) or not np.all(np.isfinite(C_BN)):
             raise ValueError("C_BN must be the finite (3, 3) attitude matrix C(q_BN) of the sample")
         Y1 = regressor(nu, self.I_w)
         if Y1.shape[1] != self.m:
             raise ValueError(f"nu has {Y1.shape[1] // 3} wheel rates; the estimate has {self.m // 3} wheels")
-        self._kf.update(y.reshape(3, 1), R=self.R, H=np.hstack([Y1, -C_BN.T]))
+        R = self.R if context.R is None else as_covariance(context.R, 3, "context.R")
+        self._kf.update(y.reshape(3, 1), R=R, H=np.hstack([Y1, -C_BN.T]))
         self.n_updates_ += 1

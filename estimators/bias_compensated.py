@@ -31,6 +31,7 @@ from __future__ import annotations
 import numpy as np
 
 from estimators.identifiability import EXCITED_NOISE_SPREADS, as_rate_history, excited_directions, noise_floor
+from estimators.protocol import UpdateContext
 from estimators.regressor import as_covariance, as_theta, require_positive
 
 
@@ -70,6 +71,8 @@ class BiasCompensatedLeastSquares:
         Which eigen-directions of ``G_c`` (ascending) count as excited.
     """
 
+    estimates_momentum = False
+
     def __init__(self, theta0: np.ndarray, p0: float, R: np.ndarray, I_w: float, sigma_wheel: float,
                  n_spreads: float = EXCITED_NOISE_SPREADS):
         theta0 = as_theta(theta0, name="theta0")
@@ -88,8 +91,12 @@ class BiasCompensatedLeastSquares:
         self.n_updates_ = 0
         self._solve()
 
-    def update(self, nu: np.ndarray, y: np.ndarray, dt: float | None = None) -> None:
-        """Absorb one measurement: ``nu`` (n,) measured rates [rad/s], ``y`` (3,) [N m s] (eq. 8); ``dt`` ignored."""
+    def update(self, nu: np.ndarray, y: np.ndarray, dt: float | None = None,
+               context: UpdateContext | None = None) -> None:
+        """Absorb one measurement: ``nu`` (n,) measured rates [rad/s], ``y`` (3,) [N m s] (eq. 8).
+
+        ``dt`` and ``context`` are accepted for the common call and ignored: the compensation
+        subtracts a noise term computed with the one constant ``R``."""
         self.absorb(np.asarray(nu, dtype=float)[None, :], np.asarray(y, dtype=float)[None, :])
 
     def absorb(self, nus: np.ndarray, ys: np.ndarray) -> None:

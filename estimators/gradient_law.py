@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from estimators.protocol import UpdateContext
 from estimators.regressor import as_theta, regressor, require_positive
 
 
@@ -45,6 +46,7 @@ class GradientAdaptation:
     """
 
     P_ = None
+    estimates_momentum = False
 
     def __init__(self, theta0: np.ndarray, I_w: float, gamma: float = 10.0):
         self.theta_ = as_theta(theta0, name="theta0").copy()
@@ -52,8 +54,12 @@ class GradientAdaptation:
         self.gamma = require_positive("gamma", gamma)
         self.n_updates_ = 0
 
-    def update(self, nu: np.ndarray, y: np.ndarray, dt: float) -> None:
-        """Integrate (12) over ``dt`` [s] with ``nu`` (n,) [rad/s] and ``y`` (3,) [N m s] held."""
+    def update(self, nu: np.ndarray, y: np.ndarray, dt: float | None = None,
+               context: UpdateContext | None = None) -> None:
+        """Integrate (12) over ``dt`` [s] with ``nu`` (n,) [rad/s] and ``y`` (3,) [N m s] held.
+
+        ``context`` is accepted for the common call; the law uses none of it (it has no ``R``).
+        """
         y = np.asarray(y, dtype=float)
         if y.shape != (3,) or not np.all(np.isfinite(y)):
             raise ValueError(f"y must be a finite (3,) measurement [N m s], got {y!r}")
@@ -66,3 +72,7 @@ class GradientAdaptation:
         phi = 1.0 if x == 0.0 else -np.expm1(-x) / x
         self.theta_ = self.theta_ + self.gamma * dt * phi * (Y1.T @ (y - Y1 @ self.theta_))
         self.n_updates_ += 1
+
+    def repair_covariance(self) -> bool:
+        """Nothing to repair: the law carries no covariance."""
+        return False

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 from filterpy.kalman import KalmanFilter
 
+from estimators.protocol import UpdateContext
 from estimators.regressor import as_covariance, as_theta, regressor, require_positive
 
 
@@ -38,6 +39,8 @@ class RecursiveLeastSquares:
         Number of measurements absorbed.
     """
 
+    estimates_momentum = False
+
     def __init__(self, theta0: np.ndarray, P0: np.ndarray, R: np.ndarray, I_w: float):
         theta0 = as_theta(theta0, name="theta0")
         self.R = as_covariance(R, 3, "R")
@@ -57,7 +60,8 @@ class RecursiveLeastSquares:
     def P_(self) -> np.ndarray:
         return self._kf.P.copy()
 
-    def update(self, nu: np.ndarray, y: np.ndarray, dt: float | None = None) -> None:
+    def update(self, nu: np.ndarray, y: np.ndarray, dt: float | None = None,
+               context: UpdateContext | None = None) -> None:
         """Absorb one measurement (eqs. 9-10).
 
         Parameters
@@ -67,7 +71,9 @@ class RecursiveLeastSquares:
         y : (3,) array
             Measurement ``H_B - J omega`` [N m s] (eq. 8).
         dt : float, optional
-            Ignored; accepted so that RLS and :class:`GradientAdaptation` share one call.
+            Ignored; accepted so that every estimator shares one call.
+        context : UpdateContext, optional
+            ``context.R`` replaces the constructor's ``R`` for this sample.
         """
         y = np.asarray(y, dtype=float)
         if y.shape != (3,) or not np.all(np.isfinite(y)):
@@ -76,7 +82,8 @@ class RecursiveLeastSquares:
         if Y1.shape[1] != self._kf.dim_x:
             raise ValueError(f"nu has {Y1.shape[1] // 3} wheel rates; the estimate has {self._kf.dim_x // 3} wheels")
         # With H given, filterpy does not reshape z and a 1-D z would broadcast x to (3n, 3).
-        self._kf.update(y.reshape(3, 1), R=self.R, H=Y1)
+        R = self.R if context is None or context.R is None else as_covariance(context.R, 3, "context.R")
+        self._kf.update(y.reshape(3, 1), R=R, H=Y1)
         self.n_updates_ += 1
 
     def repair_covariance(self, min_eigenvalue: float = 1e-15) -> bool:

@@ -20,7 +20,6 @@ import subprocess
 import sys
 import tempfile
 import time
-from contextlib import contextmanager
 from pathlib import Path
 
 import mujoco
@@ -31,36 +30,21 @@ from testbed.planning import rh_line
 from testbed.physics.mujoco_plant import MujocoPlant
 from testbed.planning import RecedingHorizon
 from testbed.planning.reference import joseph_cost, solve_naive
-from testbed.run.loop import make_planner, noise_covariance, run
+from testbed.planning.protocol import RecordingPlanner
+from testbed.run import run
+from testbed.run.parts import make_planner, noise_covariance
 from testbed.config import get_scenario
 
 
 HORIZONS = (1, 5, 10, 20, 50)
 
 
-@contextmanager
-def _recording_plans(states: list):
-    """Append the arguments of every ``RecedingHorizon.plan`` call to ``states`` meanwhile."""
-    plan = RecedingHorizon.plan
-
-    def recording(self, t, theta_hat, P, nu, D):
-        states.append((t, np.array(theta_hat, dtype=float), np.array(P, dtype=float), np.array(nu, dtype=float),
-                       np.array(D, dtype=float)))
-        return plan(self, t, theta_hat, P, nu, D)
-
-    RecedingHorizon.plan = recording
-    try:
-        yield
-    finally:
-        RecedingHorizon.plan = plan
-
-
 def run_states(duration: float, plant: str = "mujoco") -> list:
     """The planner's arguments at each step of paper-case3 run for ``duration`` [s]."""
-    states: list = []
-    with _recording_plans(states):
-        run(get_scenario("paper-case3").replace(duration=duration), plant_kind=plant)
-    return states
+    scn = get_scenario("paper-case3").replace(duration=duration, plant=plant)
+    recorder = RecordingPlanner(make_planner(scn, noise_covariance(scn)))
+    run(scn, planner=recorder)
+    return recorder.states
 
 
 def make_case3_planner(horizon: int = 10) -> RecedingHorizon:
@@ -151,18 +135,19 @@ def plan_breakdown(states: list, passes: int = 2000) -> dict:
     for state in states[:k]:
         planner.plan(*state)
     t, theta_hat, P, nu, D = states[k]
-    fit, n_seq = planner._fit, planner._n_seq
+    memory = planner.memory()
+    fit = memory[0]
 
     def whole():
-        planner._fit, planner._n_seq = fit, n_seq
+        planner.restore(memory)
         planner.plan(t, theta_hat, P, nu, D)
 
     basis, _ = rh_line.null_line_basis(theta_hat)
     guess = (fit[0], fit[1] + np.outer(nu, nu))
-    warm = planner._warm_start(4)  # n_seq shifted, as the timed plan call uses it
+    warm = planner.warm_start(4)  # n_seq shifted, as the timed plan call uses it
     out = {"plan_us": median_us(whole), "svd_us": median_us(lambda: rh_line.null_line_basis(theta_hat)),
-           "kron_guess_test_us": median_us(lambda: planner._kron.fit(P, guess)),
-           "kernel_us": median_us(lambda: rh_line.plan(*guess, planner._a, basis, nu, D, planner.dT, planner.rho(t),
+           "kron_guess_test_us": median_us(lambda: planner.kron.fit(P, guess)),
+           "kernel_us": median_us(lambda: rh_line.plan(*guess, planner.info_weights, basis, nu, D, planner.dT, planner.rho(t),
                                                        np.trace(P), warm, 10, planner.newton_tol, planner.max_iter))}
     hessian_evaluations = {}
     for N in HORIZONS:
@@ -226,7 +211,7 @@ def scaling_in_duration(durations: list[float]) -> dict:
     """Run time [s] of paper-case3 (no recording) for each duration; slope of a linear fit."""
     times = {}
     for T in durations:
-        times[T] = run(get_scenario("paper-case3").replace(duration=T)).summary["wall_s"]
+        times[T] = run(get_scenario("paper-case3").replace(duration=T)).summary.wall_s
     x, y = np.array(durations), np.array([times[T] for T in durations])
     slope, intercept = np.polyfit(x, y, 1)
     resid = float(np.max(np.abs(y - (slope * x + intercept)) / y))

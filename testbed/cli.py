@@ -110,28 +110,29 @@ def _cmd_validate(args: argparse.Namespace) -> int:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from testbed.run.loop import run
-
-    scn = _resolve_scenario(args.scenario)
-    changes = {k: v for k, v in (("seed", args.seed), ("duration", args.duration)) if v is not None}
-    scn = scn.replace(**changes)
     from testbed.outputs import check_output_path
     from testbed.recording import shell_command, write_run_recording
+    from testbed.run import run
+    from testbed.run.results import summary_lines
 
+    scn = _resolve_scenario(args.scenario)
+    changes = {k: v for k, v in (("seed", args.seed), ("duration", args.duration), ("plant", args.plant))
+               if v is not None}
+    scn = scn.replace(**changes)
     out = check_output_path(args.out or f"runs/{scn.name}-seed{scn.seed}.rrd")
-    result = run(scn, args.plant, progress=_Progress(scn.name))
+    result = run(scn, progress=_Progress(scn.name))
     # A stopped run is recorded too: what it completed is worth inspecting.
     command = shell_command(["run", args.scenario, "--seed", str(scn.seed), "--duration", repr(scn.duration),
-                             "--plant", args.plant, "--out", str(out)])
+                             "--plant", scn.plant, "--out", str(out)])
     print(f"wrote {write_run_recording(result, scn, out, command)}", file=sys.stderr)
+    s = result.summary.to_dict()
     # The summary beside the recording: complete, or marked with why the run stopped early.
-    out.with_suffix(".json").write_text(json.dumps(result.summary, indent=2) + "\n")
+    out.with_suffix(".json").write_text(json.dumps(s, indent=2) + "\n")
     if args.figures:
         from testbed.analysis.figures import write_figures
 
         paths = write_figures(result.summary, result.series, args.figures, scn.paper_figures)
         print(f"wrote {len(paths)} figures to {args.figures}", file=sys.stderr)
-    s = result.summary
     code = 0 if s["status"] == "completed" else 130 if s["status"] == "interrupted" else 1
     if args.json:
         print(json.dumps(s))
@@ -140,17 +141,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
           f"estimator {s['estimator']}, planner {s['planner']}")
     if code:
         print(f"  status {s['status']} after {s['completed_s']:g} s")
-    print(f"  final |theta_hat - theta|     {s['param_error_norm']:.4g}")
-    print("  final axis errors [deg]       " + ", ".join(f"{a:.3g}" for a in s["axis_error_deg"]))
-    if s.get("axis_error_unit_deg") is not None:
-        print("  unit-norm axes errors [deg]   " + ", ".join(f"{a:.3g}" for a in s["axis_error_unit_deg"]))
-    if s.get("H_N_error_norm") is not None:
-        print(f"  final |H_N_hat - H_N| [N m s] {s['H_N_error_norm']:.3g}")
-    print(f"  final |h_hat - h| [N m s]     {s['momentum_error_norm']:.3g}")
-    print(f"  max |n| [rad/s^2]             {s['max_excitation_norm']:.3g}")
-    print(f"  max |omega| [rad/s]           {s['max_bus_rate']:.3g}")
-    if s["trace_P"] is not None:
-        print(f"  final trace P, max 1-sigma    {s['trace_P']:.3g}, {s['max_sigma']:.3g}")
+    print("\n".join(summary_lines(s)))
     print(f"  wall time [s]                 {s['wall_s']:.1f}")
     return code
 
@@ -194,7 +185,9 @@ def _campaign_progress(done: int, total: int, row: dict) -> None:
 
 
 def _cmd_campaign(args: argparse.Namespace) -> int:
-    from testbed.campaign.spec import campaign_from_toml, dask_client, run_campaign
+    from testbed.campaign.cluster import dask_client
+    from testbed.campaign.execute import run_campaign
+    from testbed.campaign.spec import campaign_from_toml
 
     campaign = campaign_from_toml(args.path)
     out = args.out or f"runs/campaigns/{campaign.name}"
@@ -228,11 +221,12 @@ def _cmd_identifiability(args: argparse.Namespace) -> int:
 
             analyses.append(analyse_recording(read_recording(source)))
             continue
-        from testbed.run.loop import run
+        from testbed.run import run
 
         scn = _resolve_scenario(source)
-        scn = scn.replace(**{k: v for k, v in (("seed", args.seed), ("duration", args.duration)) if v is not None})
-        analyses.append(analyse_run(run(scn, args.plant, progress=_Progress(scn.name)), scn))
+        scn = scn.replace(**{k: v for k, v in (("seed", args.seed), ("duration", args.duration), ("plant", args.plant))
+                             if v is not None})
+        analyses.append(analyse_run(run(scn, progress=_Progress(scn.name)), scn))
     if args.json:
         print(json.dumps(analyses))
         return 0
@@ -296,7 +290,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("scenario", help="a registered scenario (see `testbed list`) or a scenario file FILE.toml")
     r.add_argument("--duration", type=_positive_seconds, default=None, help="seconds (default: the scenario's, 5000)")
     r.add_argument("--seed", type=_seed, default=None, help="noise seed (default: the scenario's, 0)")
-    r.add_argument("--plant", choices=["mujoco", "analytic"], default="mujoco", help="truth plant (default mujoco)")
+    r.add_argument("--plant", choices=["mujoco", "analytic"], help="truth plant (default: the scenario's, mujoco)")
     r.add_argument("--figures", metavar="DIR", help="write PNG figures into DIR")
     r.add_argument("--json", action="store_true", help="print one JSON summary object on stdout")
     r.add_argument("--out", metavar="PATH.rrd", help="Rerun recording (default runs/<scenario>-seed<N>.rrd)")
@@ -341,7 +335,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="scenarios to run (several: compared side by side) or run recordings to read")
     d.add_argument("--duration", type=_positive_seconds, default=None, help="seconds (default: the scenario's)")
     d.add_argument("--seed", type=_seed, default=None, help="noise seed (default: the scenario's)")
-    d.add_argument("--plant", choices=["mujoco", "analytic"], default="mujoco", help="truth plant (default mujoco)")
+    d.add_argument("--plant", choices=["mujoco", "analytic"], help="truth plant (default: the scenario's, mujoco)")
     d.add_argument("--json", action="store_true", help="print a JSON list, one object per source")
     d.set_defaults(func=_cmd_identifiability)
 

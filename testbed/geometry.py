@@ -5,6 +5,8 @@ Conventions
 * ``G_B`` is a (3, n) array whose columns are the wheel spin axes in the bus frame B.
 * ``theta`` is the paper's parameter vector ``[a_1; a_2; ...; a_n]`` (3n,), so
   ``theta == G_B.T.ravel()``.
+* Configurations and files hold axes as rows, ``((a_1x, a_1y, a_1z), ...)`` (n, 3).
+  These three layouts convert only through the functions below.
 * Quaternions are scalar-first ``(w, x, y, z)`` as in MuJoCo. ``q_BN`` rotates bus-frame
   vectors into the inertial frame N: ``v_N = C(q_BN) @ v_B``.
 """
@@ -27,6 +29,16 @@ def axes_from_theta(theta: np.ndarray) -> np.ndarray:
     """Inverse of :func:`theta_from_axes`: ``theta`` (3n,) -> ``G_B`` (3, n)."""
     theta = np.asarray(theta, dtype=float)
     return theta.reshape(-1, 3).T.copy()
+
+
+def axes_from_rows(rows) -> np.ndarray:
+    """Axes given as rows (n, 3) -> ``G_B`` (3, n), a transposed view of a new array."""
+    return np.array(rows, dtype=float).T
+
+
+def rows_from_axes(G_B: np.ndarray) -> tuple:
+    """``G_B`` (3, n) -> rows (n, 3) as nested tuples of floats, the configuration layout."""
+    return tuple(tuple(float(x) for x in a) for a in np.asarray(G_B, dtype=float).T)
 
 
 def unit_axes(G_B: np.ndarray) -> np.ndarray:

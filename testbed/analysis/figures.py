@@ -10,6 +10,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from testbed.run import RunSeries, RunSummary  # noqa: E402
+
 # name -> (series key, y label, legend prefix, time key)
 PANELS = {
     "bus_rate": ("omega_BN_B", r"$\omega$ [rad/s]", r"$\omega_{%s}$", "t"),
@@ -30,27 +32,27 @@ def _labels(prefix: str | None, width: int, key: str) -> list[str | None]:
     return [prefix % names[i] for i in range(width)]
 
 
-def panels_for(series: dict) -> list[str]:
+def panels_for(series: RunSeries) -> list[str]:
     """The panels that carry information for this run (no excitation plot without excitation)."""
     out = ["bus_rate", "wheel_rates", "param_error", "momentum_error"]
-    if np.any(series["n"] != 0):
+    if np.any(series.n != 0):
         out.append("excitation")
-    if np.any(np.isfinite(series["rho"])):
+    if np.any(np.isfinite(series.rho)):
         out.append("rho")
-    if np.any(np.isfinite(series["max_sigma"])):
+    if np.any(np.isfinite(series.max_sigma)):
         out.append("max_sigma")
     return out
 
 
-def write_figures(summary: dict, series: dict, outdir: str | Path, paper_figures: dict | None = None) -> list[Path]:
+def write_figures(summary: RunSummary, series: RunSeries, outdir: str | Path, paper_figures: dict | None = None) -> list[Path]:
     """Write one PNG per panel into ``outdir``; return the paths."""
     outdir = Path(outdir)
     outdir.mkdir(parents=True, exist_ok=True)
-    times = {"t": series["t"], "t_cmd": series["t"][:-1]}
+    times = {"t": series.t, "t_cmd": series.t[:-1]}
     paths = []
     for name in panels_for(series):
         key, ylabel, prefix, tkey = PANELS[name]
-        y = np.asarray(series[key])
+        y = np.asarray(getattr(series, key))
         y = y[:, None] if y.ndim == 1 else y
         fig, ax = plt.subplots(figsize=(7, 3.6), constrained_layout=True)
         for col, label in zip(y.T, _labels(prefix, y.shape[1], key)):
@@ -58,12 +60,12 @@ def write_figures(summary: dict, series: dict, outdir: str | Path, paper_figures
         ax.set_xlabel("time [s]")
         ax.set_ylabel(ylabel)
         fig_no = (paper_figures or {}).get(name)
-        ax.set_title(f"{summary['scenario']} ({summary['plant']}, seed {summary['seed']})"
+        ax.set_title(f"{summary.scenario} ({summary.plant}, seed {summary.seed})"
                      + (f" — cf. paper Fig. {fig_no}" if fig_no else ""), fontsize=9)
         ax.grid(True, lw=0.3)
         if prefix is not None and y.shape[1] <= 4:
             ax.legend(fontsize=8, ncol=y.shape[1], loc="best")
-        path = outdir / f"{summary['scenario']}_{name}.png"
+        path = outdir / f"{summary.scenario}_{name}.png"
         fig.savefig(path, dpi=110)
         plt.close(fig)
         paths.append(path)

@@ -25,7 +25,8 @@ import numpy as np
 from estimators.identifiability import (excitation_threshold, excited_directions, information_eigen, noise_floor,
                                         noise_spread, wheel_gram)
 from estimators.measurement import measurement_covariance
-from testbed.geometry import unit_axes
+from testbed.geometry import axes_from_rows, unit_axes
+from testbed.run.parts import noise_covariance
 
 LEARNED_DATA_TO_PRIOR = 10.0  # data information / prior information for "learned"
 STATUSES = ("learned", "weak", "never")
@@ -106,16 +107,14 @@ def analyse(nus_true: np.ndarray, nus_regressor: np.ndarray | None, R: np.ndarra
 
 
 def analyse_run(result, scn) -> dict:
-    """:func:`analyse` of a :class:`testbed.run.loop.RunResult` of scenario ``scn``, with its summary."""
-    from testbed.run.loop import noise_covariance
-
+    """:func:`analyse` of a :class:`testbed.run.RunResult` of scenario ``scn``, with its summary."""
     S = result.series
-    absorbed = ~np.isnan(S["nu_regressor"][:, 0])
+    absorbed = ~np.isnan(S.nu_regressor[:, 0])
     sigma = scn.sensors.sigma_wheel if scn.estimator.regressor_rates == "measured" else 0.0
-    out = analyse(S["nu"][absorbed], S["nu_regressor"][absorbed], noise_covariance(scn), scn.spacecraft.I_spin,
+    out = analyse(S.nu[absorbed], S.nu_regressor[absorbed], noise_covariance(scn), scn.spacecraft.I_spin,
                   1.0 / scn.estimator.p0, sigma)
-    return {"label": f"{scn.name} seed {scn.seed} ({result.summary['plant']}, {result.summary['completed_s']:g} s)",
-            **out, "run": _run_numbers(result.summary)}
+    return {"label": f"{scn.name} seed {scn.seed} ({result.summary.plant}, {result.summary.completed_s:g} s)",
+            **out, "run": _run_numbers(result.summary.to_dict())}
 
 
 def analyse_recording(rec) -> dict:
@@ -129,7 +128,7 @@ def analyse_recording(rec) -> dict:
                          "record one with `testbed run`")
     scn = rec.properties["scenario"]
     sc, se, est = scn["spacecraft"], scn["sensors"], scn["estimator"]
-    G_R = None if est["R_wheel_model"] == "paper" else unit_axes(np.array(est["theta0"], dtype=float).T)
+    G_R = None if est["R_wheel_model"] == "paper" else unit_axes(axes_from_rows(est["theta0"]))
     R = measurement_covariance(np.array(sc["J_B"], dtype=float), se["sigma_gyro"], se["sigma_wheel"], sc["I_spin"],
                                G_B=G_R)
     sigma = se["sigma_wheel"] if est.get("regressor_rates", "measured") == "measured" else 0.0

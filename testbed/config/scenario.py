@@ -114,7 +114,8 @@ class PlannerConfig:
 
 @dataclass(frozen=True)
 class Scenario:
-    """Everything one run needs. ``duration`` and ``control_dt`` in seconds."""
+    """Everything one run needs. ``duration`` and ``control_dt`` in seconds; ``plant`` is the
+    truth engine ("mujoco", or "analytic" for the twin)."""
 
     name: str
     description: str
@@ -127,12 +128,14 @@ class Scenario:
     seed: int = 0
     omega0_BN_B: tuple = (0.0, 0.0, 0.0)
     nu0: tuple | None = None
+    plant: str = "mujoco"
     paper_figures: dict = field(default_factory=dict, compare=False)
 
     def __post_init__(self) -> None:
         require_number(self.duration, "duration")
         require_number(self.control_dt, "control_dt")
         require_integer(self.seed, "seed", 0)
+        require_choice(self.plant, "plant", PLANTS)
         n = self.spacecraft.n_wheels
         if len(self.estimator.theta0) != n:
             raise ValueError(f"estimator.theta0 has {len(self.estimator.theta0)} axes for {n} wheels")

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from testbed.config.validation import is_numeric, require_limit, require_matrix, require_nonnegative, require_number
-from testbed.geometry import check_wheel_set, inertia_problem, triangle_problem, unit_axes
+from testbed.geometry import axes_from_rows, check_wheel_set, inertia_problem, triangle_problem, unit_axes
 
 
 @dataclass(frozen=True)
@@ -71,7 +71,7 @@ class SpacecraftConfig:
         axes = np.array(self.spin_axes_B, dtype=float) if is_numeric(self.spin_axes_B) else None
         if axes is None or axes.ndim != 2 or axes.shape[1] != 3:
             raise ValueError(f"spin_axes_B must be a list of 3-vectors, got {self.spin_axes_B!r}")
-        check_wheel_set(unit_axes(axes.T))
+        check_wheel_set(unit_axes(axes_from_rows(axes)))
         n = axes.shape[0]
         for name in ("I_spin", "I_transverse", "wheel_mass", "bus_mass"):
             require_number(getattr(self, name), name)
@@ -115,7 +115,7 @@ class SpacecraftConfig:
     @property
     def G_B(self) -> np.ndarray:
         """Unit spin axes as columns (3, n): the true theta reshaped."""
-        return unit_axes(np.array(self.spin_axes_B, dtype=float).T)
+        return unit_axes(axes_from_rows(self.spin_axes_B))
 
     @property
     def positions_B(self) -> np.ndarray:

@@ -26,12 +26,15 @@ ATOL = 1e-14
 class AnalyticPlant:
     """Twin of :class:`testbed.physics.mujoco_plant.MujocoPlant` behind the same interface."""
 
+    engine = "analytic"
+
     def __init__(self, cfg: SpacecraftConfig, rtol: float = RTOL, atol: float = ATOL):
         self.cfg = cfg
         self.rtol, self.atol = rtol, atol
         self._J = cfg.J_B_array
         self._J_inv = np.linalg.inv(self._J)
-        self._A = cfg.I_spin * cfg.G_B  # J_alpha(theta), eq. (3)
+        self.G_B = cfg.G_B
+        self._A = cfg.I_spin * self.G_B  # J_alpha(theta), eq. (3)
         # The twin applies every command exactly and models no limits (the paper's plant).
         self.last_drive_error_ = self.drive_error_max_ = 0.0
         self.clipped_commands_ = 0

@@ -34,18 +34,16 @@ import mujoco
 import numpy as np
 
 from testbed.physics.mjcf import build_model, spin_axes_from_model, wheel_name
-from testbed.physics.plant import PlantState, initial_state, steps_in
+from testbed.physics.plant import PlantInstability, PlantState, initial_state, steps_in
 from testbed.config.spacecraft import SpacecraftConfig
 
 ZERO_MOMENTUM = 1e-12  # |H| [N m s] below which the hold-torque path is exact
 
 
-class PlantInstability(RuntimeError):
-    """MuJoCo raised a warning (non-finite state, bad acceleration, ...)."""
-
-
 class MujocoPlant:
     """Free bus plus hinge wheels in MuJoCo, driven by wheel-acceleration commands."""
+
+    engine = "mujoco"
 
     def __init__(self, cfg: SpacecraftConfig, dt: float = 0.01, integrator: str = "RK4"):
         self.cfg = cfg

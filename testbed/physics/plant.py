@@ -36,10 +36,31 @@ class PlantState:
         return quat_to_dcm(self.q_BN).T @ self.H_N
 
 
+class PlantInstability(RuntimeError):
+    """The engine reported a numerical failure; the run stops and keeps what it completed."""
+
+
 class Plant(Protocol):
-    """A spacecraft driven by commanded wheel accelerations (eq. 5)."""
+    """A spacecraft driven by commanded wheel accelerations (eq. 5).
+
+    Attributes
+    ----------
+    cfg : SpacecraftConfig
+    engine : str
+        Which truth this is ("mujoco", "analytic", ...), as the summary reports it.
+    G_B : (3, n) array
+        The true unit spin axes as the engine has them (MuJoCo: as compiled).
+    last_drive_error_ : float
+        |achieved - commanded| mean wheel acceleration over the last command [rad/s^2].
+    clipped_commands_ : int
+        Commands the drive had to clip (torque or speed limit) since the last reset.
+    """
 
     cfg: SpacecraftConfig
+    engine: str
+    G_B: np.ndarray
+    last_drive_error_: float
+    clipped_commands_: int
 
     def reset(self, omega_BN_B: np.ndarray | None = None, nu: np.ndarray | None = None,
               q_BN: np.ndarray | None = None) -> PlantState:

@@ -31,3 +31,26 @@ def as_command(D: np.ndarray, n_wheels: int) -> np.ndarray:
     if D.shape != (n_wheels,) or not np.all(np.isfinite(D)):
         raise ValueError(f"D must be a finite ({n_wheels},) wheel acceleration command [rad/s^2], got shape {D.shape}")
     return D
+
+
+class RecordingPlanner:
+    """A planner that keeps the arguments of every call to the planner it wraps, then delegates.
+
+    ``states`` holds ``(t, theta_hat, P, nu, D)`` copies in call order: the states of a run,
+    for replaying them to another planner (benchmarks, tests).
+    """
+
+    def __init__(self, planner: Planner):
+        self.planner = planner
+        self.states: list[tuple] = []
+
+    def plan(self, t: float, theta_hat: np.ndarray, P: np.ndarray | None, nu: np.ndarray, D: np.ndarray) -> np.ndarray:
+        self.states.append((t, np.array(theta_hat, dtype=float), None if P is None else np.array(P, dtype=float),
+                            np.array(nu, dtype=float), np.array(D, dtype=float)))
+        return self.planner.plan(t, theta_hat, P, nu, D)
+
+    def reset(self) -> None:
+        self.planner.reset()
+
+    def excitation_weight(self, t: float) -> float | None:
+        return self.planner.excitation_weight(t)

@@ -198,7 +198,7 @@ class RecedingHorizon:
     ):
         self.I_w = require_positive("I_w", I_w)
         self.R = as_covariance(R, 3, "R")
-        self._kron = KronInformation(self.R, self.I_w)
+        self.kron = KronInformation(self.R, self.I_w)
         if not isinstance(horizon, (int, np.integer)) or horizon < 1:
             raise ValueError(f"horizon must be an integer >= 1 (steps), got {horizon!r}")
         self.horizon = int(horizon)
@@ -218,11 +218,19 @@ class RecedingHorizon:
         as_criterion(criterion)
         self.criterion = criterion
         self._steps = np.arange(1, self.horizon + 1)[:, None] * self.dT
-        self._a = self.I_w**2 * self._kron.R_inv_eigvals
+        self.info_weights = self.I_w**2 * self.kron.R_inv_eigvals
         self.reset()
 
     def excitation_weight(self, t: float) -> float:
         return self.rho(t)
+
+    def memory(self) -> tuple:
+        """What the planner carries from one call to the next (last fit of P, last solution)."""
+        return self._fit, self._n_seq
+
+    def restore(self, memory: tuple) -> None:
+        """Return to a :meth:`memory`, to replay one call exactly (benchmarks)."""
+        self._fit, self._n_seq = memory
 
     def reset(self) -> None:
         self._n_seq: np.ndarray | None = None
@@ -242,7 +250,7 @@ class RecedingHorizon:
     def problem(self, t: float, theta_hat: np.ndarray, P: np.ndarray | None, nu: np.ndarray, D: np.ndarray) -> HorizonProblem:
         """The problem (6)-(7) at time ``t`` [s] in all ``Nc n`` variables; arguments as in :meth:`plan`."""
         theta_hat, nu, D = self.check_arguments(theta_hat, P, nu, D)
-        horizon = criterion_horizon_fn(P, self._kron, self.criterion)
+        horizon = criterion_horizon_fn(P, self.kron, self.criterion)
         return HorizonProblem(
             nu0=nu,
             D=D,
@@ -262,11 +270,11 @@ class RecedingHorizon:
         if nu.shape != (4,) or theta_hat.shape != (12,) or D.shape != (4,) or P.shape != (12, 12):
             return None
         basis, is_line = rh_line.null_line_basis(theta_hat)
-        fit = self._kron.fit(P) if is_line else None
+        fit = self.kron.fit(P) if is_line else None
         if fit is None:
             return None
         g = basis[:, 3]
-        problem = LineProblem(*fit, self._a, basis, nu + self._steps * D, float(g @ nu), float(g @ D), self.dT,
+        problem = LineProblem(*fit, self.info_weights, basis, nu + self._steps * D, float(g @ nu), float(g @ D), self.dT,
                               self.rho(t), float(np.trace(P)))
         return problem, g
 
@@ -280,7 +288,7 @@ class RecedingHorizon:
         self.last_result_ = result
         return result.n_seq[0].copy()
 
-    def _warm_start(self, n: int) -> np.ndarray | None:
+    def warm_start(self, n: int) -> np.ndarray | None:
         """The previous solution shifted by one step, last step repeated (Nc, n), or None."""
         if self._n_seq is None or self._n_seq.shape[1] != n:
             return None
@@ -298,12 +306,12 @@ class RecedingHorizon:
         if nu.shape == (4,) and theta_hat.shape == (12,) and D.shape == (4,) and P.shape == (12, 12):
             basis, is_line = rh_line.null_line_basis(theta_hat)
             guess = None if self._fit is None else (self._fit[0], self._fit[1] + np.outer(nu, nu))
-            fit = self._kron.fit(P, guess) if is_line else None
+            fit = self.kron.fit(P, guess) if is_line else None
         self._fit = fit
         if fit is None:
             return None
-        s, cost, n_iter, converged = rh_line.plan(*fit, self._a, basis, nu, D, self.dT, self.rho(t), np.trace(P),
-                                                  self._warm_start(4), self.horizon, self.newton_tol, self.max_iter)
+        s, cost, n_iter, converged = rh_line.plan(*fit, self.info_weights, basis, nu, D, self.dT, self.rho(t), np.trace(P),
+                                                  self.warm_start(4), self.horizon, self.newton_tol, self.max_iter)
         if not converged:
             return None
         return PlanResult(cost=cost, n_iter=n_iter, success=True, kron_path=True, solver="newton",
@@ -312,7 +320,7 @@ class RecedingHorizon:
     def _plan_lbfgs(self, t, theta_hat, P, nu, D) -> PlanResult:
         problem = self.problem(t, theta_hat, P, nu, D)
         n = problem.nu0.size
-        warm = self._warm_start(n)
+        warm = self.warm_start(n)
         x0 = np.zeros((self.horizon, n)) if warm is None else warm @ problem.Gamma
         scale = abs(problem.cost_and_grad(x0)[0]) or 1.0
 

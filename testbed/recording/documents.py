@@ -16,12 +16,12 @@ def run_document(result, scn, command: str) -> str:
     top = {k: v for k, v in config.items() if not isinstance(v, dict)}
     sections = [f"### {k}\n\n{table(['field', 'value'], [[f, fmt(x, exact=True)] for f, x in v.items()])}\n"
                 for k, v in config.items() if isinstance(v, dict) and v]
-    status = s["status"] if s["status"] == "completed" else f"**{s['status']}**"
+    status = s.status if s.status == "completed" else f"**{s.status}**"
     return "\n".join([
-        f"# {s['scenario']}: seed {s['seed']}, {s['plant']} plant", "", escape(scn.description), "",
-        f"Status: {status}; {s['completed_s']:g} s of {s['duration_s']:g} s simulated.", "",
+        f"# {s.scenario}: seed {s.seed}, {s.plant} plant", "", escape(scn.description), "",
+        f"Status: {status}; {s.completed_s:g} s of {s.duration_s:g} s simulated.", "",
         "## Reproduce", "", "```sh", command, "```", "", f"git revision: {git_revision()}", "",
-        "## Final summary", "", table(["quantity", "value"], [[k, fmt(v)] for k, v in s.items()]), "",
+        "## Final summary", "", table(["quantity", "value"], [[k, fmt(v)] for k, v in s.to_dict().items()]), "",
         "## What the views show", "",
         "- 3D: the bus box turns with the true attitude q_BN; green arrows are the true spin axes, orange ones "
         "the estimate θ̂ (they move as it converges); blue is the wheel momentum h, purple the bus momentum J ω, "

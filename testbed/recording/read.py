@@ -12,6 +12,7 @@ import pyarrow as pa
 from rerun.chunk import RrdReader
 
 from testbed.recording.streams import PROPERTY, TIMELINE
+from testbed.run.results import summary_lines
 
 
 @dataclass
@@ -151,12 +152,8 @@ def describe(rec: Recording) -> str:
         head += [
             f"  scenario {s['scenario']} on {s['plant']}, seed {s['seed']}, status {s['status']}",
             f"  simulated {s['completed_s']:g} s of {s['duration_s']:g} s ({samples} samples, {span_txt})",
-            f"  final |theta_hat - theta|     {s['param_error_norm']:.4g}",
-            "  final axis errors [deg]       " + ", ".join(f"{a:.3g}" for a in s["axis_error_deg"]),
-            f"  final |h_hat - h| [N m s]     {s['momentum_error_norm']:.3g}",
+            *summary_lines(s),
         ]
-        if s["trace_P"] is not None:
-            head.append(f"  final trace P, max 1-sigma    {s['trace_P']:.3g}, {s['max_sigma']:.3g}")
     elif rec.kind == "crosscheck":
         head.append(f"  {span_txt}")
         head += [f"  {start}: passes {v['passes']}, max omega err {v['max_omega_err']:.3e} rad/s, "

@@ -91,7 +91,7 @@ def write_run_recording(result, scn, path, command: str) -> Path:
     Parameters
     ----------
     result : testbed.run.loop.RunResult
-        Summary and series of the run; a stopped run (``summary["status"]`` not
+        Summary and series of the run; a stopped run (``summary.status`` not
         "completed") is recorded as far as it went.
     scn : testbed.config.scenario.Scenario
         The scenario that was run (its configuration goes into the document).
@@ -107,41 +107,41 @@ def write_run_recording(result, scn, path, command: str) -> Path:
     """
     S, s = result.series, result.summary
     sc = scn.spacecraft
-    t_s = S["t"]
+    t_s = S.t
     n_w = sc.n_wheels
-    A_true = S["theta_true"].reshape(n_w, 3)  # rows a_i
+    A_true = S.theta_true.reshape(n_w, 3)  # rows a_i
     J_B = sc.J_B_array
-    h_B = sc.I_spin * S["nu"] @ A_true  # eq. (4)
-    J_omega_B = S["omega_BN_B"] @ J_B.T
-    H_N = Rotation.from_quat(S["q_BN"], scalar_first=True).apply(h_B + J_omega_B)  # eq. (1) in N
-    t_cmd_s, n_cmd = t_s[: len(S["n"])], S["n"]
+    h_B = sc.I_spin * S.nu @ A_true  # eq. (4)
+    J_omega_B = S.omega_BN_B @ J_B.T
+    H_N = Rotation.from_quat(S.q_BN, scalar_first=True).apply(h_B + J_omega_B)  # eq. (1) in N
+    t_cmd_s, n_cmd = t_s[: len(S.n)], S.n
     wheels = [f"{i + 1}" for i in range(n_w)]
 
     plots = [  # (entity, times, values, legend names, colours, step interpolation)
-        ("telemetry/omega_BN_B", t_s, S["omega_BN_B"], ["ω_x", "ω_y", "ω_z"], XYZ_COLORS, False),
-        ("telemetry/nu", t_s, S["nu"], [f"ν_{w}" for w in wheels], None, False),
+        ("telemetry/omega_BN_B", t_s, S.omega_BN_B, ["ω_x", "ω_y", "ω_z"], XYZ_COLORS, False),
+        ("telemetry/nu", t_s, S.nu, [f"ν_{w}" for w in wheels], None, False),
         ("telemetry/H_N", t_s, H_N, ["H_x", "H_y", "H_z"], XYZ_COLORS, False),
         ("excitation/n", t_cmd_s, n_cmd, [f"n_{w}" for w in wheels], None, True),
         ("excitation/n_norm", t_cmd_s, np.linalg.norm(n_cmd, axis=1), ["|n|"], None, True),
-        ("excitation/rho", t_cmd_s, S["rho"], ["ρ"], None, True),
-        ("estimate/theta_error", t_s, S["theta_error"], [f"a{w}{c}" for w in wheels for c in "xyz"], None, False),
-        ("estimate/theta_error_norm", t_s, np.linalg.norm(S["theta_error"], axis=1), ["|θ̂ − θ|"], None, False),
-        ("estimate/axis_error_deg", t_s, S["axis_error_deg"], [f"a{w}" for w in wheels], None, False),
-        ("estimate/trace_P", t_s, S["trace_P"], ["trace P"], None, False),
-        ("estimate/max_sigma", t_s, S["max_sigma"], ["max 1σ"], None, False),
-        ("estimate/h_error", t_s, S["h_error"], ["x", "y", "z"], XYZ_COLORS, False),
-        ("estimate/gram_eig", t_s, S["gram_eig"], [f"g{i + 1}" for i in range(n_w)], None, False),
-        ("estimate/info_min_eig", t_s, S["info_min_eig"], [f"λ{i + 1}" for i in range(n_w)], None, False),
-        ("health/drive_accel_error", t_cmd_s, S["drive_error"], ["|ν̇ achieved − commanded|"], None, True),
-        ("health/planner_fallback", t_cmd_s, S["planner_fallback"].astype(float), ["n = 0 fallback"], None, True),
-        ("health/covariance_repaired", t_s, S["covariance_repaired"].astype(float), ["P repaired"], None, True),
+        ("excitation/rho", t_cmd_s, S.rho, ["ρ"], None, True),
+        ("estimate/theta_error", t_s, S.theta_error, [f"a{w}{c}" for w in wheels for c in "xyz"], None, False),
+        ("estimate/theta_error_norm", t_s, np.linalg.norm(S.theta_error, axis=1), ["|θ̂ − θ|"], None, False),
+        ("estimate/axis_error_deg", t_s, S.axis_error_deg, [f"a{w}" for w in wheels], None, False),
+        ("estimate/trace_P", t_s, S.trace_P, ["trace P"], None, False),
+        ("estimate/max_sigma", t_s, S.max_sigma, ["max 1σ"], None, False),
+        ("estimate/h_error", t_s, S.h_error, ["x", "y", "z"], XYZ_COLORS, False),
+        ("estimate/gram_eig", t_s, S.gram_eig, [f"g{i + 1}" for i in range(n_w)], None, False),
+        ("estimate/info_min_eig", t_s, S.info_min_eig, [f"λ{i + 1}" for i in range(n_w)], None, False),
+        ("health/drive_accel_error", t_cmd_s, S.drive_error, ["|ν̇ achieved − commanded|"], None, True),
+        ("health/planner_fallback", t_cmd_s, S.planner_fallback.astype(float), ["n = 0 fallback"], None, True),
+        ("health/covariance_repaired", t_s, S.covariance_repaired.astype(float), ["P repaired"], None, True),
     ]
     # Leave out what the run does not have (no covariance, no rho, no command yet).
     plots = [p for p in plots if len(p[1]) and np.isfinite(p[2]).any()]
     logged = {p[0] for p in plots}
 
-    rec = open_stream(path, APP_RUN, f"{s['scenario']} seed {s['seed']} ({s['plant']})", run_blueprint(logged),
-                kind="run", summary=s, command=command, extra={"scenario": plain(dataclasses.asdict(scn))})
+    rec = open_stream(path, APP_RUN, f"{s.scenario} seed {s.seed} ({s.plant})", run_blueprint(logged),
+                kind="run", summary=s.to_dict(), command=command, extra={"scenario": plain(dataclasses.asdict(scn))})
     rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
     rec.log("world/bus", rr.TransformAxes3D(axis_length=0.6), static=True)
     rec.log("world/bus/box", rr.Boxes3D(half_sizes=[BUS_HALF_SIZE_M] * 3, colors=[GREY],
@@ -150,9 +150,9 @@ def write_run_recording(result, scn, path, command: str) -> Path:
                                                labels=[f"a{w}" for w in wheels]), static=True)
     time_cols = [rr.TimeColumn(TIMELINE, duration=t_s)]
     rec.send_columns("world/bus", indexes=time_cols,
-                     columns=rr.Transform3D.columns(quaternion=S["q_BN"][:, [1, 2, 3, 0]]))  # wxyz -> xyzw
+                     columns=rr.Transform3D.columns(quaternion=S.q_BN[:, [1, 2, 3, 0]]))  # wxyz -> xyzw
     rec.send_columns("world/bus/axes_estimated", indexes=time_cols,
-                     columns=rr.Arrows3D.columns(vectors=S["theta_hat"].reshape(-1, 3)).partition([n_w] * len(t_s)))
+                     columns=rr.Arrows3D.columns(vectors=S.theta_hat.reshape(-1, 3)).partition([n_w] * len(t_s)))
     rec.log("world/bus/axes_estimated", rr.Arrows3D.from_fields(colors=[ORANGE], labels=[f"â{w}" for w in wheels]),
             static=True)
     scale = MOMENTUM_DISPLAY_M_PER_NMS

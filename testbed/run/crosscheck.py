@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from testbed.physics.nominal import paper_nominal, test_excitation
-from testbed.geometry import nullspace_projector, quat_angle
+from testbed.geometry import axes_from_rows, nullspace_projector, quat_angle
 from testbed.physics.analytic_plant import AnalyticPlant
 from testbed.physics.mujoco_plant import MujocoPlant
 from testbed.config.spacecraft import PAPER, PAPER_AXES_ESTIMATE_0, SpacecraftConfig
@@ -54,7 +54,7 @@ def run_start(start: str, duration: float, cfg: SpacecraftConfig = PAPER,
         raise ValueError(f"unknown start {start!r}; choose from {sorted(STARTS)}")
     if not np.isfinite(duration) or duration <= 0:
         raise ValueError(f"--duration must be a positive number of seconds, got {duration}")
-    gamma = nullspace_projector(np.array(PAPER_AXES_ESTIMATE_0).T)
+    gamma = nullspace_projector(axes_from_rows(PAPER_AXES_ESTIMATE_0))
     truth, twin = MujocoPlant(cfg), AnalyticPlant(cfg)
     states = [(truth.reset(**STARTS[start]), twin.reset(**STARTS[start]))]
     wall = {"mujoco": 0.0, "analytic": 0.0}

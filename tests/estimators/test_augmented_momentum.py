@@ -3,6 +3,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 from scipy.stats import chi2
 
+from estimators.protocol import UpdateContext
 from estimators.augmented_momentum import AugmentedMomentumRLS
 from estimators.regressor import regressor
 
@@ -27,7 +28,7 @@ def test_augmented_filter_equals_the_batch_least_squares_solution():
     P0 = np.eye(12) / 3
     f = AugmentedMomentumRLS(THETA0, P0, R, I_W, H0_N=np.zeros(3), pH0=2.0)
     for nu, C, y in zip(nus, Cs, ys):
-        f.update(nu, y, 1.0, C)
+        f.update(nu, y, 1.0, UpdateContext(C_BN=C))
     # Batch: the regularised normal equations over x = [theta; H_N].
     R_inv = np.linalg.inv(R)
     Lam = np.diag(np.r_[np.full(12, 3.0), np.full(3, 0.5)])
@@ -47,7 +48,7 @@ def test_tumbling_bus_separates_momentum_and_axes():
     nus, Cs, ys = samples(2000, 1)
     f = AugmentedMomentumRLS(THETA0, np.eye(12) / 3, R, I_W, pH0=1.0)
     for nu, C, y in zip(nus, Cs, ys):
-        f.update(nu, y, 1.0, C)
+        f.update(nu, y, 1.0, UpdateContext(C_BN=C))
     assert np.linalg.norm(f.H_N_ - H_N_TRUE) < 2e-3
     # The joint error is as small as the filter's own covariance says: chi^2(15) below its 0.999 quantile.
     e = np.r_[f.theta_ - THETA_TRUE, f.H_N_ - H_N_TRUE]

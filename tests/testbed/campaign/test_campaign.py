@@ -4,8 +4,10 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
-from testbed.campaign.spec import (Campaign, Dispersions, campaign_from_toml, dask_client, plan, run_campaign,
-                              tilt_axes)
+from testbed.campaign.cluster import dask_client
+from testbed.campaign.draws import tilt_axes
+from testbed.campaign.execute import run_campaign, run_specs
+from testbed.campaign.spec import Campaign, Dispersions, campaign_from_toml
 from testbed.campaign.report import PERCENTILES, scenario_statistics, write_report
 from testbed.cli import main
 from testbed.geometry import axis_angles_deg
@@ -137,14 +139,14 @@ def test_report_statistics_are_the_percentiles_of_completed_runs(tmp_path, clien
 
 def test_seeds_come_from_the_campaign_seed_sequence():
     campaign = Campaign("seeds", (get_scenario("paper-case2"), get_scenario("paper-fig18")), runs=3, seed=42)
-    specs = plan(campaign)
+    specs = run_specs(campaign)
     for spec in specs:
         child = np.random.SeedSequence(42).spawn(3)[spec.index]
         noise = child.spawn(4)[0]
         assert spec.seed == int(noise.generate_state(1, np.uint64)[0]) >> 1
     assert len({s.seed for s in specs}) == 3
     assert len({s.key for s in specs}) == 6
-    assert plan(campaign) == specs  # same seed, same plan
+    assert run_specs(campaign) == specs  # same seed, same plan
 
 
 def test_tilt_moves_each_axis_by_the_reported_angle():
@@ -164,7 +166,7 @@ def test_truth_initial_estimate_is_the_true_axes_tilted():
     campaign = Campaign("truth", (get_scenario("paper-fig18"),), runs=2, seed=0,
                         dispersions=Dispersions(axis_misalignment_deg=1.0, estimate_error_deg=0.5,
                                                 initial_estimate="truth"))
-    for spec in plan(campaign):
+    for spec in run_specs(campaign):
         d = spec.draws
         assert np.allclose(axis_angles_deg(np.array(d.theta0).T, np.array(d.true_axes).T), d.estimate_error_deg)
 

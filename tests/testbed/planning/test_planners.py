@@ -9,7 +9,7 @@ from testbed.geometry import axes_from_theta, nullspace_projector
 from testbed.planning import LocalGradient, NoExcitation, RecedingHorizon, RhoSchedule
 from testbed.planning.local_gradient import excitation_objective
 from testbed.planning.reference import joseph_cost, solve_naive
-from testbed.run.loop import run
+from testbed.run import run
 from testbed.config import PlannerConfig, get_scenario
 
 I_W = 1e-3

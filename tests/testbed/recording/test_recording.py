@@ -15,7 +15,7 @@ from testbed.recording import (read_recording, viewer_command, write_compare_rec
                                write_run_recording)
 from testbed.recording.provenance import PACKAGES
 from testbed.recording.streams import APP_COMPARE, APP_RUN, MOMENTUM_DISPLAY_M_PER_NMS
-from testbed.run.loop import run
+from testbed.run import run
 from testbed.config import get_scenario
 
 F32 = dict(rtol=1e-6, atol=1e-7)  # transforms and arrows are stored float32
@@ -50,23 +50,23 @@ def test_run_recording_holds_the_entities_and_the_runs_arrays(case3):
                         ("estimate/h_error", "h_error"), ("estimate/trace_P", "trace_P"),
                         ("estimate/max_sigma", "max_sigma"), ("excitation/n", "n"), ("excitation/rho", "rho")):
         t_s, values = rec.scalars[entity]
-        expected = S[key].reshape(len(S[key]), -1)
+        expected = getattr(S, key).reshape(len(getattr(S, key)), -1)
         assert t_s.shape == (len(expected),), entity
-        np.testing.assert_allclose(t_s, S["t"][: len(expected)], rtol=0, atol=1e-9, err_msg=entity)
+        np.testing.assert_allclose(t_s, S.t[: len(expected)], rtol=0, atol=1e-9, err_msg=entity)
         np.testing.assert_allclose(values, expected, rtol=1e-15, atol=0, err_msg=entity)
     assert len(rec.scalars["telemetry/nu"][0]) == 21 and len(rec.scalars["excitation/n"][0]) == 20
     np.testing.assert_allclose(rec.scalars["estimate/theta_error_norm"][1][:, 0],
-                               np.linalg.norm(S["theta_error"], axis=1), rtol=1e-15)
+                               np.linalg.norm(S.theta_error, axis=1), rtol=1e-15)
 
     t_s, q_xyzw = rec.temporal[("world/bus", "Transform3D:quaternion")]
     assert len(t_s) == 21
-    np.testing.assert_allclose(q_xyzw, S["q_BN"][:, [1, 2, 3, 0]], **F32)
+    np.testing.assert_allclose(q_xyzw, S.q_BN[:, [1, 2, 3, 0]], **F32)
     _, axes_hat = rec.temporal[("world/bus/axes_estimated", "Arrows3D:vectors")]
-    np.testing.assert_allclose(axes_hat, S["theta_hat"], **F32)
+    np.testing.assert_allclose(axes_hat, S.theta_hat, **F32)
     axes_true = np.array(rec.static[("world/bus/axes_true", "Arrows3D:vectors")][0])
-    np.testing.assert_allclose(axes_true.ravel(), S["theta_true"], **F32)
+    np.testing.assert_allclose(axes_true.ravel(), S.theta_true, **F32)
     _, h_B = rec.temporal[("world/bus/h_B", "Arrows3D:vectors")]
-    expected_h = 0.001 * S["nu"] @ S["theta_true"].reshape(4, 3)
+    expected_h = 0.001 * S.nu @ S.theta_true.reshape(4, 3)
     np.testing.assert_allclose(h_B, MOMENTUM_DISPLAY_M_PER_NMS * expected_h, **F32)
 
 
@@ -74,7 +74,7 @@ def test_total_momentum_in_the_recording_stays_zero_from_rest(case3):
     # Independent check of eq. (1): from rest H = 0, so J omega cancels the wheel momentum.
     _, result, rec = case3
     _, H_N = rec.scalars["telemetry/H_N"]
-    h_max = 0.001 * np.abs(result.series["nu"]).max()
+    h_max = 0.001 * np.abs(result.series.nu).max()
     assert h_max > 1e-3
     assert np.abs(H_N).max() < 1e-9 * h_max
 
@@ -102,7 +102,7 @@ def test_metadata_document_and_summary_property(case3):
                    "## Final summary", "param_error_norm"):
         assert needle in text, needle
     assert all(f"| {name} |" in text for name in PACKAGES)
-    assert rec.kind == "run" and rec.summary == json.loads(json.dumps(result.summary))
+    assert rec.kind == "run" and rec.summary == json.loads(json.dumps(result.summary.to_dict()))
     assert rec.properties["scenario"]["planner"]["kind"] == "receding-horizon"
 
 
@@ -117,7 +117,7 @@ def test_gradient_run_without_covariance_or_rho_leaves_them_out(tmp_path):
 def test_stopped_run_still_leaves_a_readable_file(stop_plant_at, tmp_path, stop_at_s, samples):
     stop_plant_at(stop_at_s, KeyboardInterrupt)
     result, rec = record("paper-case3", tmp_path / "stopped.rrd")
-    assert result.summary["status"] == rec.summary["status"] == "interrupted"
+    assert result.summary.status == rec.summary["status"] == "interrupted"
     assert len(rec.scalars["telemetry/nu"][0]) == samples
     assert len(rec.temporal[("world/bus", "Transform3D:quaternion")][0]) == samples
     assert ("excitation/n" in rec.scalars) == (samples > 1)
@@ -150,12 +150,12 @@ def test_compare_overlays_runs_with_unique_labels(tmp_path, case3):
     for label, result in (("paper-case2-seed0", result2), ("paper-case3-seed0", result3)):
         S = result.series
         t_s, err = rec.scalars[f"compare/param_error_norm/{label}"]
-        np.testing.assert_allclose(t_s, S["t"], atol=1e-9)
-        np.testing.assert_allclose(err[:, 0], np.linalg.norm(S["theta_error"], axis=1), rtol=1e-15)
+        np.testing.assert_allclose(t_s, S.t, atol=1e-9)
+        np.testing.assert_allclose(err[:, 0], np.linalg.norm(S.theta_error, axis=1), rtol=1e-15)
         np.testing.assert_allclose(rec.scalars[f"compare/max_axis_error_deg/{label}"][1][:, 0],
-                                   S["axis_error_deg"].max(axis=1), rtol=1e-15)
+                                   S.axis_error_deg.max(axis=1), rtol=1e-15)
         np.testing.assert_allclose(rec.scalars[f"compare/excitation_norm/{label}"][1][:, 0],
-                                   np.linalg.norm(S["n"], axis=1), rtol=1e-15)
+                                   np.linalg.norm(S.n, axis=1), rtol=1e-15)
     assert "compare/trace_P/paper-case3-seed0" in rec.scalars
     assert "compare/trace_P/paper-case2-seed0" not in rec.scalars  # the gradient law has no covariance
     twice = read_recording(write_compare_recording([path3, path3], tmp_path / "twice.rrd", "cmd"))
@@ -279,7 +279,7 @@ def test_cli_crosscheck_and_compare_write_recordings(tmp_path, case3):
 
 def test_health_series_are_recorded(tmp_path):
     from testbed.recording import read_recording, write_run_recording
-    from testbed.run.loop import run
+    from testbed.run import run
     from testbed.config import get_scenario
 
     scn = get_scenario("paper-case1").replace(duration=6.0)

@@ -23,26 +23,26 @@ def fig18_runs():
 def test_regressor_gets_the_true_or_the_measured_rates(fig18_runs):
     for name, rates in (("paper-fig18", "measured"), ("paper-fig18-true-rates", "true")):
         S = fig18_runs[name].series
-        assert fig18_runs[name].summary["regressor_rates"] == rates
-        assert np.isnan(S["nu_regressor"][0]).all() and not np.isnan(S["nu_regressor"][1:]).any()
-        diff = S["nu_regressor"][1:] - S["nu"][1:]
+        assert fig18_runs[name].summary.regressor_rates == rates
+        assert np.isnan(S.nu_regressor[0]).all() and not np.isnan(S.nu_regressor[1:]).any()
+        diff = S.nu_regressor[1:] - S.nu[1:]
         if rates == "true":
             assert np.all(diff == 0)
         else:
             assert 1.8 < diff.std() < 2.2  # the 2 rad/s wheel-rate noise
     # Same seed, same noise: the true-rate run differs from the paper's only in the regressor.
-    np.testing.assert_array_equal(fig18_runs["paper-fig18"].series["nu"],
-                                  fig18_runs["paper-fig18-true-rates"].series["nu"])
+    np.testing.assert_array_equal(fig18_runs["paper-fig18"].series.nu,
+                                  fig18_runs["paper-fig18-true-rates"].series.nu)
 
 
 def test_noise_in_the_regressor_shrinks_the_unexcited_axes_and_compensation_removes_it(fig18_runs):
-    norms = {name: np.array(r.summary["axis_norm"]) for name, r in fig18_runs.items()}
+    norms = {name: np.array(r.summary.axis_norm) for name, r in fig18_runs.items()}
     # Wheels 1 and 4 stand still: RLS with measured rates pulls a_1, a_4 toward 0 ...
     assert norms["paper-fig18"][[0, 3]].max() < 0.7
     # ... with the true rates (or compensated) they keep the prior's unit length.
     for name in ("paper-fig18-true-rates", "paper-fig18-bc"):
         np.testing.assert_allclose(norms[name][[0, 3]], 1.0, atol=0.01)
-    err = {name: np.array(r.summary["axis_error_deg"]) for name, r in fig18_runs.items()}
+    err = {name: np.array(r.summary.axis_error_deg) for name, r in fig18_runs.items()}
     # Compensated like the true-rate reference: a_1, a_4 at the prior, a_2, a_3 within the noise.
     assert np.all(np.abs(err["paper-fig18-bc"] - err["paper-fig18-true-rates"]) < [0.1, 1.5, 0.5, 0.1])
     assert err["paper-fig18"][0] > 10 * err["paper-fig18-bc"][0]
@@ -52,25 +52,25 @@ def test_identifiability_series_match_the_information_matrix(fig18_runs):
     r = fig18_runs["paper-fig18"]
     S, scn = r.series, get_scenario("paper-fig18")
     N = int(FIG18_S)
-    assert S["gram_eig"].shape == S["info_min_eig"].shape == (N + 1, 4)
-    assert np.all(S["gram_eig"][0] == 0) and np.all(np.diff(S["info_min_eig"], axis=0) >= -1e-9)
-    nus = S["nu"][1:]
-    np.testing.assert_allclose(S["gram_eig"][-1], np.linalg.eigvalsh(nus.T @ nus), rtol=1e-9, atol=1e-6)
+    assert S.gram_eig.shape == S.info_min_eig.shape == (N + 1, 4)
+    assert np.all(S.gram_eig[0] == 0) and np.all(np.diff(S.info_min_eig, axis=0) >= -1e-9)
+    nus = S.nu[1:]
+    np.testing.assert_allclose(S.gram_eig[-1], np.linalg.eigvalsh(nus.T @ nus), rtol=1e-9, atol=1e-6)
     L = information_matrix(nus.T @ nus, noise_covariance(scn), scn.spacecraft.I_spin, 1.0 / scn.estimator.p0)
-    assert np.isclose(S["info_min_eig"][-1, 0], np.linalg.eigvalsh(L)[0], rtol=1e-9)
+    assert np.isclose(S.info_min_eig[-1, 0], np.linalg.eigvalsh(L)[0], rtol=1e-9)
     # Without excitation two wheel directions are never visited: two Gram eigenvalues are round-off.
-    assert S["gram_eig"][-1, 1] < 1e-12 * S["gram_eig"][-1, -1]
-    assert r.summary["axis_error_unit_deg"] is not None and len(r.summary["axis_error_unit_deg"]) == 4
+    assert S.gram_eig[-1, 1] < 1e-12 * S.gram_eig[-1, -1]
+    assert r.summary.axis_error_unit_deg is not None and len(r.summary.axis_error_unit_deg) == 4
 
 
 def test_tumble_with_unknown_momentum_estimates_both():
     r = run(get_scenario("tumble-unknown-H").replace(duration=100.0))
-    S, s = r.series, r.summary
-    H_true_norm = np.linalg.norm(S["H_N_hat"][-1])
+    S, s = r.series, r.summary.to_dict()
+    H_true_norm = np.linalg.norm(S.H_N_hat[-1])
     assert H_true_norm > 0.5  # a tumble: |H_N| ~ 1 N m s, against the prior mean 0
-    assert np.all(S["H_N_hat"][0] == 0)
+    assert np.all(S.H_N_hat[0] == 0)
     assert s["H_N_error_norm"] < 0.02 * H_true_norm
-    assert s["param_error_norm"] < np.linalg.norm(S["theta_error"][0])
+    assert s["param_error_norm"] < np.linalg.norm(S.theta_error[0])
     assert s["estimator"] == "rls-unknown-H" and s["trace_P"] is not None
 
 

@@ -19,7 +19,7 @@ SUMMARY_KEYS = {"scenario", "plant", "duration_s", "seed", "param_error_norm", "
 def test_every_registered_scenario_runs_short_with_finite_results(name):
     scn = SCENARIOS[name]
     r = run(scn.replace(duration=20.0))
-    s = r.summary
+    s = r.summary.to_dict()
     assert SUMMARY_KEYS <= set(s)
     assert s["scenario"] == name and s["duration_s"] == 20.0
     for key in ("param_error_norm", "max_excitation_norm", "max_bus_rate", "momentum_error_norm"):
@@ -27,24 +27,24 @@ def test_every_registered_scenario_runs_short_with_finite_results(name):
     assert len(s["axis_error_deg"]) == 4 and all(np.isfinite(s["axis_error_deg"]))
     assert (s["trace_P"] is None) == (scn.estimator.kind == "gradient")
     assert (s["max_excitation_norm"] == 0.0) == (scn.planner.kind == "none")
-    assert r.series["t"].shape == (21,) and r.series["n"].shape == (20, 4)
+    assert r.series.t.shape == (21,) and r.series.n.shape == (20, 4)
 
 
 def test_same_seed_gives_identical_summary_and_another_seed_differs():
     scn = get_scenario("paper-case3").replace(duration=15.0, seed=3)
-    a, b = run(scn).summary, run(scn).summary
+    a, b = run(scn).summary.to_dict(), run(scn).summary.to_dict()
     a.pop("wall_s"), b.pop("wall_s")
     assert a == b
     c = run(scn.replace(seed=4)).summary
-    assert c["param_error_norm"] != a["param_error_norm"]
+    assert c.param_error_norm != a["param_error_norm"]
 
 
 def test_analytic_plant_runs_the_same_loop():
     scn = get_scenario("paper-fig18").replace(duration=30.0)
-    mj, an = run(scn, "mujoco"), run(scn, "analytic")
+    mj, an = run(scn), run(scn.replace(plant="analytic"))
     # Same noise, same commands: the estimates agree to the plants' agreement.
-    assert np.abs(mj.series["theta_hat"] - an.series["theta_hat"]).max() < 1e-8
-    assert an.summary["plant"] == "analytic"
+    assert np.abs(mj.series.theta_hat - an.series.theta_hat).max() < 1e-8
+    assert an.summary.plant == "analytic"
 
 
 def test_noise_covariance_of_paper_scenarios_is_the_papers_R():
@@ -68,7 +68,7 @@ def test_excitation_moves_bus_by_roundoff_with_true_axes_and_measurably_with_est
 
 def test_runner_truth_is_the_compiled_axes():
     r = run(get_scenario("paper-fig18").replace(duration=2.0))
-    assert np.allclose(r.series["theta_true"], theta_from_axes(PAPER.G_B), atol=1e-15)
+    assert np.allclose(r.series.theta_true, theta_from_axes(PAPER.G_B), atol=1e-15)
 
 
 def run_cli(*args):
@@ -110,10 +110,10 @@ def test_cli_run_refuses_bad_input(args, needle):
 def test_stopped_run_keeps_what_it_completed(stop_plant_at, exc, status):
     stop_plant_at(5.0, exc)
     r = run(get_scenario("paper-case3").replace(duration=20.0))
-    assert r.summary["status"].startswith(status)
-    assert r.summary["completed_s"] == 5.0
-    assert r.series["t"].shape == (6,) and r.series["n"].shape == (5, 4)
-    assert r.series["theta_hat"].shape == (6, 12) and np.all(np.isfinite(r.series["theta_hat"]))
+    assert r.summary.status.startswith(status)
+    assert r.summary.completed_s == 5.0
+    assert r.series.t.shape == (6,) and r.series.n.shape == (5, 4)
+    assert r.series.theta_hat.shape == (6, 12) and np.all(np.isfinite(r.series.theta_hat))
 
 
 @pytest.mark.parametrize("failure", ["nan", "raise"])
@@ -135,20 +135,20 @@ def test_planner_failure_falls_back_to_zero_counts_and_warns_once(monkeypatch, f
     with pytest.warns(RuntimeWarning, match="planner failed") as record:
         r = run(get_scenario("paper-case3").replace(duration=12.0))
     assert len([w for w in record if "planner failed" in str(w.message)]) == 1
-    assert r.summary["planner_fallbacks"] == 4
-    assert r.series["planner_fallback"].sum() == 4
-    assert np.all(r.series["n"][r.series["planner_fallback"]] == 0)
-    assert np.all(np.isfinite(r.series["theta_hat"]))
+    assert r.summary.planner_fallbacks == 4
+    assert r.series.planner_fallback.sum() == 4
+    assert np.all(r.series.n[r.series.planner_fallback] == 0)
+    assert np.all(np.isfinite(r.series.theta_hat))
 
 
 def test_sensor_dropouts_are_skipped_by_the_filter():
     scn = get_scenario("paper-fig18").replace(duration=200.0)
     lossy = scn.replace(sensors=scn.sensors.__class__(dropout_probability=0.3))
     r = run(lossy)
-    n_drop = r.summary["dropouts"]
+    n_drop = r.summary.dropouts
     assert 40 < n_drop < 80  # 0.3 of 201 samples, +-4 sigma
     # The filter absorbed fewer samples, so it knows less.
-    assert r.summary["trace_P"] > run(scn).summary["trace_P"]
+    assert r.summary.trace_P > run(scn).summary.trace_P
 
 
 def test_broken_covariance_is_repaired_and_counted(monkeypatch):
@@ -156,14 +156,14 @@ def test_broken_covariance_is_repaired_and_counted(monkeypatch):
 
     real = RecursiveLeastSquares.update
 
-    def corrupting(self, nu, y, dt=None):
-        real(self, nu, y, dt)
+    def corrupting(self, nu, y, dt=None, context=None):
+        real(self, nu, y, dt, context)
         if self.n_updates_ == 5:
             self._kf.P[0, 1] += 1.0  # asymmetric and indefinite
     monkeypatch.setattr(RecursiveLeastSquares, "update", corrupting)
     r = run(get_scenario("paper-fig18").replace(duration=10.0))
-    assert r.summary["covariance_repairs"] == 1 and r.series["covariance_repaired"][5]
-    assert np.all(np.isfinite(r.series["trace_P"]))
+    assert r.summary.covariance_repairs == 1 and r.series.covariance_repaired[5]
+    assert np.all(np.isfinite(r.series.trace_P))
 
 
 def test_speed_limit_constrains_the_excitation():
@@ -184,8 +184,8 @@ def test_speed_limit_constrains_the_excitation():
     scn = get_scenario("paper-case2").replace(duration=300.0)
     scn = scn.replace(spacecraft=dataclasses.replace(scn.spacecraft, max_wheel_speed=60.0))
     r = run(scn)
-    assert r.summary["excitation_limited"] > 0
-    assert np.abs(r.series["nu"][:, [0, 3]]).max() <= 60.0 + 6.0  # wheels D leaves alone; 3 sigma of noise
+    assert r.summary.excitation_limited > 0
+    assert np.abs(r.series.nu[:, [0, 3]]).max() <= 60.0 + 6.0  # wheels D leaves alone; 3 sigma of noise
 
 
 def test_same_seed_gives_bit_identical_series_and_recordings(tmp_path):
@@ -193,9 +193,10 @@ def test_same_seed_gives_bit_identical_series_and_recordings(tmp_path):
 
     scn = get_scenario("paper-case3").replace(duration=12.0, seed=5)
     a, b = run(scn), run(scn)
-    assert a.series.keys() == b.series.keys()
-    for key in a.series:
-        assert np.array_equal(a.series[key], b.series[key], equal_nan=True), key
+    sa, sb = a.series.to_dict(), b.series.to_dict()
+    assert sa.keys() == sb.keys()
+    for key in sa:
+        assert np.array_equal(sa[key], sb[key], equal_nan=True), key
     ra = read_recording(write_run_recording(a, scn, tmp_path / "a.rrd", "test"))
     rb = read_recording(write_run_recording(b, scn, tmp_path / "b.rrd", "test"))
     assert ra.scalars.keys() == rb.scalars.keys() and ra.scalars

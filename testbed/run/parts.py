@@ -1,0 +1,66 @@
+"""The parts of a run built from its scenario: truth, sensors, estimator and planner.
+
+:func:`testbed.run.loop.run` builds whatever it is not given from these, so a test or a
+benchmark injects its own part and lets the scenario build the rest.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from estimators.augmented_momentum import AugmentedMomentumRLS
+from estimators.bias_compensated import BiasCompensatedLeastSquares
+from estimators.gradient_law import GradientAdaptation
+from estimators.measurement import measurement_covariance
+from estimators.protocol import Estimator
+from estimators.rls import RecursiveLeastSquares
+from testbed.config import Scenario
+from testbed.geometry import axes_from_rows, theta_from_axes, unit_axes
+from testbed.physics.analytic_plant import AnalyticPlant
+from testbed.physics.mujoco_plant import MujocoPlant
+from testbed.physics.plant import Plant
+from testbed.physics.sensors import Sensors
+from testbed.planning import LocalGradient, NoExcitation, Planner, RecedingHorizon, RhoSchedule
+
+PLANTS = {"mujoco": MujocoPlant, "analytic": AnalyticPlant}
+
+
+def make_plant(scn: Scenario) -> Plant:
+    """The truth engine ``scn.plant`` for ``scn.spacecraft``."""
+    return PLANTS[scn.plant](scn.spacecraft)
+
+
+def make_sensors(scn: Scenario) -> Sensors:
+    """The sensors with one generator seeded by ``scn.seed``."""
+    return Sensors(scn.sensors, np.random.default_rng(scn.seed))
+
+
+def noise_covariance(scn: Scenario) -> np.ndarray:
+    """R of eq. (8) from the noise levels and J (see estimators.measurement)."""
+    sc, se = scn.spacecraft, scn.sensors
+    G = None if scn.estimator.R_wheel_model == "paper" else unit_axes(axes_from_rows(scn.estimator.theta0))
+    return measurement_covariance(sc.J_B_array, se.sigma_gyro, se.sigma_wheel, sc.I_spin, G_B=G)
+
+
+def make_estimator(scn: Scenario, R: np.ndarray) -> Estimator:
+    e, I_w = scn.estimator, scn.spacecraft.I_spin
+    theta0 = theta_from_axes(axes_from_rows(e.theta0))
+    if e.kind == "rls":
+        return RecursiveLeastSquares(theta0, e.p0 * np.eye(theta0.size), R, I_w)
+    if e.kind == "rls-bc":
+        # The true rates carry no noise to compensate.
+        sigma = scn.sensors.sigma_wheel if e.regressor_rates == "measured" else 0.0
+        return BiasCompensatedLeastSquares(theta0, e.p0, R, I_w, sigma)
+    if e.kind == "rls-unknown-H":
+        return AugmentedMomentumRLS(theta0, e.p0 * np.eye(theta0.size), R, I_w, pH0=e.pH0)
+    return GradientAdaptation(theta0, I_w, gamma=e.gamma)
+
+
+def make_planner(scn: Scenario, R: np.ndarray) -> Planner:
+    p, I_w = scn.planner, scn.spacecraft.I_spin
+    if p.kind == "none":
+        return NoExcitation()
+    if p.kind == "local-gradient":
+        return LocalGradient(I_w, gain=p.gain, window=p.window)
+    return RecedingHorizon(I_w, R, horizon=p.horizon, dT=scn.control_dt,
+                           rho=RhoSchedule(p.rho_start, p.rho_floor, p.rho_t_floor), criterion=p.criterion)

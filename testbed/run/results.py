@@ -1,0 +1,149 @@
+"""Typed results of one run: the summary (the ``testbed run --json`` object) and the time series.
+
+JSON (:meth:`RunSummary.to_dict`), the campaign's Parquet rows (:meth:`RunSummary.to_dict`,
+:meth:`RunSeries.to_dict`) and the recording (:mod:`testbed.recording.write`) are produced
+from these two classes.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class RunSummary:
+    """Final numbers of a run. Angles in degrees, rates in rad/s, momenta in N m s.
+
+    scenario, plant, estimator, planner, regressor_rates : what ran (names as configured)
+    status : "completed", "interrupted" or "failed: <reason>"
+    duration_s, completed_s : configured and simulated time [s]
+    seed : the scenario seed
+    param_error_norm : final |theta_hat - theta|
+    axis_error_deg : (n,) final angle between each estimated and true axis [deg]
+    axis_error_unit_deg : (n,) the same for the most likely unit-norm axes given theta_hat and P
+        (None without a covariance)
+    axis_norm : (n,) |a_hat_i|
+    H_N_error_norm : final |H_N_hat - H_N| [N m s] (None unless the estimator estimates H_N)
+    gram_eig : (n,) eigenvalues of the true-rate Gram sum nu nu^T of the absorbed samples [rad^2/s^2]
+    max_excitation_norm : max |n| [rad/s^2]
+    max_bus_rate : max |omega_BN_B| [rad/s]
+    momentum_error_norm : final |h_hat - h| = |Y_1(nu) (theta_hat - theta)| [N m s]
+    trace_P, max_sigma : final trace and largest 1-sigma of P (None without a covariance)
+    max_wheel_rate : max |nu_i| [rad/s]
+    max_drive_accel_err : largest |achieved - commanded| mean wheel acceleration of a command [rad/s^2]
+    clipped_commands : commands the drive clipped (torque or speed limit)
+    planner_fallbacks, covariance_repairs, dropouts, excitation_limited : faults handled (counts)
+    wall_s : wall-clock time of the run [s]
+    """
+
+    scenario: str
+    plant: str
+    status: str
+    duration_s: float
+    completed_s: float
+    seed: int
+    estimator: str
+    planner: str
+    param_error_norm: float
+    axis_error_deg: list
+    axis_error_unit_deg: list | None
+    axis_norm: list
+    regressor_rates: str
+    H_N_error_norm: float | None
+    gram_eig: list
+    max_excitation_norm: float
+    max_bus_rate: float
+    momentum_error_norm: float
+    trace_P: float | None
+    max_sigma: float | None
+    max_wheel_rate: float
+    max_drive_accel_err: float
+    clipped_commands: int
+    planner_fallbacks: int
+    covariance_repairs: int
+    dropouts: int
+    excitation_limited: int
+    wall_s: float
+
+    def to_dict(self) -> dict:
+        """The ``testbed run --json`` object, keys in field order."""
+        return dataclasses.asdict(self)
+
+
+@dataclass(frozen=True)
+class RunSeries:
+    """Time series of a run, sampled at the control instants t_k = k control_dt.
+
+    Per sample (N + 1 rows): t [s]; omega_BN_B (., 3) [rad/s]; nu (., n) [rad/s];
+    q_BN (., 4) wxyz, the true attitude (``v_N = C(q_BN) v_B``); theta_hat (., 3n);
+    theta_error (., 3n) theta_hat - theta; axis_error_deg (., n) [deg];
+    h_error (., 3) [N m s] = Y_1(nu) theta_error with the true rates; trace_P, max_sigma (.,)
+    (NaN without a covariance); nu_regressor (., n) [rad/s] the rates the estimator absorbed
+    (NaN at k = 0 and at dropouts); gram_eig (., n) [rad^2/s^2] eigenvalues of the true-rate
+    Gram of the absorbed samples and info_min_eig (., n) the weakest information eigenvalue of
+    each of its directions (:mod:`estimators.identifiability`), both ascending; H_N_hat (., 3)
+    [N m s] (NaN unless the estimator estimates H_N); covariance_repaired (.,) flags.
+
+    Per command (N rows, the interval [t_k, t_k+1)): n (., n) [rad/s^2] the applied
+    excitation; rho (.,) the planner's excitation weight (NaN for a planner without one);
+    drive_error (.,) [rad/s^2] |achieved - commanded| mean wheel acceleration;
+    planner_fallback (.,) flags.
+
+    theta_true (3n,): the truth's axes, as the engine has them.
+    """
+
+    t: np.ndarray
+    omega_BN_B: np.ndarray
+    nu: np.ndarray
+    q_BN: np.ndarray
+    theta_hat: np.ndarray
+    trace_P: np.ndarray
+    max_sigma: np.ndarray
+    nu_regressor: np.ndarray
+    H_N_hat: np.ndarray
+    covariance_repaired: np.ndarray
+    n: np.ndarray
+    rho: np.ndarray
+    drive_error: np.ndarray
+    planner_fallback: np.ndarray
+    theta_true: np.ndarray
+    theta_error: np.ndarray
+    axis_error_deg: np.ndarray
+    h_error: np.ndarray
+    gram_eig: np.ndarray
+    info_min_eig: np.ndarray
+
+    PER_COMMAND = ("n", "rho", "drive_error", "planner_fallback")
+
+    def to_dict(self) -> dict[str, np.ndarray]:
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+
+
+@dataclass(frozen=True)
+class RunResult:
+    summary: RunSummary
+    series: RunSeries
+
+
+def _numbers(values) -> str:
+    return ", ".join(f"{a:.3g}" for a in values)
+
+
+def summary_lines(s: dict) -> list[str]:
+    """The final numbers of a run summary (:meth:`RunSummary.to_dict`, or as read back from a
+    recording), one indented line each, as ``testbed run`` and ``testbed info`` print them."""
+    lines = [f"  final |theta_hat - theta|     {s['param_error_norm']:.4g}",
+             f"  final axis errors [deg]       {_numbers(s['axis_error_deg'])}"]
+    if s.get("axis_error_unit_deg") is not None:
+        lines.append(f"  unit-norm axes errors [deg]   {_numbers(s['axis_error_unit_deg'])}")
+    if s.get("H_N_error_norm") is not None:
+        lines.append(f"  final |H_N_hat - H_N| [N m s] {s['H_N_error_norm']:.3g}")
+    lines += [f"  final |h_hat - h| [N m s]     {s['momentum_error_norm']:.3g}",
+              f"  max |n| [rad/s^2]             {s['max_excitation_norm']:.3g}",
+              f"  max |omega| [rad/s]           {s['max_bus_rate']:.3g}"]
+    if s.get("trace_P") is not None:
+        lines.append(f"  final trace P, max 1-sigma    {s['trace_P']:.3g}, {s['max_sigma']:.3g}")
+    return lines
