@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from estimators.regressor import require_positive
+from estimators.regressor import SYMMETRY_RTOL, require_positive
 
 
 def as_inertia(J_B: np.ndarray) -> np.ndarray:
@@ -80,10 +80,7 @@ def measurement_covariance(
     -------
     R : (3, 3) array [(N m s)^2]
     """
-    J_B = as_inertia(J_B)
-    sigma_gyro_B = np.asarray(sigma_gyro, dtype=float)
-    if sigma_gyro_B.shape not in ((), (3,)) or not np.all(np.isfinite(sigma_gyro_B)) or np.any(sigma_gyro_B < 0):
-        raise ValueError(f"sigma_gyro must be a finite number or (3,) array >= 0 [rad/s], got {sigma_gyro!r}")
+    R_gyro = _gyro_covariance(J_B, sigma_gyro)
     if np.ndim(sigma_wheel) != 0 or not np.isfinite(sigma_wheel) or sigma_wheel < 0:
         raise ValueError(f"sigma_wheel must be a finite number >= 0 [rad/s], got {sigma_wheel!r}")
     I_w = require_positive("I_w", I_w)
@@ -94,4 +91,67 @@ def measurement_covariance(
         if G_B.ndim != 2 or G_B.shape[0] != 3 or not np.all(np.isfinite(G_B)):
             raise ValueError(f"G_B must be a finite (3, n) array of spin axes, got shape {G_B.shape}")
         W = G_B @ G_B.T
-    return (J_B * np.broadcast_to(sigma_gyro_B, (3,)) ** 2) @ J_B.T + (I_w * sigma_wheel) ** 2 * W
+    return R_gyro + (I_w * sigma_wheel) ** 2 * W
+
+
+def _gyro_covariance(J_B: np.ndarray, sigma_gyro: float | np.ndarray) -> np.ndarray:
+    """``J diag(sigma_gyro^2) J^T`` (3, 3), the gyro noise seen through ``J omega`` in (8)."""
+    J_B = as_inertia(J_B)
+    sigma_gyro_B = np.asarray(sigma_gyro, dtype=float)
+    if sigma_gyro_B.shape not in ((), (3,)) or not np.all(np.isfinite(sigma_gyro_B)) or np.any(sigma_gyro_B < 0):
+        raise ValueError(f"sigma_gyro must be a finite number or (3,) array >= 0 [rad/s], got {sigma_gyro!r}")
+    return (J_B * np.broadcast_to(sigma_gyro_B, (3,)) ** 2) @ J_B.T
+
+
+def rate_aware_covariance(
+    J_B: np.ndarray,
+    sigma_gyro: float | np.ndarray,
+    I_w: float,
+    G_hat_B: np.ndarray,
+    P_nu: np.ndarray,
+) -> np.ndarray:
+    """Covariance ``R_k`` (3, 3) of the error in (8) with estimated wheel rates in the regressor.
+
+    ``R_k = J diag(sigma_gyro^2) J^T + I_w^2 G P_nu G^T``.
+
+    With the measured bus rate ``omega + domega`` and the rate estimate ``nu_hat = nu + dnu``
+    (e.g. :class:`estimators.rate_filter.WheelRateFilter`, error covariance ``P_nu``),
+    ``y = H_B - J (omega + domega) = Y_1(nu) theta - J domega``, so the residual of the regressor
+    ``Y_1(nu_hat)`` is ``y - Y_1(nu_hat) theta = -Y_1(dnu) theta - J domega =
+    -I_w sum_i a_i dnu_i - J domega`` (eq. 4), whose covariance is ``R_k`` with ``G = [a_1 ... a_n]``.
+    For ``P_nu = sigma_wheel^2 I`` (raw tachometer rates) it is
+    :func:`measurement_covariance` with ``G_B = G``. ``R_k`` is the covariance of one sample;
+    filtered rate errors of successive samples are correlated (:mod:`estimators.rate_filter`).
+
+    Parameters
+    ----------
+    J_B : (3, 3) array
+        Locked inertia [kg m^2].
+    sigma_gyro : float or (3,) array
+        Gyro noise standard deviation per bus axis [rad/s], >= 0.
+    I_w : float
+        Wheel spin inertia [kg m^2].
+    G_hat_B : (3, n) array
+        Spin axes (columns, bus frame), e.g. the current estimate ``theta_hat.reshape(n, 3).T``.
+    P_nu : (n, n) array
+        Error covariance of the wheel rates in the regressor [(rad/s)^2], symmetric positive
+        semi-definite.
+
+    Returns
+    -------
+    R : (3, 3) array [(N m s)^2]
+    """
+    G_hat_B = np.asarray(G_hat_B, dtype=float)
+    if G_hat_B.ndim != 2 or G_hat_B.shape[0] != 3 or G_hat_B.shape[1] == 0 or not np.isfinite(G_hat_B).all():
+        raise ValueError(f"G_hat_B must be a finite (3, n) array of spin axes, n >= 1, got shape {G_hat_B.shape}")
+    n = G_hat_B.shape[1]
+    P_nu = np.asarray(P_nu, dtype=float)
+    if P_nu.shape != (n, n) or not np.isfinite(P_nu).all():
+        raise ValueError(f"P_nu must be a finite ({n}, {n}) covariance [(rad/s)^2], got shape {P_nu.shape}")
+    scale = np.abs(P_nu).max()
+    if np.abs(P_nu - P_nu.T).max() > SYMMETRY_RTOL * scale:
+        raise ValueError(f"P_nu must be symmetric, got {P_nu!r}")
+    smallest = np.linalg.eigvalsh(P_nu)[0]
+    if smallest < -SYMMETRY_RTOL * scale:
+        raise ValueError(f"P_nu must be positive semi-definite; smallest eigenvalue {smallest:.3g}")
+    return _gyro_covariance(J_B, sigma_gyro) + require_positive("I_w", I_w) ** 2 * (G_hat_B @ P_nu @ G_hat_B.T)

@@ -57,17 +57,21 @@ class RecursiveLeastSquares:
     def P_(self) -> np.ndarray:
         return self._kf.P.copy()
 
-    def update(self, nu: np.ndarray, y: np.ndarray, dt: float | None = None) -> None:
+    def update(self, nu: np.ndarray, y: np.ndarray, dt: float | None = None, R: np.ndarray | None = None) -> None:
         """Absorb one measurement (eqs. 9-10).
 
         Parameters
         ----------
         nu : (n,) array
-            Wheel rates used in the regressor (the measured ones) [rad/s].
+            Wheel rates used in the regressor (measured or estimated) [rad/s].
         y : (3,) array
             Measurement ``H_B - J omega`` [N m s] (eq. 8).
         dt : float, optional
             Ignored; accepted so that RLS and :class:`GradientAdaptation` share one call.
+        R : (3, 3) array, optional
+            Noise covariance of this sample [(N m s)^2], e.g.
+            :func:`estimators.measurement.rate_aware_covariance` for estimated rates;
+            None: the constructor's ``R``.
         """
         y = np.asarray(y, dtype=float)
         if y.shape != (3,) or not np.all(np.isfinite(y)):
@@ -76,7 +80,8 @@ class RecursiveLeastSquares:
         if Y1.shape[1] != self._kf.dim_x:
             raise ValueError(f"nu has {Y1.shape[1] // 3} wheel rates; the estimate has {self._kf.dim_x // 3} wheels")
         # With H given, filterpy does not reshape z and a 1-D z would broadcast x to (3n, 3).
-        self._kf.update(y.reshape(3, 1), R=self.R, H=Y1)
+        R_k = self.R if R is None else as_covariance(R, 3, "R")
+        self._kf.update(y.reshape(3, 1), R=R_k, H=Y1)
         self.n_updates_ += 1
 
     def repair_covariance(self, min_eigenvalue: float = 1e-15) -> bool:
