@@ -49,8 +49,8 @@ Use with RLS: pass ``nu_`` as the regressor's rates and
 :meth:`estimators.rls.RecursiveLeastSquares.update`. The rate errors of successive samples are
 correlated (the error of the tachometer average that fixes the level of the rates is shared by
 every later sample), which a per-sample ``R`` cannot express: RLS's covariance is then somewhat
-optimistic, mostly along the constant part of the rates (in the synthetic identification of
-the tests, mean NEES ~12.7 for 12 parameters instead of 12).
+optimistic, mostly along the constant part of the rates: in the synthetic identification of
+the tests, the expected NEES of the 12 axis parameters is 12.7 instead of 12.
 """
 
 from __future__ import annotations
