@@ -67,13 +67,14 @@ class RecursiveLeastSquares:
         Parameters
         ----------
         nu : (n,) array
-            Wheel rates used in the regressor (the measured ones) [rad/s].
+            Wheel rates used in the regressor (measured or estimated) [rad/s].
         y : (3,) array
             Measurement ``H_B - J omega`` [N m s] (eq. 8).
         dt : float, optional
             Ignored; accepted so that every estimator shares one call.
         context : UpdateContext, optional
-            ``context.R`` replaces the constructor's ``R`` for this sample.
+            ``context.R`` replaces the constructor's ``R`` for this sample, e.g.
+            :func:`estimators.measurement.rate_aware_covariance` for estimated rates.
         """
         y = np.asarray(y, dtype=float)
         if y.shape != (3,) or not np.all(np.isfinite(y)):
