@@ -1,4 +1,4 @@
-"""The whole performance benchmark of issue 5; the same as ``testbed bench``.
+"""The whole performance benchmark; the same as ``testbed bench``.
 
     python benchmarks/bench.py [--quick] [--json]
 """

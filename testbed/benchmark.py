@@ -243,7 +243,7 @@ def benchmark(duration: float = 5000.0, repeat: int = 1, crosscheck_duration: fl
     return out
 
 
-TARGETS = {  # issue 5: (key, limit, "<=" or ">=")
+TARGETS = {  # the performance targets: (key, limit, "<=" or ">=")
     "rh_step_ms": (0.1, "<="), "rh_speedup": (50.0, ">="), "rh_cost_rel_diff": (1e-6, "<="),
     "case3_over_floor": (2.0, "<="), "case3_peak_rss_mb": (500.0, "<="),
 }

@@ -317,7 +317,7 @@ def build_parser() -> argparse.ArgumentParser:
     v.set_defaults(func=_cmd_validate)
 
     g = sub.add_parser("campaign", help="Monte Carlo campaign of dispersed runs on Dask (resumes when re-run)")
-    g.add_argument("path", metavar="FILE.toml", help="campaign file (format: testbed/campaign.py, the README)")
+    g.add_argument("path", metavar="FILE.toml", help="campaign file (format: docs/campaigns.md)")
     g.add_argument("--scheduler", metavar="ADDRESS", help="submit to an existing Dask scheduler, e.g. tcp://host:8786 "
                    "(default: a local cluster on 127.0.0.1)")
     g.add_argument("--workers", type=int, default=None, help="local worker processes (default: one per core)")

@@ -4,9 +4,8 @@ With four wheels the estimated null space is one direction ``g``, the optimal ex
 ``n_k = s_k g`` and only the coordinate ``e_k = g^T nu_k`` of the predicted rates moves
 (:class:`LineProblem`). The plan is then ``Nc`` scalars, solved by damped Newton
 (:func:`solve_newton`) on an exact gradient and Hessian. Cost, derivatives and the solver are
-C (``testbed/_rh_line.c``, built by ``pip install``): in NumPy the same arithmetic was about
-110 calls on arrays of a few dozen numbers, 0.3 ms per plan spent in call overhead; numba
-would do it too, but compiled for 1-2 minutes on first use on this 2-core machine.
+C (``testbed/planning/_rh_line.c``, built by ``pip install``): the arithmetic is a few dozen
+numbers per step, so in NumPy the per-call overhead of about 110 small calls would dominate.
 
 **Trace criterion along the line** (eq. 9, information form). The rates are
 ``nu_k = b_k + (e_k - g^T b_k) g``, k = 1..N, with fixed ``b_k``. With
@@ -50,7 +49,7 @@ from scipy.linalg import lapack
 try:
     from testbed.planning import _rh_line
 except ImportError as exc:  # a checkout used without installing it
-    raise ImportError("the RH-NME kernel testbed/_rh_line.c is not compiled: run `pip install -e .` in the project "
+    raise ImportError("the RH-NME kernel testbed/planning/_rh_line.c is not compiled: run `pip install -e .` in the project "
                       "root (it needs a C compiler and the Python headers)") from exc
 
 _EPS = float(np.finfo(float).eps)

@@ -25,7 +25,7 @@ STARTS = {
     "tumble": {"omega_BN_B": [0.01, -0.02, 0.015], "nu": [20.0, -30.0, 40.0, 10.0]},
 }
 
-#: Acceptance targets over the run (issue 2).
+#: Acceptance targets over the run.
 TARGETS = {
     "max_omega_err_rel": 1e-6,  # max |omega_mj - omega_an| / max |omega|
     "max_nu_err": 1e-6,  # [rad/s]
