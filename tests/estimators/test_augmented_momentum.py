@@ -6,11 +6,11 @@ from scipy.stats import chi2
 from estimators.protocol import UpdateContext
 from estimators.augmented_momentum import AugmentedMomentumRLS
 from estimators.regressor import regressor
+from tests.helpers import THETA0
 
 I_W = 1e-3
 R = np.diag([2.9e-5, 1.04e-4, 9.04e-4]) + 1e-6 * np.ones((3, 3))
 THETA_TRUE = np.array([0.7037, 0.0693, 0.7071, 0.0693, 0.7037, 0.7071, 0.9952, 0.0980, 0, 0, -0.7071, 0.7071])
-THETA0 = np.array([0.7121, 0.0928, 0.6959, 0.0928, 0.7121, 0.6959, 0.6845, 0.7290, 0, 0.9916, 0.1292, 0])
 H_N_TRUE = np.array([0.1, -0.4, 0.9])
 
 

@@ -4,10 +4,10 @@ import pytest
 from estimators.bias_compensated import BiasCompensatedLeastSquares
 from estimators.regressor import regressor
 from estimators.rls import RecursiveLeastSquares
+from tests.helpers import THETA0
 
 I_W = 1e-3
 THETA_TRUE = np.array([0.7037, 0.0693, 0.7071, 0.0693, 0.7037, 0.7071, 0.9952, 0.0980, 0, 0, -0.7071, 0.7071])
-THETA0 = np.array([0.7121, 0.0928, 0.6959, 0.0928, 0.7121, 0.6959, 0.6845, 0.7290, 0, 0.9916, 0.1292, 0])
 R_GYRO = np.diag([2.5e-5, 1e-4, 9e-4])  # (J sigma_gyro)^2 of the paper, per axis [(N m s)^2]
 SIGMA_WHEEL = 2.0
 

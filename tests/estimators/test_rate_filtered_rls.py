@@ -16,12 +16,12 @@ from estimators.measurement import measurement_covariance, rate_aware_covariance
 from estimators.rate_filter import WheelRateFilter
 from estimators.regressor import regressor
 from estimators.rls import RecursiveLeastSquares
+from tests.helpers import THETA0
 
 I_W = 1e-3
 J_B = np.diag([10.0, 20.0, 60.0])
 SIGMA_GYRO, SIGMA_WHEEL, SIGMA_DRIVE = 5e-4, 2.0, 0.01
 THETA_TRUE = np.array([0.7037, 0.0693, 0.7071, 0.0693, 0.7037, 0.7071, 0.9952, 0.0980, 0, 0, -0.7071, 0.7071])
-THETA0 = np.array([0.7121, 0.0928, 0.6959, 0.0928, 0.7121, 0.6959, 0.6845, 0.7290, 0, 0.9916, 0.1292, 0])
 G_TRUE_B = THETA_TRUE.reshape(4, 3).T
 R_GYRO = measurement_covariance(J_B, SIGMA_GYRO, 0.0, I_W)
 R_PAPER = measurement_covariance(J_B, SIGMA_GYRO, SIGMA_WHEEL, I_W)

@@ -5,11 +5,11 @@ from estimators.protocol import UpdateContext
 from estimators.measurement import measurement_covariance
 from estimators.regressor import regressor
 from estimators.rls import RecursiveLeastSquares
+from tests.helpers import THETA0
 
 I_W = 1e-3
 R_PAPER = measurement_covariance(np.diag([10.0, 20.0, 60.0]), 5e-4, 2.0, I_W)
 THETA_TRUE = np.array([0.7037, 0.0693, 0.7071, 0.0693, 0.7037, 0.7071, 0.9952, 0.0980, 0, 0, -0.7071, 0.7071])
-THETA0 = np.array([0.7121, 0.0928, 0.6959, 0.0928, 0.7121, 0.6959, 0.6845, 0.7290, 0, 0.9916, 0.1292, 0])
 P0 = np.eye(12) / 3
 
 

@@ -11,10 +11,10 @@ from testbed.planning.local_gradient import excitation_objective
 from testbed.planning.reference import joseph_cost, solve_naive
 from testbed.run import run
 from testbed.config import PlannerConfig, get_scenario
+from tests.helpers import THETA0
 
 I_W = 1e-3
 R = measurement_covariance(np.diag([10.0, 20.0, 60.0]), 5e-4, 2.0, I_W)
-THETA0 = np.array([0.7121, 0.0928, 0.6959, 0.0928, 0.7121, 0.6959, 0.6845, 0.7290, 0, 0.9916, 0.1292, 0])
 D = np.array([0.0, 1.0, np.sin(np.pi / 4), 0.0])  # the paper's D(0) [rad/s^2]
 
 

@@ -8,13 +8,13 @@ from estimators.measurement import measurement_covariance
 from testbed.planning import rh_line
 from testbed.geometry import axes_from_theta, nullspace_projector
 from testbed.planning.rh_line import LineProblem, null_line_basis, solve_newton
+from tests.helpers import THETA0
 
 I_W = 1e-3
 R = measurement_covariance(np.diag([10.0, 20.0, 60.0]), 5e-4, 2.0, I_W)
 P0 = np.eye(12) / 3
 KRON = KronInformation(R, I_W)
 A = I_W**2 * KRON.R_inv_eigvals
-THETA0 = np.array([0.7121, 0.0928, 0.6959, 0.0928, 0.7121, 0.6959, 0.6845, 0.7290, 0, 0.9916, 0.1292, 0])
 
 
 def rel(a, b):

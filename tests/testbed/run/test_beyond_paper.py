@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from estimators.identifiability import information_matrix
-from testbed.run.loop import noise_covariance, run
+from testbed.run import run
+from testbed.run.parts import noise_covariance
 from testbed.config import EstimatorConfig, PlannerConfig, Scenario, get_scenario
 
 FIG18_S = 300.0

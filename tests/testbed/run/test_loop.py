@@ -6,8 +6,11 @@ import numpy as np
 import pytest
 
 from testbed.geometry import nullspace_projector, theta_from_axes
-from testbed.physics.mujoco_plant import MujocoPlant, PlantInstability
-from testbed.run.loop import noise_covariance, run
+from testbed.physics.mujoco_plant import MujocoPlant
+from testbed.physics.plant import PlantInstability
+from testbed.run import run
+from testbed.run.parts import make_estimator, make_plant, make_planner, noise_covariance
+from tests.helpers import FlakyPlanner, StoppingPlant
 from testbed.config import SCENARIOS, get_scenario
 from testbed.config.spacecraft import PAPER, PAPER_AXES_ESTIMATE_0
 
@@ -107,9 +110,9 @@ def test_cli_run_refuses_bad_input(args, needle):
 
 @pytest.mark.parametrize("exc, status", [(KeyboardInterrupt, "interrupted"),
                                          (PlantInstability("MuJoCo warning at t = 5"), "failed: MuJoCo warning")])
-def test_stopped_run_keeps_what_it_completed(stop_plant_at, exc, status):
-    stop_plant_at(5.0, exc)
-    r = run(get_scenario("paper-case3").replace(duration=20.0))
+def test_stopped_run_keeps_what_it_completed(exc, status):
+    scn = get_scenario("paper-case3").replace(duration=20.0)
+    r = run(scn, plant=StoppingPlant(make_plant(scn), 5.0, exc))
     assert r.summary.status.startswith(status)
     assert r.summary.completed_s == 5.0
     assert r.series.t.shape == (6,) and r.series.n.shape == (5, 4)
@@ -117,23 +120,11 @@ def test_stopped_run_keeps_what_it_completed(stop_plant_at, exc, status):
 
 
 @pytest.mark.parametrize("failure", ["nan", "raise"])
-def test_planner_failure_falls_back_to_zero_counts_and_warns_once(monkeypatch, failure):
-    from testbed.planning import receding_horizon as planners
-
-    calls = {"n": 0}
-    real = planners.RecedingHorizon.plan
-
-    def flaky(self, *args):
-        calls["n"] += 1
-        if calls["n"] % 3 == 0:
-            if failure == "raise":
-                raise np.linalg.LinAlgError("singular")
-            return np.full(4, np.nan)
-        return real(self, *args)
-
-    monkeypatch.setattr(planners.RecedingHorizon, "plan", flaky)
+def test_planner_failure_falls_back_to_zero_counts_and_warns_once(failure):
+    scn = get_scenario("paper-case3").replace(duration=12.0)
+    flaky = FlakyPlanner(make_planner(scn, noise_covariance(scn)), failure)
     with pytest.warns(RuntimeWarning, match="planner failed") as record:
-        r = run(get_scenario("paper-case3").replace(duration=12.0))
+        r = run(scn, planner=flaky)
     assert len([w for w in record if "planner failed" in str(w.message)]) == 1
     assert r.summary.planner_fallbacks == 4
     assert r.series.planner_fallback.sum() == 4
@@ -151,17 +142,19 @@ def test_sensor_dropouts_are_skipped_by_the_filter():
     assert r.summary.trace_P > run(scn).summary.trace_P
 
 
-def test_broken_covariance_is_repaired_and_counted(monkeypatch):
+def test_broken_covariance_is_repaired_and_counted():
     from estimators.rls import RecursiveLeastSquares
 
-    real = RecursiveLeastSquares.update
+    class CorruptingRLS(RecursiveLeastSquares):
+        def update(self, nu, y, dt=None, context=None):
+            super().update(nu, y, dt, context)
+            if self.n_updates_ == 5:
+                self._kf.P[0, 1] += 1.0  # asymmetric and indefinite
 
-    def corrupting(self, nu, y, dt=None, context=None):
-        real(self, nu, y, dt, context)
-        if self.n_updates_ == 5:
-            self._kf.P[0, 1] += 1.0  # asymmetric and indefinite
-    monkeypatch.setattr(RecursiveLeastSquares, "update", corrupting)
-    r = run(get_scenario("paper-fig18").replace(duration=10.0))
+    scn = get_scenario("paper-fig18").replace(duration=10.0)
+    plain = make_estimator(scn, noise_covariance(scn))
+    corrupting = CorruptingRLS(plain.theta_, plain.P_, plain.R, plain.I_w)
+    r = run(scn, estimator=corrupting)
     assert r.summary.covariance_repairs == 1 and r.series.covariance_repaired[5]
     assert np.all(np.isfinite(r.series.trace_P))
 

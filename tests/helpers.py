@@ -1,0 +1,49 @@
+"""Constants and helpers shared by the tests: the paper's numbers, injectable faulty parts."""
+
+import numpy as np
+
+from estimators.measurement import measurement_covariance
+
+I_W = 1e-3  # wheel spin inertia [kg m^2]
+J_PAPER = np.diag([10.0, 20.0, 60.0])  # [kg m^2]
+#: The paper's true axes and initial estimate theta_hat(0), stacked (12,).
+THETA_TRUE = np.array([0.7037, 0.0693, 0.7071, 0.0693, 0.7037, 0.7071, 0.9952, 0.0980, 0, 0, -0.7071, 0.7071])
+THETA0 = np.array([0.7121, 0.0928, 0.6959, 0.0928, 0.7121, 0.6959, 0.6845, 0.7290, 0, 0.9916, 0.1292, 0])
+#: The paper's R: 1e-3 diag(0.0290, 0.1040, 0.9040) [(N m s)^2].
+R_PAPER = measurement_covariance(J_PAPER, 5e-4, 2.0, I_W)
+
+
+class StoppingPlant:
+    """A plant that raises ``exc`` from simulated time ``t_stop`` [s] on; delegates everything else."""
+
+    def __init__(self, plant, t_stop: float, exc: BaseException):
+        self._plant, self.t_stop, self.exc = plant, t_stop, exc
+
+    def __getattr__(self, name):
+        return getattr(self._plant, name)
+
+    def step(self, nu_dot_cmd, duration):
+        if self._plant.state.t >= self.t_stop - 1e-9:
+            raise self.exc
+        return self._plant.step(nu_dot_cmd, duration)
+
+
+class FlakyPlanner:
+    """Every ``every``-th call fails: returns NaN or raises ``LinAlgError``; otherwise delegates."""
+
+    def __init__(self, planner, failure: str, every: int = 3):
+        self._planner, self.failure, self.every, self.calls = planner, failure, every, 0
+
+    def plan(self, *args):
+        self.calls += 1
+        if self.calls % self.every == 0:
+            if self.failure == "raise":
+                raise np.linalg.LinAlgError("singular")
+            return np.full(4, np.nan)
+        return self._planner.plan(*args)
+
+    def reset(self):
+        self._planner.reset()
+
+    def excitation_weight(self, t):
+        return self._planner.excitation_weight(t)
