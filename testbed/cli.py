@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import signal
 import sys
 
@@ -356,7 +357,17 @@ def _interrupt(signum, frame):
     raise KeyboardInterrupt  # SIGTERM stops a run the way Ctrl-C does: cleanly, keeping its results
 
 
+def single_threaded_blas() -> None:
+    """One BLAS thread, unless the user set OPENBLAS_NUM_THREADS: a run is many tiny (<= 12 x 12)
+    linear-algebra calls, where BLAS threads only add overhead (about 6x slower on 2 cores)."""
+    if "OPENBLAS_NUM_THREADS" not in os.environ:
+        from threadpoolctl import threadpool_limits
+
+        threadpool_limits(1, user_api="blas")
+
+
 def main(argv: list[str] | None = None) -> int:
+    single_threaded_blas()
     parser = build_parser()
     args = parser.parse_args(argv)
     signal.signal(signal.SIGTERM, _interrupt)

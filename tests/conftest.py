@@ -5,6 +5,10 @@ import pytest
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
+from testbed.cli import single_threaded_blas  # noqa: E402
+
+single_threaded_blas()  # as the command line runs
+
 
 @pytest.fixture
 def stop_plant_at(monkeypatch):

@@ -4,13 +4,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
+import numpy as np
+from matplotlib.figure import Figure  # no pyplot: no backend to choose, nothing global to change
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from testbed.run import RunSeries, RunSummary  # noqa: E402
+from testbed.run import RunSeries, RunSummary
 
 # name -> (series key, y label, legend prefix, time key)
 PANELS = {
@@ -54,7 +51,8 @@ def write_figures(summary: RunSummary, series: RunSeries, outdir: str | Path, pa
         key, ylabel, prefix, tkey = PANELS[name]
         y = np.asarray(getattr(series, key))
         y = y[:, None] if y.ndim == 1 else y
-        fig, ax = plt.subplots(figsize=(7, 3.6), constrained_layout=True)
+        fig = Figure(figsize=(7, 3.6), constrained_layout=True)
+        ax = fig.subplots()
         for col, label in zip(y.T, _labels(prefix, y.shape[1], key)):
             ax.plot(times[tkey], col, lw=0.8, label=label)
         ax.set_xlabel("time [s]")
@@ -67,6 +65,5 @@ def write_figures(summary: RunSummary, series: RunSeries, outdir: str | Path, pa
             ax.legend(fontsize=8, ncol=y.shape[1], loc="best")
         path = outdir / f"{summary.scenario}_{name}.png"
         fig.savefig(path, dpi=110)
-        plt.close(fig)
         paths.append(path)
     return paths

@@ -30,8 +30,8 @@ def dask_client(scheduler: str | None = None, workers: int | None = None,
         return
     if workers is not None:
         require_integer(workers, "--workers", 1)
-    # Small linear algebra: BLAS threads only cost (see testbed/__init__.py); the testbed's value wins.
-    env = {"OPENBLAS_NUM_THREADS": os.environ["OPENBLAS_NUM_THREADS"]}
+    # Small linear algebra: BLAS threads only cost (see testbed.cli.single_threaded_blas); a user's value wins.
+    env = {"OPENBLAS_NUM_THREADS": os.environ.get("OPENBLAS_NUM_THREADS", "1")}
     # Without the dashboard the scheduler still serves health checks over HTTP: on a free port.
     with LocalCluster(n_workers=workers or CPU_COUNT, threads_per_worker=1, processes=True, host="127.0.0.1",
                       dashboard_address="127.0.0.1:8787" if dashboard else "127.0.0.1:0",

@@ -8,13 +8,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import pyarrow as pa  # noqa: E402
-import pyarrow.parquet as pq  # noqa: E402
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+from matplotlib import colormaps
+from matplotlib.figure import Figure  # no pyplot: no backend to choose, nothing global to change
 
 # summary column -> label (no '|': the labels go into Markdown tables);
 # "axis_error_deg_max" is the worst of the axis_error_deg_i columns.
@@ -102,8 +100,9 @@ def write_fan_chart(summary: pa.Table, series: pa.Table, path: str | Path) -> Pa
     keep = np.array([(s, r) in done for s, r in zip(names, runs)], dtype=bool)
     t, err = series["t"].to_numpy(), series["param_error_norm"].to_numpy()
     percentiles = sorted({p for lo, hi, _ in FAN_BANDS for p in (lo, hi)} | {50})
-    fig, ax = plt.subplots(figsize=(8, 4.5))
-    for color, scenario in zip(plt.cm.tab10.colors, _scenarios(summary)):
+    fig = Figure(figsize=(8, 4.5))
+    ax = fig.subplots()
+    for color, scenario in zip(colormaps["tab10"].colors, _scenarios(summary)):
         rows = keep & (names == scenario)
         if not rows.any():
             continue
@@ -123,7 +122,6 @@ def write_fan_chart(summary: pa.Table, series: pa.Table, path: str | Path) -> Pa
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=120)
-    plt.close(fig)
     return path
 
 
