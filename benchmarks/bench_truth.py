@@ -3,7 +3,10 @@
 Prints a table, or one JSON object with ``--json``. Both measurements are taken in the same
 process, in alternation, ``--repeat`` times; medians and their ratio are reported.
 
-    python benchmarks/bench_truth.py [--duration 5000] [--repeat 3] [--json]
+    python benchmarks/bench_truth.py [--duration 5000] [--repeat 3] [--json] [--basilisk]
+
+``--basilisk`` also times the Basilisk truth against the MuJoCo truth, both from rest on the
+realizable preset (Basilisk refuses the paper's inertia), in alternation; needs ``pip install bsk``.
 """
 
 from __future__ import annotations
@@ -16,6 +19,7 @@ import time
 
 import mujoco
 
+from testbed.benchmark import basilisk_truth_seconds, mujoco_truth_seconds
 from testbed.commands import paper_nominal
 from testbed.plant_mujoco import MujocoPlant
 from testbed.spacecraft import PAPER
@@ -44,6 +48,7 @@ def main() -> None:
     p.add_argument("--duration", type=float, default=5000.0)
     p.add_argument("--repeat", type=int, default=3)
     p.add_argument("--json", action="store_true")
+    p.add_argument("--basilisk", action="store_true")
     args = p.parse_args()
     starts = {"rest": {}, "tumble": {"omega_BN_B": [0.01, -0.02, 0.015], "nu": [20.0, -30.0, 40.0, 10.0]}}
     out = {"duration_s": args.duration, "repeat": args.repeat, "machine": platform.processor() or platform.machine(),
@@ -57,6 +62,12 @@ def main() -> None:
         out[name] = {"physics_steps": nsteps, "drive_loop_s": statistics.median(loop),
                      "raw_mj_step_s": statistics.median(raw),
                      "ratio": statistics.median(loop) / statistics.median(raw)}
+    if args.basilisk:
+        engines = {"basilisk": [], "mujoco": []}
+        for _ in range(args.repeat):
+            engines["basilisk"].append(basilisk_truth_seconds(args.duration))
+            engines["mujoco"].append(mujoco_truth_seconds(args.duration))
+        out["engines_realizable_rest_s"] = {k: statistics.median(v) for k, v in engines.items()}
     if args.json:
         print(json.dumps(out, indent=2))
         return
@@ -65,6 +76,9 @@ def main() -> None:
     for name in starts:
         r = out[name]
         print(f"{name:<8}{r['physics_steps']:>10}{r['drive_loop_s']:>16.3f}{r['raw_mj_step_s']:>17.3f}{r['ratio']:>8.2f}")
+    if args.basilisk:
+        e = out["engines_realizable_rest_s"]
+        print(f"realizable preset from rest, drive loop [s]: Basilisk {e['basilisk']:.3f}, MuJoCo {e['mujoco']:.3f}")
 
 
 if __name__ == "__main__":

@@ -26,12 +26,14 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from testbed.commands import paper_nominal
 from testbed.geometry import axes_from_theta, nullspace_projector
 from testbed import rh_line
 from testbed.plant_mujoco import MujocoPlant
 from testbed.planners import RecedingHorizon, joseph_cost, solve_naive
 from testbed.runner import make_planner, noise_covariance, run
 from testbed.scenarios import get_scenario
+from testbed.spacecraft import REALIZABLE
 
 
 HORIZONS = (1, 5, 10, 20, 50)
@@ -205,6 +207,30 @@ def physics_floor(n_steps: int) -> float:
     t0 = time.perf_counter()
     mujoco.mj_step(m, d, nstep=n_steps)
     return time.perf_counter() - t0
+
+
+def truth_seconds(plant, duration: float) -> float:
+    """Wall time [s] of ``plant`` driven from rest by the paper's D(t) at 1 Hz for ``duration`` [s]."""
+    plant.reset()
+    t0 = time.perf_counter()
+    for k in range(int(duration)):
+        plant.step(paper_nominal(float(k)), 1.0)
+    return time.perf_counter() - t0
+
+
+def mujoco_truth_seconds(duration: float = 5000.0, dt: float = 0.01) -> float:
+    """:func:`truth_seconds` of the MuJoCo truth (RK4 at ``dt``) on the realizable preset."""
+    return truth_seconds(MujocoPlant(REALIZABLE, dt), duration)
+
+
+def basilisk_truth_seconds(duration: float = 5000.0, dt: float = 0.01) -> float:
+    """:func:`truth_seconds` of the Basilisk truth (RK4 at ``dt``) on the realizable preset.
+
+    The realizable preset because Basilisk refuses the paper's inertia; needs ``pip install bsk``.
+    """
+    from testbed.plant_basilisk import BasiliskPlant
+
+    return truth_seconds(BasiliskPlant(REALIZABLE, dt), duration)
 
 
 def end_to_end(duration: float, repeat: int, workdir: Path) -> dict:

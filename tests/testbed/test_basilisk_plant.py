@@ -162,3 +162,16 @@ def test_refuses_bad_commands(command, duration, match):
 def test_refuses_bad_step(dt):
     with pytest.raises(ValueError, match="dt"):
         BasiliskPlant(CFG, dt=dt)
+
+
+def test_truth_seconds_drives_the_paper_nominal_from_rest():
+    from testbed.benchmark import truth_seconds
+    from testbed.commands import paper_nominal
+
+    plant = BasiliskPlant(CFG)
+    plant.step(np.ones(CFG.n_wheels), 1.0)
+    assert truth_seconds(plant, 3.0) > 0.0
+    s = plant.state
+    assert s.t == pytest.approx(3.0, abs=1e-12)
+    nu = sum(paper_nominal(float(k)) for k in range(3))
+    assert np.abs(s.nu - nu).max() <= 1e-12
