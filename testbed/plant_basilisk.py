@@ -36,8 +36,9 @@ correction of the wheel-rate error against the integral of the commands,
 ``a = u + (nu_ref - nu) / h`` over the update interval ``h``, so the residual does not
 accumulate. Against the analytic twin over 1000 s of varying commands from a tumble, this
 keeps ``nu`` within 3e-12 rad/s and ``omega`` within 1.3e-14 rad/s (holding the torque from
-the start of each step instead: ``nu`` off by 1e-10 after 100 s). When the total angular momentum is zero, ``omega x H_B = 0``, ``omega_dot`` is
-constant and so is ``u_s``: the plant then holds one torque over the whole command.
+the start of each step instead: ``nu`` off by 1e-10 after 100 s). When the total angular
+momentum is zero, ``omega x H_B = 0``, ``omega_dot`` is constant and so is ``u_s``: the
+plant then holds one torque over the whole command.
 
 Attitude: Basilisk's MRP ``sigma_BN`` is converted to the testbed's ``q_BN`` (wxyz,
 ``v_N = C(q_BN) v_B``); the sign is kept continuous across MRP shadow-set switches.
