@@ -175,3 +175,19 @@ def test_truth_seconds_drives_the_paper_nominal_from_rest():
     assert s.t == pytest.approx(3.0, abs=1e-12)
     nu = sum(paper_nominal(float(k)) for k in range(3))
     assert np.abs(s.nu - nu).max() <= 1e-12
+
+
+def test_six_skewed_wheels_agree_with_analytic_twin():
+    rng = np.random.default_rng(5)
+    cfg = dataclasses.replace(CFG, name="six", spin_axes_B=tuple(map(tuple, rng.normal(size=(6, 3)))),
+                              wheel_positions_B=None)
+    truth, twin = BasiliskPlant(cfg), AnalyticPlant(cfg)
+    start = {"omega_BN_B": TUMBLE["omega_BN_B"], "nu": rng.uniform(-50.0, 50.0, 6)}
+    truth.reset(**start)
+    twin.reset(**start)
+    for u in rng.uniform(-1.0, 1.0, size=(4, 6)):
+        sb, sa = truth.step(u, 1.0), twin.step(u, 1.0)
+    assert np.abs(truth.G_B - cfg.G_B).max() <= 1e-15
+    assert np.abs(sb.nu - sa.nu).max() <= 3e-12
+    assert np.abs(sb.omega_BN_B - sa.omega_BN_B).max() <= 2e-15
+    assert quat_angle(sb.q_BN, sa.q_BN) <= 1e-13
