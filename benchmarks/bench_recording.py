@@ -24,8 +24,8 @@ from pathlib import Path
 import rerun as rr
 
 from testbed.recording import write_run_recording
-from testbed.runner import run
-from testbed.scenarios import get_scenario
+from testbed.run import run
+from testbed.config import get_scenario
 
 IMPORT_PROBE = ("import time, numpy, scipy.spatial.transform; t = time.perf_counter(); "
                 "import rerun, rerun.blueprint; print(time.perf_counter() - t)")

@@ -29,11 +29,11 @@ def _positive_seconds(text: str) -> float:
 
 
 def _cmd_crosscheck(args: argparse.Namespace) -> int:
-    from testbed.crosscheck import TARGETS, run_crosscheck
+    from testbed.run.crosscheck import TARGETS, run_crosscheck
 
     out = None
     if args.out is not None:
-        from testbed.recording import check_output_path
+        from testbed.outputs import check_output_path
 
         out = check_output_path(args.out)
     summaries, traces = run_crosscheck(args.duration)
@@ -55,8 +55,8 @@ def _cmd_crosscheck(args: argparse.Namespace) -> int:
 
 
 def _cmd_export_model(args: argparse.Namespace) -> int:
-    from testbed.model import export_model
-    from testbed.spacecraft import PRESETS
+    from testbed.physics.mjcf import export_model
+    from testbed.config.spacecraft import PRESETS
 
     if args.preset not in PRESETS:
         raise UsageError(f"unknown spacecraft preset {args.preset!r}; choose from {sorted(PRESETS)}")
@@ -66,7 +66,7 @@ def _cmd_export_model(args: argparse.Namespace) -> int:
 
 
 def _cmd_list(args: argparse.Namespace) -> int:
-    from testbed.scenarios import SCENARIOS
+    from testbed.config import SCENARIOS
 
     width = max(len(n) for n in SCENARIOS)
     for name, scn in SCENARIOS.items():
@@ -96,8 +96,8 @@ class _Progress:
 
 def _resolve_scenario(ref: str):
     """A registered scenario by name, or a scenario file (``*.toml``)."""
-    from testbed.scenario_file import scenario_from_toml
-    from testbed.scenarios import get_scenario
+    from testbed.config.files import scenario_from_toml
+    from testbed.config import get_scenario
 
     return scenario_from_toml(ref) if ref.endswith(".toml") else get_scenario(ref)
 
@@ -110,27 +110,29 @@ def _cmd_validate(args: argparse.Namespace) -> int:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from testbed.runner import run
+    from testbed.outputs import check_output_path
+    from testbed.recording import shell_command, write_run_recording
+    from testbed.run import run
+    from testbed.run.results import summary_lines
 
     scn = _resolve_scenario(args.scenario)
-    changes = {k: v for k, v in (("seed", args.seed), ("duration", args.duration)) if v is not None}
+    changes = {k: v for k, v in (("seed", args.seed), ("duration", args.duration), ("plant", args.plant))
+               if v is not None}
     scn = scn.replace(**changes)
-    from testbed.recording import check_output_path, shell_command, write_run_recording
-
     out = check_output_path(args.out or f"runs/{scn.name}-seed{scn.seed}.rrd")
-    result = run(scn, args.plant, progress=_Progress(scn.name))
+    result = run(scn, progress=_Progress(scn.name))
     # A stopped run is recorded too: what it completed is worth inspecting.
     command = shell_command(["run", args.scenario, "--seed", str(scn.seed), "--duration", repr(scn.duration),
-                             "--plant", args.plant, "--out", str(out)])
+                             "--plant", scn.plant, "--out", str(out)])
     print(f"wrote {write_run_recording(result, scn, out, command)}", file=sys.stderr)
+    s = result.summary.to_dict()
     # The summary beside the recording: complete, or marked with why the run stopped early.
-    out.with_suffix(".json").write_text(json.dumps(result.summary, indent=2) + "\n")
+    out.with_suffix(".json").write_text(json.dumps(s, indent=2) + "\n")
     if args.figures:
-        from testbed.figures import write_figures
+        from testbed.analysis.figures import write_figures
 
         paths = write_figures(result.summary, result.series, args.figures, scn.paper_figures)
         print(f"wrote {len(paths)} figures to {args.figures}", file=sys.stderr)
-    s = result.summary
     code = 0 if s["status"] == "completed" else 130 if s["status"] == "interrupted" else 1
     if args.json:
         print(json.dumps(s))
@@ -139,17 +141,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
           f"estimator {s['estimator']}, planner {s['planner']}")
     if code:
         print(f"  status {s['status']} after {s['completed_s']:g} s")
-    print(f"  final |theta_hat - theta|     {s['param_error_norm']:.4g}")
-    print("  final axis errors [deg]       " + ", ".join(f"{a:.3g}" for a in s["axis_error_deg"]))
-    if s.get("axis_error_unit_deg") is not None:
-        print("  unit-norm axes errors [deg]   " + ", ".join(f"{a:.3g}" for a in s["axis_error_unit_deg"]))
-    if s.get("H_N_error_norm") is not None:
-        print(f"  final |H_N_hat - H_N| [N m s] {s['H_N_error_norm']:.3g}")
-    print(f"  final |h_hat - h| [N m s]     {s['momentum_error_norm']:.3g}")
-    print(f"  max |n| [rad/s^2]             {s['max_excitation_norm']:.3g}")
-    print(f"  max |omega| [rad/s]           {s['max_bus_rate']:.3g}")
-    if s["trace_P"] is not None:
-        print(f"  final trace P, max 1-sigma    {s['trace_P']:.3g}, {s['max_sigma']:.3g}")
+    print("\n".join(summary_lines(s)))
     print(f"  wall time [s]                 {s['wall_s']:.1f}")
     return code
 
@@ -176,7 +168,8 @@ def _cmd_info(args: argparse.Namespace) -> int:
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
-    from testbed.recording import check_output_path, shell_command, write_compare_recording
+    from testbed.outputs import check_output_path
+    from testbed.recording import shell_command, write_compare_recording
 
     out = check_output_path(args.out)
     command = shell_command(["compare", *args.paths, "--out", str(out)])
@@ -192,7 +185,9 @@ def _campaign_progress(done: int, total: int, row: dict) -> None:
 
 
 def _cmd_campaign(args: argparse.Namespace) -> int:
-    from testbed.campaign import campaign_from_toml, dask_client, run_campaign
+    from testbed.campaign.cluster import dask_client
+    from testbed.campaign.execute import run_campaign
+    from testbed.campaign.spec import campaign_from_toml
 
     campaign = campaign_from_toml(args.path)
     out = args.out or f"runs/campaigns/{campaign.name}"
@@ -207,7 +202,7 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
-    from testbed.campaign_report import write_report
+    from testbed.campaign.report import write_report
 
     table, paths = write_report(args.campaign_dir, args.out)
     print(table)
@@ -217,7 +212,7 @@ def _cmd_report(args: argparse.Namespace) -> int:
 
 
 def _cmd_identifiability(args: argparse.Namespace) -> int:
-    from testbed.identifiability import analyse_recording, analyse_run, format_analysis, format_comparison
+    from testbed.analysis.identifiability_report import analyse_recording, analyse_run, format_analysis, format_comparison
 
     analyses = []
     for source in args.sources:
@@ -226,11 +221,12 @@ def _cmd_identifiability(args: argparse.Namespace) -> int:
 
             analyses.append(analyse_recording(read_recording(source)))
             continue
-        from testbed.runner import run
+        from testbed.run import run
 
         scn = _resolve_scenario(source)
-        scn = scn.replace(**{k: v for k, v in (("seed", args.seed), ("duration", args.duration)) if v is not None})
-        analyses.append(analyse_run(run(scn, args.plant, progress=_Progress(scn.name)), scn))
+        scn = scn.replace(**{k: v for k, v in (("seed", args.seed), ("duration", args.duration), ("plant", args.plant))
+                             if v is not None})
+        analyses.append(analyse_run(run(scn, progress=_Progress(scn.name)), scn))
     if args.json:
         print(json.dumps(analyses))
         return 0
@@ -294,7 +290,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("scenario", help="a registered scenario (see `testbed list`) or a scenario file FILE.toml")
     r.add_argument("--duration", type=_positive_seconds, default=None, help="seconds (default: the scenario's, 5000)")
     r.add_argument("--seed", type=_seed, default=None, help="noise seed (default: the scenario's, 0)")
-    r.add_argument("--plant", choices=["mujoco", "analytic"], default="mujoco", help="truth plant (default mujoco)")
+    r.add_argument("--plant", choices=["mujoco", "analytic"], help="truth plant (default: the scenario's, mujoco)")
     r.add_argument("--figures", metavar="DIR", help="write PNG figures into DIR")
     r.add_argument("--json", action="store_true", help="print one JSON summary object on stdout")
     r.add_argument("--out", metavar="PATH.rrd", help="Rerun recording (default runs/<scenario>-seed<N>.rrd)")
@@ -321,7 +317,7 @@ def build_parser() -> argparse.ArgumentParser:
     v.set_defaults(func=_cmd_validate)
 
     g = sub.add_parser("campaign", help="Monte Carlo campaign of dispersed runs on Dask (resumes when re-run)")
-    g.add_argument("path", metavar="FILE.toml", help="campaign file (format: testbed/campaign.py, the README)")
+    g.add_argument("path", metavar="FILE.toml", help="campaign file (format: docs/campaigns.md)")
     g.add_argument("--scheduler", metavar="ADDRESS", help="submit to an existing Dask scheduler, e.g. tcp://host:8786 "
                    "(default: a local cluster on 127.0.0.1)")
     g.add_argument("--workers", type=int, default=None, help="local worker processes (default: one per core)")
@@ -339,7 +335,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="scenarios to run (several: compared side by side) or run recordings to read")
     d.add_argument("--duration", type=_positive_seconds, default=None, help="seconds (default: the scenario's)")
     d.add_argument("--seed", type=_seed, default=None, help="noise seed (default: the scenario's)")
-    d.add_argument("--plant", choices=["mujoco", "analytic"], default="mujoco", help="truth plant (default mujoco)")
+    d.add_argument("--plant", choices=["mujoco", "analytic"], help="truth plant (default: the scenario's, mujoco)")
     d.add_argument("--json", action="store_true", help="print a JSON list, one object per source")
     d.set_defaults(func=_cmd_identifiability)
 

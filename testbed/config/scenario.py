@@ -1,0 +1,149 @@
+"""Scenario configuration: sensors, estimator, planner and the run itself."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from estimators.covariance import CRITERIA
+from testbed.config.validation import require_choice, require_integer, require_nonnegative, require_number
+from testbed.config.spacecraft import PAPER, PAPER_AXES_ESTIMATE_0, SpacecraftConfig
+
+ESTIMATORS = ("rls", "gradient", "rls-bc", "rls-unknown-H")
+REGRESSOR_RATES = ("measured", "true")
+PLANNERS = ("none", "local-gradient", "receding-horizon")
+PLANTS = ("mujoco", "analytic")
+
+
+@dataclass(frozen=True)
+class SensorConfig:
+    """1-sigma noise levels (the paper's Section 4 values by default).
+
+    sigma_gyro [rad/s] per axis, sigma_wheel [rad/s] per wheel, sigma_attitude [rad] per
+    axis of a small rotation. The paper assumes the attitude is measured but gives no
+    noise level; with H = 0 it does not enter the measurement (8), so it defaults to 0.
+    dropout_probability is the chance that a sample is lost (beyond the paper: 0).
+    """
+
+    sigma_gyro: float = 5e-4
+    sigma_wheel: float = 2.0
+    sigma_attitude: float = 0.0
+    dropout_probability: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("sigma_gyro", "sigma_wheel", "sigma_attitude", "dropout_probability"):
+            require_nonnegative(getattr(self, name), f"sensors.{name}")
+        if self.dropout_probability >= 1:
+            raise ValueError(f"sensors.dropout_probability must be in [0, 1), got {self.dropout_probability!r}")
+
+
+@dataclass(frozen=True)
+class EstimatorConfig:
+    """Which identifier and its tuning.
+
+    kind : 'rls' (eqs. 9-10), 'gradient' (eq. 12), 'rls-bc' (bias-compensated least squares,
+        estimators.bias_compensated) or 'rls-unknown-H' (RLS over theta and the total momentum
+        H_N, which the filter is not told; estimators.augmented_momentum)
+    gamma : gradient-law gain (gamma I_12), the paper's 10
+    p0 : initial covariance P(0) = p0 I (RLS), the paper's 1/3
+    theta0 : initial estimate of the axes, (n, 3) rows
+    R_wheel_model : 'paper' (I_w^2 sigma_wheel^2 I_3 per axis, reproduces the paper's R) or
+        'axes' (I_w^2 sigma_wheel^2 G G^T with the initial estimate's axes)
+    regressor_rates : 'measured' (the paper: the wheel-rate sensor, noise and all) or 'true'
+        (the plant's rates, the errors-in-variables reference; R is left as it is)
+    pH0 : 'rls-unknown-H' prior variance of each component of H_N [(N m s)^2], prior mean 0
+    """
+
+    kind: str = "rls"
+    gamma: float = 10.0
+    p0: float = 1.0 / 3.0
+    theta0: tuple = PAPER_AXES_ESTIMATE_0
+    R_wheel_model: str = "paper"
+    regressor_rates: str = "measured"
+    pH0: float = 1.0
+
+    def __post_init__(self) -> None:
+        require_choice(self.kind, "estimator.kind", ESTIMATORS)
+        require_choice(self.regressor_rates, "estimator.regressor_rates", REGRESSOR_RATES)
+        require_number(self.pH0, "estimator.pH0")
+        require_number(self.gamma, "estimator.gamma")
+        require_number(self.p0, "estimator.p0")
+        require_choice(self.R_wheel_model, "estimator.R_wheel_model", ("paper", "axes"))
+        a = np.array(self.theta0, dtype=float)
+        if a.ndim != 2 or a.shape[1] != 3 or not np.all(np.isfinite(a)):
+            raise ValueError(f"estimator.theta0 must be a list of finite 3-vectors, got {self.theta0!r}")
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """Which null motion excitation and its tuning.
+
+    kind : 'none', 'local-gradient' (eqs. 13-14) or 'receding-horizon' (eqs. 6-7)
+    gain : local-gradient |n| [rad/s^2]
+    window : local-gradient Nb [samples]
+    horizon : RH-NME Nc [steps of control_dt]
+    rho_start, rho_floor, rho_t_floor : RH weight, linear from start at t = 0 to floor at
+        rho_t_floor [s], constant after
+    criterion : RH design criterion phi(P) in (7): 'trace' (A-optimal, the paper's), 'logdet'
+        (D-optimal) or 'maxeig' (E-optimal, largest eigenvalue); the same rho for all
+    """
+
+    kind: str = "none"
+    gain: float = 1.0
+    window: int = 10
+    horizon: int = 10
+    rho_start: float = 1.0
+    rho_floor: float = 0.1
+    rho_t_floor: float = 1000.0
+    criterion: str = "trace"
+
+    def __post_init__(self) -> None:
+        require_choice(self.kind, "planner.kind", PLANNERS)
+        require_number(self.gain, "planner.gain")
+        require_integer(self.window, "planner.window", 1)
+        require_integer(self.horizon, "planner.horizon", 1)
+        require_number(self.rho_start, "planner.rho_start")
+        require_number(self.rho_floor, "planner.rho_floor")
+        require_number(self.rho_t_floor, "planner.rho_t_floor")
+        require_choice(self.criterion, "planner.criterion", tuple(CRITERIA))
+        if self.rho_floor > self.rho_start:
+            raise ValueError(f"planner.rho_floor = {self.rho_floor} must not exceed planner.rho_start = {self.rho_start}")
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """Everything one run needs. ``duration`` and ``control_dt`` in seconds; ``plant`` is the
+    truth engine ("mujoco", or "analytic" for the twin)."""
+
+    name: str
+    description: str
+    spacecraft: SpacecraftConfig = PAPER
+    sensors: SensorConfig = SensorConfig()
+    estimator: EstimatorConfig = EstimatorConfig()
+    planner: PlannerConfig = PlannerConfig()
+    duration: float = 5000.0
+    control_dt: float = 1.0
+    seed: int = 0
+    omega0_BN_B: tuple = (0.0, 0.0, 0.0)
+    nu0: tuple | None = None
+    plant: str = "mujoco"
+    paper_figures: dict = field(default_factory=dict, compare=False)
+
+    def __post_init__(self) -> None:
+        require_number(self.duration, "duration")
+        require_number(self.control_dt, "control_dt")
+        require_integer(self.seed, "seed", 0)
+        require_choice(self.plant, "plant", PLANTS)
+        n = self.spacecraft.n_wheels
+        if len(self.estimator.theta0) != n:
+            raise ValueError(f"estimator.theta0 has {len(self.estimator.theta0)} axes for {n} wheels")
+        if self.planner.kind == "receding-horizon" and self.estimator.kind == "gradient":
+            raise ValueError("planner.kind = 'receding-horizon' predicts the covariance P: use estimator.kind = 'rls' "
+                             "(or 'rls-bc', 'rls-unknown-H')")
+        if self.nu0 is not None and len(self.nu0) != n:
+            raise ValueError(f"nu0 has {len(self.nu0)} rates for {n} wheels")
+
+    def replace(self, **changes) -> "Scenario":
+        return dataclasses.replace(self, **changes)

@@ -1,0 +1,273 @@
+"""Rerun recordings of runs, cross-checks and comparisons.
+
+Every recording lives on the timeline ``sim_time`` (a duration, seconds of simulated time)
+and carries a recording property ``testbed`` (``kind``, the summary as JSON, the command
+that reproduces it) that ``testbed info`` reads without a viewer, a static markdown
+document, and a default blueprint stored in the same file. Data are sent in columns
+(``send_columns``), one call per entity, so recording costs milliseconds per run.
+
+Run recording (application ``testbed-run``)
+-------------------------------------------
+``world``                       3D, right-handed, z up; the inertial frame N
+``world/H_N``                   total angular momentum H_N (eq. 1 rotated to N) [arrow]
+``world/bus``                   transform ``q_BN`` (bus to N), bus frame axes
+``world/bus/box``               the bus (wireframe box)
+``world/bus/axes_true``         true spin axes a_i (static arrows, green)
+``world/bus/axes_estimated``    estimated axes from theta_hat (arrows that move, orange)
+``world/bus/h_B``               wheel momentum h_B = I_w sum nu_i a_i (eq. 4) [arrow]
+``world/bus/J_omega_B``         bus momentum J omega [arrow]; with H = 0 it cancels h_B
+``telemetry/omega_BN_B``        bus rate [rad/s], x y z
+``telemetry/nu``                wheel rates [rad/s], one line per wheel
+``telemetry/H_N``               total momentum in N [N m s] (constant: no external torque)
+``excitation/n``                null motion excitation n [rad/s^2], held on [t_k, t_k+1)
+``excitation/n_norm``           |n| [rad/s^2]
+``excitation/rho``              RH-NME weight (only for the receding-horizon planner)
+``estimate/theta_error``        theta_hat - theta, components a1x .. a4z
+``estimate/theta_error_norm``   |theta_hat - theta|
+``estimate/axis_error_deg``     angle between estimated and true axis [deg], per wheel
+``estimate/trace_P``            trace of the covariance (only with one, i.e. RLS)
+``estimate/max_sigma``          largest 1-sigma of P (only with a covariance)
+``estimate/h_error``            h_hat - h = Y_1(nu)(theta_hat - theta) [N m s]
+``estimate/gram_eig``           eigenvalues of the wheel-rate Gram sum nu nu^T [rad^2/s^2]:
+                                a direction the rates never visit stays at 0 (identifiability)
+``estimate/info_min_eig``       the weakest information eigenvalue per wheel direction
+``health/drive_accel_error``    |achieved - commanded| wheel acceleration per command [rad/s^2]
+``health/planner_fallback``     1 where the planner failed and n = 0 was used
+``health/covariance_repaired``  1 where P had lost symmetry or definiteness and was repaired
+``run/metadata``                the markdown document: configuration, seed, versions,
+                                git revision, reproducing command, final summary
+
+Momentum arrows are drawn at :data:`MOMENTUM_DISPLAY_M_PER_NMS` metres per N m s (the spin
+axes are unit arrows). The blueprint puts the 3D view and the document on the left,
+parameter error, axis errors and covariance top right, wheel rates, bus rate and
+excitation below them, the error components and the momentum at the bottom.
+
+Cross-check recording (application ``testbed-crosscheck``)
+-----------------------------------------------------------
+Per start (``rest``, ``tumble``): ``<start>/omega_BN_B/{mujoco,analytic}`` and
+``<start>/nu/{mujoco,analytic}`` overlaid (MuJoCo wide, analytic thin, same colours), and
+``<start>/error/omega_BN_B`` and ``<start>/error/nu`` (MuJoCo minus analytic),
+``<start>/error/attitude_rad`` and ``<start>/error/momentum_drift`` (|H_N(t) - H_N(0)| of
+the MuJoCo truth [N m s]); the document ``crosscheck/metadata``. ``testbed crosscheck``
+records only when given ``--out``: the cross-check is an acceptance test first.
+
+Side by side: ``testbed compare`` (application ``testbed-compare``)
+--------------------------------------------------------------------
+Reads run recordings back and writes one recording whose plots overlay the runs, one line
+per run with the same colour in every plot: ``compare/param_error_norm/<label>``,
+``compare/max_axis_error_deg/<label>`` (the worst wheel, the number a requirement is
+written against), ``compare/excitation_norm/<label>``, ``compare/trace_P/<label>`` (runs
+with a covariance) and ``compare/h_error_norm/<label>``, plus the document
+``compare/metadata`` with a table of the runs. Labels are ``<scenario>-seed<N>``, with the
+plant and then a counter appended where that is not unique. A combined file was chosen
+over runs that share an application id because it overlays the curves in one plot (the
+question a GNC engineer asks: does case 3 converge faster than case 2?), is one file to
+hand on, and keeps each run's own layout intact. Opening several run recordings at once
+(``testbed view A.rrd B.rrd``) also works: they share the run layout and the viewer
+switches between them.
+"""
+
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import rerun as rr
+from scipy.spatial.transform import Rotation
+
+from testbed.recording.blueprints import compare_blueprint, crosscheck_blueprint, run_blueprint
+from testbed.recording.documents import compare_document, crosscheck_document, plain, run_document
+from testbed.recording.read import read_recording
+from testbed.recording.streams import (APP_COMPARE, APP_CROSSCHECK, APP_RUN, BLUE, BUS_HALF_SIZE_M, GREEN, GREY,
+                                       MOMENTUM_DISPLAY_M_PER_NMS, ORANGE, PALETTE, PURPLE, TIMELINE, WHITE,
+                                       XYZ_COLORS, close_stream, open_stream, send_scalars)
+
+
+def write_run_recording(result, scn, path, command: str) -> Path:
+    """Write one identification run as a Rerun recording.
+
+    Parameters
+    ----------
+    result : testbed.run.loop.RunResult
+        Summary and series of the run; a stopped run (``summary.status`` not
+        "completed") is recorded as far as it went.
+    scn : testbed.config.scenario.Scenario
+        The scenario that was run (its configuration goes into the document).
+    path : str or Path
+        Output ``.rrd`` file.
+    command : str
+        The shell command that reproduces the run.
+
+    Returns
+    -------
+    Path
+        The written file.
+    """
+    S, s = result.series, result.summary
+    sc = scn.spacecraft
+    t_s = S.t
+    n_w = sc.n_wheels
+    A_true = S.theta_true.reshape(n_w, 3)  # rows a_i
+    J_B = sc.J_B_array
+    h_B = sc.I_spin * S.nu @ A_true  # eq. (4)
+    J_omega_B = S.omega_BN_B @ J_B.T
+    H_N = Rotation.from_quat(S.q_BN, scalar_first=True).apply(h_B + J_omega_B)  # eq. (1) in N
+    t_cmd_s, n_cmd = t_s[: len(S.n)], S.n
+    wheels = [f"{i + 1}" for i in range(n_w)]
+
+    plots = [  # (entity, times, values, legend names, colours, step interpolation)
+        ("telemetry/omega_BN_B", t_s, S.omega_BN_B, ["ω_x", "ω_y", "ω_z"], XYZ_COLORS, False),
+        ("telemetry/nu", t_s, S.nu, [f"ν_{w}" for w in wheels], None, False),
+        ("telemetry/H_N", t_s, H_N, ["H_x", "H_y", "H_z"], XYZ_COLORS, False),
+        ("excitation/n", t_cmd_s, n_cmd, [f"n_{w}" for w in wheels], None, True),
+        ("excitation/n_norm", t_cmd_s, np.linalg.norm(n_cmd, axis=1), ["|n|"], None, True),
+        ("excitation/rho", t_cmd_s, S.rho, ["ρ"], None, True),
+        ("estimate/theta_error", t_s, S.theta_error, [f"a{w}{c}" for w in wheels for c in "xyz"], None, False),
+        ("estimate/theta_error_norm", t_s, np.linalg.norm(S.theta_error, axis=1), ["|θ̂ − θ|"], None, False),
+        ("estimate/axis_error_deg", t_s, S.axis_error_deg, [f"a{w}" for w in wheels], None, False),
+        ("estimate/trace_P", t_s, S.trace_P, ["trace P"], None, False),
+        ("estimate/max_sigma", t_s, S.max_sigma, ["max 1σ"], None, False),
+        ("estimate/h_error", t_s, S.h_error, ["x", "y", "z"], XYZ_COLORS, False),
+        ("estimate/gram_eig", t_s, S.gram_eig, [f"g{i + 1}" for i in range(n_w)], None, False),
+        ("estimate/info_min_eig", t_s, S.info_min_eig, [f"λ{i + 1}" for i in range(n_w)], None, False),
+        ("health/drive_accel_error", t_cmd_s, S.drive_error, ["|ν̇ achieved − commanded|"], None, True),
+        ("health/planner_fallback", t_cmd_s, S.planner_fallback.astype(float), ["n = 0 fallback"], None, True),
+        ("health/covariance_repaired", t_s, S.covariance_repaired.astype(float), ["P repaired"], None, True),
+    ]
+    # Leave out what the run does not have (no covariance, no rho, no command yet).
+    plots = [p for p in plots if len(p[1]) and np.isfinite(p[2]).any()]
+    logged = {p[0] for p in plots}
+
+    rec = open_stream(path, APP_RUN, f"{s.scenario} seed {s.seed} ({s.plant})", run_blueprint(logged),
+                kind="run", summary=s.to_dict(), command=command, extra={"scenario": plain(dataclasses.asdict(scn))})
+    rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+    rec.log("world/bus", rr.TransformAxes3D(axis_length=0.6), static=True)
+    rec.log("world/bus/box", rr.Boxes3D(half_sizes=[BUS_HALF_SIZE_M] * 3, colors=[GREY],
+                                        fill_mode="MajorWireframe", labels=["bus"]), static=True)
+    rec.log("world/bus/axes_true", rr.Arrows3D(vectors=A_true, colors=[GREEN],
+                                               labels=[f"a{w}" for w in wheels]), static=True)
+    time_cols = [rr.TimeColumn(TIMELINE, duration=t_s)]
+    rec.send_columns("world/bus", indexes=time_cols,
+                     columns=rr.Transform3D.columns(quaternion=S.q_BN[:, [1, 2, 3, 0]]))  # wxyz -> xyzw
+    rec.send_columns("world/bus/axes_estimated", indexes=time_cols,
+                     columns=rr.Arrows3D.columns(vectors=S.theta_hat.reshape(-1, 3)).partition([n_w] * len(t_s)))
+    rec.log("world/bus/axes_estimated", rr.Arrows3D.from_fields(colors=[ORANGE], labels=[f"â{w}" for w in wheels]),
+            static=True)
+    scale = MOMENTUM_DISPLAY_M_PER_NMS
+    for entity, vectors, color, label in (("world/bus/h_B", h_B, BLUE, "h wheels"),
+                                          ("world/bus/J_omega_B", J_omega_B, PURPLE, "J ω bus"),
+                                          ("world/H_N", H_N, WHITE, "H total")):
+        rec.send_columns(entity, indexes=time_cols, columns=rr.Arrows3D.columns(vectors=scale * vectors))
+        rec.log(entity, rr.Arrows3D.from_fields(colors=[color], labels=[f"{label} (1 m = {1 / scale:g} N m s)"]),
+                static=True)
+    for entity, times, values, names, colors, step in plots:
+        send_scalars(rec, entity, times, values, names, colors=colors, step=step)
+    rec.log("run/metadata", rr.TextDocument(run_document(result, scn, command), media_type=rr.MediaType.MARKDOWN),
+            static=True)
+    return close_stream(rec, path)
+
+
+def write_crosscheck_recording(summaries: dict, traces: dict, path, command: str) -> Path:
+    """Write the cross-check traces of every start: both plants overlaid and their differences.
+
+    Parameters
+    ----------
+    summaries, traces : dict
+        ``{start: summary}`` and ``{start: CrosscheckTrace}`` from
+        :func:`testbed.run.crosscheck.run_crosscheck`.
+    path : str or Path
+        Output ``.rrd`` file.
+    command : str
+        The shell command that reproduces the cross-check.
+
+    Returns
+    -------
+    Path
+    """
+    from testbed.run.crosscheck import TARGETS
+
+    rec = open_stream(path, APP_CROSSCHECK, "cross-check MuJoCo vs analytic", crosscheck_blueprint(list(traces)),
+                kind="crosscheck", summary=summaries, command=command)
+    for start, tr in traces.items():
+        wheels = [f"{i + 1}" for i in range(tr.nu_mj.shape[1])]
+        wheel_colors = [PALETTE[i % len(PALETTE)] for i in range(len(wheels))]
+        for quantity, mj, an, names, colors in (("omega_BN_B", tr.omega_mj, tr.omega_an, ["ω_x", "ω_y", "ω_z"],
+                                                 XYZ_COLORS),
+                                                ("nu", tr.nu_mj, tr.nu_an, [f"ν_{w}" for w in wheels], wheel_colors)):
+            for plant, values, width in (("mujoco", mj, 3.0), ("analytic", an, 1.0)):
+                send_scalars(rec, f"{start}/{quantity}/{plant}", tr.t, values, [f"{n} {plant}" for n in names],
+                              colors=colors, widths=[width] * len(names))
+            send_scalars(rec, f"{start}/error/{quantity}", tr.t, mj - an, [f"Δ{n}" for n in names], colors=colors)
+        send_scalars(rec, f"{start}/error/attitude_rad", tr.t, tr.attitude_err, ["attitude error [rad]"])
+        send_scalars(rec, f"{start}/error/momentum_drift", tr.t, np.linalg.norm(tr.H_N_mj - tr.H_N_mj[0], axis=1),
+                      ["|H_N − H_N(0)| [N m s]"])
+    doc = crosscheck_document(summaries, TARGETS, command)
+    rec.log("crosscheck/metadata", rr.TextDocument(doc, media_type=rr.MediaType.MARKDOWN), static=True)
+    return close_stream(rec, path)
+
+
+#: compare entity -> (run entity it comes from, reduction over the components of a sample)
+COMPARED = {
+    "param_error_norm": ("estimate/theta_error", lambda v: np.linalg.norm(v, axis=1)),
+    "max_axis_error_deg": ("estimate/axis_error_deg", lambda v: v.max(axis=1)),
+    "excitation_norm": ("excitation/n", lambda v: np.linalg.norm(v, axis=1)),
+    "trace_P": ("estimate/trace_P", lambda v: v[:, 0]),
+    "h_error_norm": ("estimate/h_error", lambda v: np.linalg.norm(v, axis=1)),
+}
+
+
+def write_compare_recording(paths, out, command: str) -> Path:
+    """Overlay several run recordings in one recording (see the module docstring).
+
+    Parameters
+    ----------
+    paths : sequence of str or Path
+        Run recordings written by :func:`write_run_recording`.
+    out : str or Path
+        Output ``.rrd`` file.
+    command : str
+        The shell command that reproduces the comparison.
+
+    Returns
+    -------
+    Path
+
+    Raises
+    ------
+    ValueError
+        Fewer than one input, an unreadable input, or one that is not a run recording.
+    """
+    if not paths:
+        raise ValueError("compare needs at least one run recording")
+    runs = [read_recording(p) for p in paths]
+    for p, r in zip(paths, runs):
+        if r.kind != "run":
+            raise ValueError(f"{p} is a {r.kind or 'non-testbed'} recording; compare takes `testbed run` recordings")
+    labels = _unique_labels([r.summary for r in runs])
+    present = [q for q, (src, _) in COMPARED.items() if any(src in r.scalars for r in runs)]
+    rec = open_stream(out, APP_COMPARE, "compare " + " ".join(labels), compare_blueprint(present),
+                kind="compare", summary={label: r.summary for label, r in zip(labels, runs)}, command=command)
+    for i, (label, r) in enumerate(zip(labels, runs)):
+        color = [PALETTE[i % len(PALETTE)]]
+        for quantity, (source, reduce) in COMPARED.items():
+            if source in r.scalars:
+                t_s, values = r.scalars[source]
+                send_scalars(rec, f"compare/{quantity}/{label}", t_s, reduce(values), [label], colors=color)
+    doc = compare_document(labels, runs, paths, command)
+    rec.log("compare/metadata", rr.TextDocument(doc, media_type=rr.MediaType.MARKDOWN), static=True)
+    return close_stream(rec, out)
+
+
+def _unique_labels(summaries: list[dict]) -> list[str]:
+    """``<scenario>-seed<N>``; add the plant, then a counter, where needed to be unique."""
+    labels = [f"{s['scenario']}-seed{s['seed']}" for s in summaries]
+    if len(set(labels)) < len(labels):
+        labels = [f"{lab}-{s['plant']}" for lab, s in zip(labels, summaries)]
+    seen: dict[str, int] = {}
+    out = []
+    for lab in labels:
+        seen[lab] = seen.get(lab, 0) + 1
+        out.append(lab if labels.count(lab) == 1 else f"{lab}-{seen[lab]}")
+    return out
