@@ -214,7 +214,7 @@ def basilisk_truth_seconds(duration: float = 5000.0, dt: float = 0.01) -> float:
 
     The realizable preset because Basilisk refuses the paper's inertia; needs ``pip install bsk``.
     """
-    from testbed.plant_basilisk import BasiliskPlant
+    from testbed.physics.basilisk_plant import BasiliskPlant
 
     return truth_seconds(BasiliskPlant(REALIZABLE, dt), duration)
 

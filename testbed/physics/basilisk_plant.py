@@ -1,6 +1,6 @@
 """Basilisk truth plant: a rigid hub with balanced reaction wheels in Basilisk's spacecraft dynamics.
 
-An optional second truth engine behind the :class:`testbed.plant.Plant` protocol. It needs
+An optional second truth engine behind the :class:`testbed.physics.plant.Plant` protocol. It needs
 Basilisk (``pip install bsk``); the rest of the testbed imports this module only on use.
 
 Model
@@ -31,7 +31,7 @@ makes the hub equation explicit in ``omega_dot``; the wheel equation then gives 
 constant over each of its integration steps, so the drive evaluates the law at the
 step's predicted midpoint state (one Euler half step of ``omega`` and ``nu``), which makes
 the step's mean acceleration equal ``a`` to second order in ``dt``, and recomputes it every
-physics step. As in :class:`testbed.plant_mujoco.MujocoPlant`, ``a`` adds a deadbeat
+physics step. As in :class:`testbed.physics.mujoco_plant.MujocoPlant`, ``a`` adds a deadbeat
 correction of the wheel-rate error against the integral of the commands,
 ``a = u + (nu_ref - nu) / h`` over the update interval ``h``, so the residual does not
 accumulate. Against the analytic twin over 1000 s of varying commands from a tumble, this
@@ -49,8 +49,8 @@ from __future__ import annotations
 import numpy as np
 
 from testbed.geometry import triangle_problem
-from testbed.plant import PlantState, initial_state, steps_in
-from testbed.spacecraft import SpacecraftConfig
+from testbed.physics.plant import PlantInstability, PlantState, initial_state, steps_in
+from testbed.config.spacecraft import SpacecraftConfig
 
 try:
     from Basilisk.architecture import messaging
@@ -74,7 +74,7 @@ def basilisk_problem(cfg: SpacecraftConfig) -> str | None:
     if why is not None:
         return (f"J_B of '{cfg.name}': {why}; Basilisk refuses such a hub inertia "
                 "('not a valid inertia tensor'); use the 'realizable' preset "
-                "(testbed.spacecraft.REALIZABLE) or another physical J_B")
+                "(testbed.config.spacecraft.REALIZABLE) or another physical J_B")
     if cfg.wheel_coulomb_friction != 0.0 or cfg.wheel_viscous_friction != 0.0:
         return (f"wheel friction (wheel_coulomb_friction = {cfg.wheel_coulomb_friction}, "
                 f"wheel_viscous_friction = {cfg.wheel_viscous_friction}) must be 0: "
@@ -115,6 +115,8 @@ class BasiliskPlant:
         Physics step (Basilisk task rate, RK4); a whole number of nanoseconds.
     """
 
+    engine = "basilisk"
+
     def __init__(self, cfg: SpacecraftConfig, dt: float = 0.01):
         why = basilisk_problem(cfg)
         if why is not None:
@@ -154,6 +156,10 @@ class BasiliskPlant:
                                    useMinTorque=False, useMaxTorque=False)
             wheel.Omega = float(nu[i])  # rad/s; the factory's Omega keyword is in RPM
         rw = reactionWheelStateEffector.ReactionWheelStateEffector()
+        # Basilisk guards unlimited torques by clamping |nu_dot| at 1e6 rad/s^2 and warning
+        # above 10 N m; the modelled wheels have no limits (basilisk_problem), so neither applies.
+        rw.setMaxWheelAcceleration(float("inf"))
+        rw.setLargeTorqueThreshold(float("inf"))
         factory.addToSpacecraft("wheels", rw, sc)
         # The wheels read the torque command before the hub integrates, so the torque in
         # the message at call time t drives the step [t - dt, t].
@@ -256,6 +262,8 @@ class BasiliskPlant:
                 self._run(self.motor_torque(self._omega(), self._nu(), a, self.dt), 1)
                 nu_ref += u * self.dt
         nu_end = self._nu()
+        if not (np.all(np.isfinite(nu_end)) and np.all(np.isfinite(self._omega()))):
+            raise PlantInstability(f"Basilisk state not finite at t = {self._sim.TotalSim.CurrentNanos / NANO:.3f} s")
         self._nu_ref = self._nu_ref + u * duration
         self.last_drive_error_ = float(np.abs((nu_end - nu_start) / duration - u).max())
         self.drive_error_max_ = max(self.drive_error_max_, self.last_drive_error_)

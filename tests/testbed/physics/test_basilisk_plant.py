@@ -9,11 +9,11 @@ pytest.importorskip("Basilisk")
 
 from Basilisk.architecture.bskLogging import BasiliskError  # noqa: E402
 
-import testbed.plant_basilisk as plant_basilisk  # noqa: E402
+import testbed.physics.basilisk_plant as basilisk_plant  # noqa: E402
 from testbed.geometry import quat_angle, quat_to_dcm  # noqa: E402
-from testbed.plant_analytic import AnalyticPlant  # noqa: E402
-from testbed.plant_basilisk import BasiliskPlant  # noqa: E402
-from testbed.spacecraft import PAPER, REALIZABLE  # noqa: E402
+from testbed.physics.analytic_plant import AnalyticPlant  # noqa: E402
+from testbed.physics.basilisk_plant import BasiliskPlant  # noqa: E402
+from testbed.config.spacecraft import PAPER, REALIZABLE  # noqa: E402
 
 CFG = REALIZABLE
 TUMBLE = {"omega_BN_B": [0.01, -0.02, 0.015], "nu": [20.0, -30.0, 40.0, 10.0]}
@@ -48,11 +48,19 @@ def test_hub_inertia_less_the_spin_inertia_breaks_the_closed_form(monkeypatch):
     def J_minus_spin(cfg):
         return cfg.J_B_array - cfg.I_spin * cfg.G_B @ cfg.G_B.T
 
-    monkeypatch.setattr(plant_basilisk, "hub_inertia_B", J_minus_spin)
+    monkeypatch.setattr(basilisk_plant, "hub_inertia_B", J_minus_spin)
     plant = BasiliskPlant(CFG)
     for u in varying_commands(1, 5):
         s = plant.step(u, 1.0)
     assert 1e-6 <= closed_form_residual(CFG, s) <= 1e-3
+
+
+def test_no_hidden_wheel_acceleration_limit():
+    # Basilisk's default guard would clamp this command at 1e6 rad/s^2.
+    plant = BasiliskPlant(CFG)
+    s = plant.step([2e6, 0.0, 0.0, 0.0], 0.01)
+    assert s.nu == pytest.approx([2e4, 0.0, 0.0, 0.0], rel=1e-12, abs=1e-9)
+    assert closed_form_residual(CFG, s) <= 1e-12
 
 
 def test_single_skew_wheel_turns_bus_about_fixed_axis():
@@ -135,7 +143,7 @@ def test_refuses_paper_inertia_and_says_why():
 
 
 def test_basilisk_itself_refuses_paper_inertia(monkeypatch):
-    monkeypatch.setattr(plant_basilisk, "basilisk_problem", lambda cfg: None)
+    monkeypatch.setattr(basilisk_plant, "basilisk_problem", lambda cfg: None)
     with pytest.raises(BasiliskError, match="not a valid inertia tensor"):
         BasiliskPlant(PAPER)
 
@@ -166,7 +174,7 @@ def test_refuses_bad_step(dt):
 
 def test_truth_seconds_drives_the_paper_nominal_from_rest():
     from testbed.benchmark import truth_seconds
-    from testbed.commands import paper_nominal
+    from testbed.physics.nominal import paper_nominal
 
     plant = BasiliskPlant(CFG)
     plant.step(np.ones(CFG.n_wheels), 1.0)
