@@ -34,9 +34,9 @@ the step's mean acceleration equal ``a`` to second order in ``dt``, and recomput
 physics step. As in :class:`testbed.physics.mujoco_plant.MujocoPlant`, ``a`` adds a deadbeat
 correction of the wheel-rate error against the integral of the commands,
 ``a = u + (nu_ref - nu) / h`` over the update interval ``h``, so the residual does not
-accumulate. Against the analytic twin over 1000 s of varying commands from a tumble, this
-keeps ``nu`` within 3e-12 rad/s and ``omega`` within 1.3e-14 rad/s (holding the torque from
-the start of each step instead: ``nu`` off by 1e-10 after 100 s). When the total angular
+accumulate. From a tumble under 8 s of varying commands this stays within 3e-12 rad/s of
+the analytic twin in ``nu`` and 2e-15 rad/s in ``omega`` (the tests' bounds; holding the
+torque from the start of each step instead misses ``nu`` by 1.5e-10). When the total angular
 momentum is zero, ``omega x H_B = 0``, ``omega_dot`` is constant and so is ``u_s``: the
 plant then holds one torque over the whole command.
 
