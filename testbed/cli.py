@@ -2,6 +2,10 @@
 
 Errors print one line on stderr and exit 2 (bad usage or input) or 1 (failure at run
 time); ``--debug`` shows the traceback instead.
+
+Longer than the other modules (about 390 lines) for a reason: one short function per
+subcommand and the parser that names them, kept together so that every exit code and error
+path of the command line is in one place.
 """
 
 from __future__ import annotations

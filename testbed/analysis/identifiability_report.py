@@ -111,7 +111,7 @@ def analyse_run(result, scn) -> dict:
     S = result.series
     absorbed = ~np.isnan(S.nu_regressor[:, 0])
     sigma = scn.sensors.sigma_wheel if scn.estimator.regressor_rates == "measured" else 0.0
-    out = analyse(S.nu[absorbed], S.nu_regressor[absorbed], noise_covariance(scn), scn.spacecraft.I_spin,
+    out = analyse(S.nu[absorbed], S.nu_regressor[absorbed], noise_covariance(scn), scn.spacecraft.I_w,
                   1.0 / scn.estimator.p0, sigma)
     return {"label": f"{scn.name} seed {scn.seed} ({result.summary.plant}, {result.summary.completed_s:g} s)",
             **out, "run": _run_numbers(result.summary.to_dict())}
@@ -129,11 +129,11 @@ def analyse_recording(rec) -> dict:
     scn = rec.properties["scenario"]
     sc, se, est = scn["spacecraft"], scn["sensors"], scn["estimator"]
     G_R = None if est["R_wheel_model"] == "paper" else unit_axes(axes_from_rows(est["theta0"]))
-    R = measurement_covariance(np.array(sc["J_B"], dtype=float), se["sigma_gyro"], se["sigma_wheel"], sc["I_spin"],
+    R = measurement_covariance(np.array(sc["J_B"], dtype=float), se["sigma_gyro"], se["sigma_wheel"], sc["I_w"],
                                G_B=G_R)
     sigma = se["sigma_wheel"] if est.get("regressor_rates", "measured") == "measured" else 0.0
     t_s, nus = rec.scalars["telemetry/nu"]
-    out = analyse(nus[t_s > 0], None, R, sc["I_spin"], 1.0 / est["p0"], sigma)
+    out = analyse(nus[t_s > 0], None, R, sc["I_w"], 1.0 / est["p0"], sigma)
     summary = rec.summary or {}
     return {"label": f"{rec.path.name} ({scn['name']}, {t_s[-1]:g} s)", **out, "run": _run_numbers(summary)}
 

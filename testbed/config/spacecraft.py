@@ -27,11 +27,11 @@ class SpacecraftConfig:
         Locked inertia of bus plus wheels about the system centre of mass (eq. 1).
     spin_axes_B : (n, 3) nested tuple
         True wheel spin axes (the paper's theta); normalised on use.
-    I_spin : float [kg m^2]
+    I_w : float [kg m^2]
         Wheel inertia about its spin axis (the paper's I_w).
     I_transverse : float [kg m^2]
         Wheel inertia about any axis through its centre normal to the spin axis; a rigid
-        axisymmetric wheel has ``I_transverse >= I_spin / 2``.
+        axisymmetric wheel has ``I_transverse >= I_w / 2``.
     wheel_mass : float [kg]
     wheel_positions_B : (n, 3) nested tuple [m] or None
         Wheel centres relative to the system centre of mass; None puts them all there.
@@ -54,7 +54,7 @@ class SpacecraftConfig:
     name: str
     J_B: tuple
     spin_axes_B: tuple
-    I_spin: float = 0.001
+    I_w: float = 0.001
     I_transverse: float = 0.0006
     wheel_mass: float = 1.0
     wheel_positions_B: tuple | None = None
@@ -73,7 +73,7 @@ class SpacecraftConfig:
             raise ValueError(f"spin_axes_B must be a list of 3-vectors, got {self.spin_axes_B!r}")
         check_wheel_set(unit_axes(axes_from_rows(axes)))
         n = axes.shape[0]
-        for name in ("I_spin", "I_transverse", "wheel_mass", "bus_mass"):
+        for name in ("I_w", "I_transverse", "wheel_mass", "bus_mass"):
             require_number(getattr(self, name), name)
         for name in ("max_wheel_torque", "max_wheel_speed"):
             require_limit(getattr(self, name), name)
@@ -82,9 +82,9 @@ class SpacecraftConfig:
         if self.wheel_coulomb_friction >= self.max_wheel_torque:
             raise ValueError(f"wheel_coulomb_friction = {self.wheel_coulomb_friction} N m must be below "
                              f"max_wheel_torque = {self.max_wheel_torque} N m, or the wheels can never turn")
-        if self.I_transverse < 0.5 * self.I_spin:
+        if self.I_transverse < 0.5 * self.I_w:
             raise ValueError(
-                f"I_transverse = {self.I_transverse} < I_spin / 2 = {0.5 * self.I_spin}: "
+                f"I_transverse = {self.I_transverse} < I_w / 2 = {0.5 * self.I_w}: "
                 "no rigid axisymmetric wheel has that; raise I_transverse"
             )
         if self.wheel_positions_B is not None:
@@ -132,7 +132,7 @@ class SpacecraftConfig:
     def wheel_inertia_B(self, i: int) -> np.ndarray:
         """Inertia (3, 3) of wheel i about its own centre, in the bus frame."""
         a = self.G_B[:, i]
-        return self.I_transverse * np.eye(3) + (self.I_spin - self.I_transverse) * np.outer(a, a)
+        return self.I_transverse * np.eye(3) + (self.I_w - self.I_transverse) * np.outer(a, a)
 
     def bus_com_B(self) -> np.ndarray:
         """Bus centre of mass (3,) that puts the system centre of mass at the origin."""

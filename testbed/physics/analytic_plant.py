@@ -34,7 +34,7 @@ class AnalyticPlant:
         self._J = cfg.J_B_array
         self._J_inv = np.linalg.inv(self._J)
         self.G_B = cfg.G_B
-        self._A = cfg.I_spin * self.G_B  # J_alpha(theta), eq. (3)
+        self._A = cfg.I_w * self.G_B  # J_alpha(theta), eq. (3)
         # The twin applies every command exactly and models no limits (the paper's plant).
         self.last_drive_error_ = self.drive_error_max_ = 0.0
         self.clipped_commands_ = 0

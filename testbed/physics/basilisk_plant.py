@@ -130,7 +130,7 @@ class BasiliskPlant:
         self.dt = dt
         self._J = cfg.J_B_array
         self._J_inv = np.linalg.inv(self._J)
-        self._I_w = cfg.I_spin
+        self._I_w = cfg.I_w
         self.reset()
 
     # ------------------------------------------------------------------ state
@@ -151,7 +151,7 @@ class BasiliskPlant:
         sc.setIntegrator(integrator)
         factory = simIncludeRW.rwFactory()
         for i in range(cfg.n_wheels):
-            wheel = factory.create("custom", cfg.G_B[:, i].tolist(), Js=float(cfg.I_spin),
+            wheel = factory.create("custom", cfg.G_B[:, i].tolist(), Js=float(cfg.I_w),
                                    RWModel=messaging.BalancedWheels, useRWfriction=False,
                                    useMinTorque=False, useMaxTorque=False)
             wheel.Omega = float(nu[i])  # rad/s; the factory's Omega keyword is in RPM

@@ -81,7 +81,7 @@ def build_spec(cfg: SpacecraftConfig, dt: float = 0.01, integrator: str = "RK4")
         w.mass = cfg.wheel_mass
         w.ipos = [0, 0, 0]
         w.iquat = [1, 0, 0, 0]
-        w.inertia = [cfg.I_transverse, cfg.I_transverse, cfg.I_spin]
+        w.inertia = [cfg.I_transverse, cfg.I_transverse, cfg.I_w]
         w.explicitinertial = True
         w.add_joint(name=f"{wheel_name(i)}_hinge", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 0, 1],
                     damping=cfg.wheel_viscous_friction, frictionloss=cfg.wheel_coulomb_friction)

@@ -111,7 +111,7 @@ def write_run_recording(result, scn, path, command: str) -> Path:
     n_w = sc.n_wheels
     A_true = S.theta_true.reshape(n_w, 3)  # rows a_i
     J_B = sc.J_B_array
-    h_B = sc.I_spin * S.nu @ A_true  # eq. (4)
+    h_B = sc.I_w * S.nu @ A_true  # eq. (4)
     J_omega_B = S.omega_BN_B @ J_B.T
     H_N = Rotation.from_quat(S.q_BN, scalar_first=True).apply(h_B + J_omega_B)  # eq. (1) in N
     t_cmd_s, n_cmd = t_s[: len(S.n)], S.n

@@ -81,7 +81,7 @@ def run_start(start: str, duration: float, cfg: SpacecraftConfig = PAPER,
     )
     H0 = tr.H_N_mj[0]
     drift = np.linalg.norm(tr.H_N_mj - H0, axis=1).max()
-    scale = np.linalg.norm(H0) if np.linalg.norm(H0) > 0 else cfg.I_spin * np.abs(tr.nu_mj).max()
+    scale = np.linalg.norm(H0) if np.linalg.norm(H0) > 0 else cfg.I_w * np.abs(tr.nu_mj).max()
     max_omega = float(np.linalg.norm(tr.omega_mj, axis=1).max())
     summary = {
         "duration_s": float(duration),

@@ -174,9 +174,9 @@ def run(scenario: Scenario, *, plant: Plant | None = None, estimator: Estimator 
     series = RunSeries(
         **S, theta_true=theta_true, theta_error=theta_error,
         axis_error_deg=np.array([axis_angles_deg(axes_from_theta(th), G_true) for th in S["theta_hat"]]),
-        h_error=np.array([regressor(nu, sc.I_spin) @ e for nu, e in zip(S["nu"], theta_error)]),
+        h_error=np.array([regressor(nu, sc.I_w) @ e for nu, e in zip(S["nu"], theta_error)]),
         gram_eig=np.linalg.eigvalsh(gram),
-        info_min_eig=weakest_information(gram, R, sc.I_spin, 1.0 / scn.estimator.p0))
+        info_min_eig=weakest_information(gram, R, sc.I_w, 1.0 / scn.estimator.p0))
     summary = _summarise(scn, plant, estimator, series, status, faults, H_N_true, wall0)
     result = RunResult(summary, series)
     if recorder is not None:

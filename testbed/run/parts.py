@@ -39,11 +39,11 @@ def noise_covariance(scn: Scenario) -> np.ndarray:
     """R of eq. (8) from the noise levels and J (see estimators.measurement)."""
     sc, se = scn.spacecraft, scn.sensors
     G = None if scn.estimator.R_wheel_model == "paper" else unit_axes(axes_from_rows(scn.estimator.theta0))
-    return measurement_covariance(sc.J_B_array, se.sigma_gyro, se.sigma_wheel, sc.I_spin, G_B=G)
+    return measurement_covariance(sc.J_B_array, se.sigma_gyro, se.sigma_wheel, sc.I_w, G_B=G)
 
 
 def make_estimator(scn: Scenario, R: np.ndarray) -> Estimator:
-    e, I_w = scn.estimator, scn.spacecraft.I_spin
+    e, I_w = scn.estimator, scn.spacecraft.I_w
     theta0 = theta_from_axes(axes_from_rows(e.theta0))
     if e.kind == "rls":
         return RecursiveLeastSquares(theta0, e.p0 * np.eye(theta0.size), R, I_w)
@@ -57,7 +57,7 @@ def make_estimator(scn: Scenario, R: np.ndarray) -> Estimator:
 
 
 def make_planner(scn: Scenario, R: np.ndarray) -> Planner:
-    p, I_w = scn.planner, scn.spacecraft.I_spin
+    p, I_w = scn.planner, scn.spacecraft.I_w
     if p.kind == "none":
         return NoExcitation()
     if p.kind == "local-gradient":

@@ -29,7 +29,7 @@ def test_nonphysical_inertia_refused_without_flag():
     ({"J_B": np.diag([np.nan, 20, 60]).tolist()}, "NaN"),
     ({"spin_axes_B": ((1, 0, 0), (0, 1, 0), (0, 0, 1))}, "at least 4"),
     ({"spin_axes_B": ((1, 0, 0), (0, 1, 0), (1, 1, 0), (0, 0, 0))}, "zero length"),
-    ({"I_spin": 0.0}, "I_spin"),
+    ({"I_w": 0.0}, "I_w"),
     ({"I_transverse": 0.0004}, "I_transverse"),
     ({"wheel_mass": -1.0}, "wheel_mass"),
     ({"wheel_positions_B": ((0, 0, 0),)}, "wheel_positions_B"),
@@ -53,5 +53,5 @@ def test_locked_inertia_decomposition_adds_back_to_J():
 
 def test_config_is_frozen():
     with pytest.raises(dataclasses.FrozenInstanceError):
-        PAPER.I_spin = 1.0  # type: ignore[misc]
+        PAPER.I_w = 1.0  # type: ignore[misc]
     assert isinstance(SpacecraftConfig.__dataclass_params__.frozen, bool)

@@ -27,7 +27,7 @@ def varying_commands(seed: int, count: int) -> np.ndarray:
 
 def closed_form_residual(cfg, s) -> float:
     """|J omega + I_w G nu| / |I_w G nu|: zero from rest, where H = 0 (eq. 1)."""
-    h_B = cfg.I_spin * cfg.G_B @ s.nu
+    h_B = cfg.I_w * cfg.G_B @ s.nu
     return float(np.linalg.norm(cfg.J_B_array @ s.omega_BN_B + h_B) / np.linalg.norm(h_B))
 
 
@@ -46,7 +46,7 @@ def test_hub_inertia_less_the_spin_inertia_breaks_the_closed_form(monkeypatch):
     # The other reading of IHubPntBc_B misses J omega = -I_w G nu by about I_w / J: the
     # closed-form test above can tell the two apart.
     def J_minus_spin(cfg):
-        return cfg.J_B_array - cfg.I_spin * cfg.G_B @ cfg.G_B.T
+        return cfg.J_B_array - cfg.I_w * cfg.G_B @ cfg.G_B.T
 
     monkeypatch.setattr(basilisk_plant, "hub_inertia_B", J_minus_spin)
     plant = BasiliskPlant(CFG)
@@ -71,8 +71,8 @@ def test_single_skew_wheel_turns_bus_about_fixed_axis():
     for _ in range(int(T)):
         s = plant.step([0, 0, 0, c], 1.0)
     v = np.linalg.solve(CFG.J_B_array, a)
-    assert np.abs(s.omega_BN_B + CFG.I_spin * c * T * v).max() <= 1e-12 * CFG.I_spin * c * T * np.abs(v).max()
-    phi = -CFG.I_spin * np.linalg.norm(v) * c * T**2 / 2
+    assert np.abs(s.omega_BN_B + CFG.I_w * c * T * v).max() <= 1e-12 * CFG.I_w * c * T * np.abs(v).max()
+    phi = -CFG.I_w * np.linalg.norm(v) * c * T**2 / 2
     e = v / np.linalg.norm(v)
     assert quat_angle(s.q_BN, np.concatenate([[np.cos(phi / 2)], np.sin(phi / 2) * e])) <= 1e-10 * abs(phi)
 
@@ -103,7 +103,7 @@ def test_momentum_conserved_while_tumbling_and_reported_consistently():
         s = plant.step(u, 1.0)
         assert np.linalg.norm(s.H_N - H0) <= 1e-14 * np.linalg.norm(H0)
         # Basilisk's own momentum against eq. (1) from the reported state.
-        H_N = quat_to_dcm(s.q_BN) @ (CFG.J_B_array @ s.omega_BN_B + CFG.I_spin * CFG.G_B @ s.nu)
+        H_N = quat_to_dcm(s.q_BN) @ (CFG.J_B_array @ s.omega_BN_B + CFG.I_w * CFG.G_B @ s.nu)
         assert np.linalg.norm(s.H_N - H_N) <= 1e-14 * np.linalg.norm(H0)
 
 

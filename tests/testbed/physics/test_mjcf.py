@@ -45,7 +45,7 @@ def test_variants_from_configuration(n, seed):
     moments = np.sort(rng.uniform(30, 60, 3))  # any three in [30, 60] satisfy A + B >= C
     J = Q @ np.diag(moments) @ Q.T
     cfg = SpacecraftConfig(name="random", J_B=J.tolist(), spin_axes_B=rng.normal(size=(n, 3)).tolist(),
-                           I_spin=float(rng.uniform(5e-4, 5e-3)), I_transverse=0.006,
+                           I_w=float(rng.uniform(5e-4, 5e-3)), I_transverse=0.006,
                            wheel_positions_B=rng.uniform(-0.5, 0.5, (n, 3)).tolist(),
                            wheel_mass=float(rng.uniform(0.5, 3)), bus_mass=float(rng.uniform(50, 500)))
     model = build_model(cfg)

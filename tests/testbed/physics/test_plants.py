@@ -29,10 +29,10 @@ def test_wheel_on_principal_axis_counter_rotates_bus(kind):
     for _ in range(10):
         s = plant.step([c, 0, 0, 0], 1.0)
     assert s.nu == pytest.approx([20.0, 0, 0, 0], abs=1e-10)
-    expected = np.array([-cfg.I_spin * 20.0 / 10.0, 0, 0])  # -I_w nu / J_xx
+    expected = np.array([-cfg.I_w * 20.0 / 10.0, 0, 0])  # -I_w nu / J_xx
     assert np.abs(s.omega_BN_B - expected).max() <= 1e-12 * abs(expected[0])
     # rotation about x by phi = -I_w c t^2 / (2 J_xx)
-    phi = -cfg.I_spin * c * 10.0**2 / 2 / 10.0
+    phi = -cfg.I_w * c * 10.0**2 / 2 / 10.0
     q = np.array([np.cos(phi / 2), np.sin(phi / 2), 0, 0])
     assert quat_angle(s.q_BN, q) <= 1e-10 * abs(phi)
 
@@ -47,9 +47,9 @@ def test_wheel_on_skew_axis_rotates_bus_about_fixed_axis(kind):
         s = plant.step([0, 0, 0, c], 1.0)
     # H = 0 at every instant: omega = -I_w nu J^-1 a, a fixed body axis, hence also fixed in N.
     v = np.linalg.solve(cfg.J_B_array, a)
-    omega = -cfg.I_spin * c * T * v
+    omega = -cfg.I_w * c * T * v
     assert np.abs(s.omega_BN_B - omega).max() <= 1e-11 * np.abs(omega).max()
-    phi = -cfg.I_spin * np.linalg.norm(v) * c * T**2 / 2
+    phi = -cfg.I_w * np.linalg.norm(v) * c * T**2 / 2
     e = v / np.linalg.norm(v)
     q = np.concatenate([[np.cos(phi / 2)], np.sin(phi / 2) * e])
     assert quat_angle(s.q_BN, q) <= 1e-9 * abs(phi)

@@ -33,7 +33,7 @@ def test_drive_compensates_friction():
     # Friction is internal, but MuJoCo's frictionloss is a soft constraint that RK4 integrates
     # less exactly than smooth forces: measured 1.3e-5 relative drift over these 6 s (1e-14
     # with viscous friction alone). Bound it so a regression shows.
-    assert np.linalg.norm(s.H_N - H0) < 1e-4 * np.linalg.norm(plant.cfg.I_spin * nu0)
+    assert np.linalg.norm(s.H_N - H0) < 1e-4 * np.linalg.norm(plant.cfg.I_w * nu0)
 
 
 def test_viscous_friction_alone_conserves_momentum_to_roundoff():

@@ -57,7 +57,7 @@ def test_identifiability_series_match_the_information_matrix(fig18_runs):
     assert np.all(S.gram_eig[0] == 0) and np.all(np.diff(S.info_min_eig, axis=0) >= -1e-9)
     nus = S.nu[1:]
     np.testing.assert_allclose(S.gram_eig[-1], np.linalg.eigvalsh(nus.T @ nus), rtol=1e-9, atol=1e-6)
-    L = information_matrix(nus.T @ nus, noise_covariance(scn), scn.spacecraft.I_spin, 1.0 / scn.estimator.p0)
+    L = information_matrix(nus.T @ nus, noise_covariance(scn), scn.spacecraft.I_w, 1.0 / scn.estimator.p0)
     assert np.isclose(S.info_min_eig[-1, 0], np.linalg.eigvalsh(L)[0], rtol=1e-9)
     # Without excitation two wheel directions are never visited: two Gram eigenvalues are round-off.
     assert S.gram_eig[-1, 1] < 1e-12 * S.gram_eig[-1, -1]
