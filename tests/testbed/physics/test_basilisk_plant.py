@@ -13,6 +13,7 @@ import testbed.physics.basilisk_plant as basilisk_plant  # noqa: E402
 from testbed.geometry import quat_angle, quat_to_dcm  # noqa: E402
 from testbed.physics.analytic_plant import AnalyticPlant  # noqa: E402
 from testbed.physics.basilisk_plant import BasiliskPlant  # noqa: E402
+from testbed.physics.plant import PlantState  # noqa: E402
 from testbed.config.spacecraft import PAPER, REALIZABLE  # noqa: E402
 
 CFG = REALIZABLE
@@ -29,6 +30,16 @@ def closed_form_residual(cfg, s) -> float:
     """|J omega + I_w G nu| / |I_w G nu|: zero from rest, where H = 0 (eq. 1)."""
     h_B = cfg.I_spin * cfg.G_B @ s.nu
     return float(np.linalg.norm(cfg.J_B_array @ s.omega_BN_B + h_B) / np.linalg.norm(h_B))
+
+
+def test_answers_the_plant_protocol():
+    plant = BasiliskPlant(CFG)
+    assert plant.engine == "basilisk" and plant.cfg is CFG and plant.dt == 0.01
+    np.testing.assert_allclose(plant.G_B, CFG.G_B, atol=1e-15)  # the axes as Basilisk holds them
+    s0 = plant.reset(np.zeros(3), np.zeros(4))
+    s1 = plant.step(np.array([0.0, 1.0, 0.5, 0.0]), 1.0)
+    assert isinstance(s0, PlantState) and isinstance(s1, PlantState) and plant.state.t == pytest.approx(1.0)
+    assert plant.last_drive_error_ < 1e-12 and plant.clipped_commands_ == 0
 
 
 def test_from_rest_momentum_stays_zero_in_closed_form():
