@@ -3,7 +3,9 @@
 A small client of the Chrome DevTools protocol (CDP), standard library only: it starts
 Chromium in its own process group with a fresh profile, drives one page over a WebSocket,
 reads what the viewer reports about itself, takes screenshots, and kills the whole process
-group on exit. It imports nothing from the testbed, so it can check any Rerun web viewer URL.
+group on exit. :class:`BackgroundServer` runs the viewer's server the same way, in its own
+session, and checks that everything it started is gone after the stop. The module imports
+nothing from the testbed, so it can check any Rerun web viewer URL.
 
 Three independent witnesses say whether a recording was rendered:
 
@@ -66,8 +68,8 @@ MIN_DISTINCT_COLOURS = 2000
 MIN_CHROMATIC_TILE_FRACTION = 0.10
 
 
-class DevToolsError(RuntimeError):
-    """The browser, the DevTools connection or a page script failed."""
+class ViewerBrowserError(RuntimeError):
+    """The browser, the DevTools connection, a page script or a served command failed."""
 
 
 def find_chromium(candidates=CHROMIUM_CANDIDATES) -> str | None:
@@ -100,13 +102,13 @@ def wait_for_port(port: int, timeout_s: float, host: str = "127.0.0.1", process=
     ------
     TimeoutError
         Nothing listened within ``timeout_s`` [s].
-    DevToolsError
+    ViewerBrowserError
         ``process`` (a ``subprocess.Popen``) exited first.
     """
     deadline = time.monotonic() + timeout_s
     while not port_open(port, host):
         if process is not None and process.poll() is not None:
-            raise DevToolsError(f"process {process.pid} exited with {process.returncode} before {host}:{port} opened")
+            raise ViewerBrowserError(f"process {process.pid} exited with {process.returncode} before {host}:{port} opened")
         if time.monotonic() > deadline:
             raise TimeoutError(f"nothing listens on {host}:{port} after {timeout_s:.0f} s")
         time.sleep(0.1)
@@ -165,7 +167,7 @@ def stop_process_group(pgid: int, timeout_s: float = 5.0, also_matching: str | N
 
     Raises
     ------
-    DevToolsError
+    ViewerBrowserError
         A process survived SIGKILL.
     """
     for sig in (signal.SIGTERM, signal.SIGKILL):
@@ -179,7 +181,7 @@ def stop_process_group(pgid: int, timeout_s: float = 5.0, also_matching: str | N
             time.sleep(0.05)
         else:
             return
-    raise DevToolsError(f"processes {sorted(group_pids(pgid, also_matching))} survived SIGKILL")
+    raise ViewerBrowserError(f"processes {sorted(group_pids(pgid, also_matching))} survived SIGKILL")
 
 
 class BackgroundServer:
@@ -232,7 +234,7 @@ class BackgroundServer:
 
         Raises
         ------
-        DevToolsError
+        ViewerBrowserError
             The command exited first (its output is in the message).
         TimeoutError
             A port did not open in time.
@@ -244,8 +246,8 @@ class BackgroundServer:
         try:
             for port in self.ports:
                 wait_for_port(port, max(deadline - time.monotonic(), 0.1), process=self.proc)
-        except DevToolsError as exc:
-            raise DevToolsError(f"{exc}; its output:\n{self.output()[-2000:]}") from None
+        except ViewerBrowserError as exc:
+            raise ViewerBrowserError(f"{exc}; its output:\n{self.output()[-2000:]}") from None
 
     def output(self) -> str:
         """Everything the command printed so far (kept after :meth:`stop`)."""
@@ -294,7 +296,7 @@ class _WebSocket:
         while b"\r\n\r\n" not in head:
             chunk = self._sock.recv(4096)
             if not chunk:
-                raise DevToolsError(f"{url}: connection closed during the WebSocket handshake")
+                raise ViewerBrowserError(f"{url}: connection closed during the WebSocket handshake")
             head += chunk
         head, _, rest = head.partition(b"\r\n\r\n")
         self._buf = bytearray(rest)
@@ -302,13 +304,13 @@ class _WebSocket:
         lines = head.decode("latin-1").split("\r\n")
         if " 101 " not in lines[0] + " " or f"sec-websocket-accept: {accept}".lower() not in (
                 h.lower() for h in lines[1:]):
-            raise DevToolsError(f"{url}: WebSocket handshake refused: {lines[0]}")
+            raise ViewerBrowserError(f"{url}: WebSocket handshake refused: {lines[0]}")
 
     def _read(self, n: int) -> bytes:
         while len(self._buf) < n:
             chunk = self._sock.recv(max(65536, n - len(self._buf)))
             if not chunk:
-                raise DevToolsError("the DevTools connection closed")
+                raise ViewerBrowserError("the DevTools connection closed")
             self._buf += chunk
         out = bytes(self._buf[:n])
         del self._buf[:n]
@@ -356,7 +358,7 @@ class _WebSocket:
                 if opcode == 0x9:
                     self._send_frame(0xA, payload)
                 elif opcode == 0x8:
-                    raise DevToolsError("the browser closed the DevTools connection")
+                    raise ViewerBrowserError("the browser closed the DevTools connection")
                 elif opcode in (0x0, 0x1, 0x2):
                     parts.append(payload)
                     if b0 & 0x80:
@@ -426,7 +428,7 @@ class HeadlessChromium:
 
         Raises
         ------
-        DevToolsError
+        ViewerBrowserError
             The browser exited or refused the connection (its stderr tail is in the message).
         TimeoutError
             No DevTools port within ``start_timeout_s``.
@@ -450,7 +452,7 @@ class HeadlessChromium:
         deadline = t0 + self.start_timeout_s
         while not (active.exists() and len(active.read_text().split()) >= 2):
             if self._proc.poll() is not None:
-                raise DevToolsError(f"{self.executable} exited with {self._proc.returncode}:\n{self._log_tail()}")
+                raise ViewerBrowserError(f"{self.executable} exited with {self._proc.returncode}:\n{self._log_tail()}")
             if time.monotonic() > deadline:
                 raise TimeoutError(f"{self.executable} opened no DevTools port in {self.start_timeout_s:.0f} s")
             time.sleep(0.05)
@@ -458,7 +460,7 @@ class HeadlessChromium:
         with urllib.request.urlopen(f"http://127.0.0.1:{port}/json/list", timeout=10) as r:
             pages = [t for t in json.load(r) if t.get("type") == "page"]
         if not pages:
-            raise DevToolsError(f"{self.executable} has no page target")
+            raise ViewerBrowserError(f"{self.executable} has no page target")
         self._ws = _WebSocket(pages[0]["webSocketDebuggerUrl"], timeout_s=10)
         self.call("Emulation.setDeviceMetricsOverride", width=self.width, height=self.height,
                   deviceScaleFactor=1, mobile=False)
@@ -475,13 +477,13 @@ class HeadlessChromium:
 
         Raises
         ------
-        DevToolsError
+        ViewerBrowserError
             The command failed.
         TimeoutError
             No answer within ``timeout_s`` [s].
         """
         if self._ws is None:
-            raise DevToolsError("the browser is not started")
+            raise ViewerBrowserError("the browser is not started")
         self._next_id += 1
         msg_id = self._next_id
         self._ws.send_text(json.dumps({"id": msg_id, "method": method, "params": params}))
@@ -490,7 +492,7 @@ class HeadlessChromium:
             msg = json.loads(self._ws.recv_text(deadline - time.monotonic()))
             if msg.get("id") == msg_id:
                 if "error" in msg:
-                    raise DevToolsError(f"{method}: {msg['error'].get('message')} {msg['error'].get('data', '')}")
+                    raise ViewerBrowserError(f"{method}: {msg['error'].get('message')} {msg['error'].get('data', '')}")
                 return msg["result"]
 
     def evaluate(self, expression: str, *, await_promise: bool = False, timeout_s: float = 30.0):
@@ -498,14 +500,14 @@ class HeadlessChromium:
 
         Raises
         ------
-        DevToolsError
+        ViewerBrowserError
             The script threw (the exception's text is in the message), or the page is navigating.
         """
         r = self.call("Runtime.evaluate", timeout_s=timeout_s, expression=expression, returnByValue=True,
                       awaitPromise=await_promise)
         if "exceptionDetails" in r:
             d = r["exceptionDetails"]
-            raise DevToolsError(f"script failed: {d.get('exception', {}).get('description') or d.get('text')}")
+            raise ViewerBrowserError(f"script failed: {d.get('exception', {}).get('description') or d.get('text')}")
         return r["result"].get("value")
 
     def navigate(self, url: str) -> None:
@@ -513,12 +515,12 @@ class HeadlessChromium:
 
         Raises
         ------
-        DevToolsError
+        ViewerBrowserError
             The URL could not be loaded (e.g. nothing listens on its port).
         """
         r = self.call("Page.navigate", url=url)
         if r.get("errorText"):
-            raise DevToolsError(f"{url}: {r['errorText']}")
+            raise ViewerBrowserError(f"{url}: {r['errorText']}")
 
     def screenshot_png(self) -> bytes:
         """A PNG of the viewport (``width`` x ``height`` pixels)."""
@@ -970,7 +972,7 @@ def capture_viewer(url: str, *, executable: str | None = None, width: int = 1600
 
     Raises
     ------
-    DevToolsError
+    ViewerBrowserError
         The browser failed or the URL could not be loaded.
     """
     with HeadlessChromium(executable, width=width, height=height) as browser:
@@ -982,7 +984,7 @@ def capture_viewer(url: str, *, executable: str | None = None, width: int = 1600
         while True:
             try:
                 page = page_facts(browser)
-            except DevToolsError:  # the page's first document is still being replaced
+            except ViewerBrowserError:  # the page's first document is still being replaced
                 page = None
             if page is not None and page.app_started and app_start_s is None:
                 app_start_s = time.monotonic() - t0
