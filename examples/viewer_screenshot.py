@@ -16,7 +16,7 @@ import sys
 import time
 from pathlib import Path
 
-from testbed.viewer_browser import BackgroundServer, capture_viewer, find_chromium, free_port, port_open
+from testbed.recording.viewer_browser import BackgroundServer, capture_viewer, find_chromium, free_port, port_open
 
 
 def main(argv=None) -> int:

@@ -1,7 +1,7 @@
 """The headless-browser check of the Rerun web viewer.
 
 The tests marked ``browser`` start Chromium and are deselected by default: run them with
-``pytest -m browser tests/testbed/test_viewer_browser.py``. They skip where /usr/bin/chromium
+``pytest -m browser tests/testbed/recording/test_viewer_browser.py``. They skip where /usr/bin/chromium
 is absent. The others check the decoders against independent encoders and run always.
 """
 
@@ -18,7 +18,7 @@ import pytest
 from PIL import Image
 
 from testbed.recording import read_recording
-from testbed.viewer_browser import (BackgroundServer, HeadlessChromium, capture_viewer, decode_png,
+from testbed.recording.viewer_browser import (BackgroundServer, HeadlessChromium, capture_viewer, decode_png,
                                     decode_viewer_state, find_chromium, free_port, group_pids, page_facts, pid_alive,
                                     pixel_stats, port_open, time_axis_ranges)
 

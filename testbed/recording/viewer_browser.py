@@ -22,6 +22,10 @@ Three independent witnesses say whether a recording was rendered:
 Only the standard library is used: the DevTools WebSocket needs a small subset of RFC 6455
 (one client, localhost, text frames), which keeps this module free of a dependency that
 the project does not declare.
+
+Longer than the other modules (about 1000 lines) for that reason: the WebSocket framing, the
+PNG decoding for the pixel check and the process-group handling live here, so that the
+browser check needs nothing but Chromium.
 """
 
 from __future__ import annotations
