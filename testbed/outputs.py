@@ -19,19 +19,19 @@ def check_output_path(path) -> Path:
     """
     path = Path(path)
     if path.suffix != ".rrd":
-        raise ValueError(f"--out {path} must end in .rrd (the Rerun viewer recognises recordings by it)")
+        raise ValueError(f"output {path} must end in .rrd (the Rerun viewer recognises recordings by it)")
     if path.is_dir():
-        raise ValueError(f"--out {path} is a directory; give a file name ending in .rrd")
+        raise ValueError(f"output {path} is a directory; give a file name ending in .rrd")
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
     except OSError as e:
-        raise ValueError(f"--out {path}: cannot create folder {path.parent}: {e.strerror}") from None
+        raise ValueError(f"output {path}: cannot create folder {path.parent}: {e.strerror}") from None
     probe = path.parent / f".{path.name}.{uuid.uuid4().hex[:8]}.probe"
     try:
         probe.touch()
         probe.unlink()
     except OSError as e:
-        raise ValueError(f"--out {path}: cannot write into {path.parent}: {e.strerror}") from None
+        raise ValueError(f"output {path}: cannot write into {path.parent}: {e.strerror}") from None
     if path.exists() and not (path.is_file() and os.access(path, os.W_OK)):
-        raise ValueError(f"--out {path} exists and is not a writable regular file")
+        raise ValueError(f"output {path} exists and is not a writable regular file")
     return path

@@ -23,13 +23,13 @@ def dask_client(scheduler: str | None = None, workers: int | None = None,
 
     if scheduler is not None:
         if workers is not None:
-            raise ValueError("--workers sizes a local cluster; with --scheduler, start as many workers as "
+            raise ValueError("workers sizes a local cluster; with a scheduler, start as many workers as "
                              "wanted where the cluster runs")
         with Client(scheduler) as client:
             yield client
         return
     if workers is not None:
-        require_integer(workers, "--workers", 1)
+        require_integer(workers, "workers", 1)
     # Small linear algebra: BLAS threads only cost (see testbed.cli.single_threaded_blas); a user's value wins.
     env = {"OPENBLAS_NUM_THREADS": os.environ.get("OPENBLAS_NUM_THREADS", "1")}
     # Without the dashboard the scheduler still serves health checks over HTTP: on a free port.

@@ -53,7 +53,7 @@ def run_start(start: str, duration: float, cfg: SpacecraftConfig = PAPER,
     if start not in STARTS:
         raise ValueError(f"unknown start {start!r}; choose from {sorted(STARTS)}")
     if not np.isfinite(duration) or duration <= 0:
-        raise ValueError(f"--duration must be a positive number of seconds, got {duration}")
+        raise ValueError(f"duration must be a positive number of seconds, got {duration}")
     gamma = nullspace_projector(axes_from_rows(PAPER_AXES_ESTIMATE_0))
     truth, twin = MujocoPlant(cfg), AnalyticPlant(cfg)
     states = [(truth.reset(**STARTS[start]), twin.reset(**STARTS[start]))]
