@@ -7,12 +7,15 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from testbed.config import Scenario, get_scenario
-from testbed.config.files import ScenarioFileError, check_keys, read_toml, scenario_from_toml, validated
+from testbed.config.files import (ScenarioFileError, check_keys, default_name, read_toml, scenario_from_toml,
+                                  validated)
 from testbed.config.scenario import PLANTS
-from testbed.config.validation import require_choice, require_integer, require_number
+from testbed.config.validation import (MAX_SEED, require_choice, require_file_stem, require_in_range,
+                                       require_integer)
 
 TOP_LEVEL = ("name", "scenarios", "runs", "seed", "duration", "plant", "series_interval", "dispersions")
 INITIAL_ESTIMATES = ("base", "truth")
+MAX_CAMPAIGN_RUNS = 100_000  # runs x scenarios: every run is planned (and its files checked) up front
 
 
 
@@ -37,9 +40,7 @@ class Dispersions:
 
     def __post_init__(self) -> None:
         for f in ("axis_misalignment_deg", "estimate_error_deg", "noise_scale_sigma", "inertia_scale_sigma"):
-            value = getattr(self, f)
-            if require_number(value, f"dispersions.{f}", positive=False) < 0:
-                raise ValueError(f"dispersions.{f} must be >= 0, got {value!r}")
+            require_in_range(getattr(self, f), f"dispersions.{f}")
         require_choice(self.initial_estimate, "dispersions.initial_estimate", INITIAL_ESTIMATES)
 
 
@@ -60,8 +61,7 @@ class Campaign:
     dispersions: Dispersions = Dispersions()
 
     def __post_init__(self) -> None:
-        if not isinstance(self.name, str) or not self.name.strip():
-            raise ValueError(f"name must be a non-empty string, got {self.name!r}")
+        require_file_stem(self.name, "name")
         if not self.scenarios or not all(isinstance(s, Scenario) for s in self.scenarios):
             raise ValueError("scenarios must list at least one scenario")
         names = [s.name for s in self.scenarios]
@@ -69,9 +69,12 @@ class Campaign:
         if repeated:
             raise ValueError(f"scenarios: {', '.join(repeated)} listed twice; give each scenario its own name")
         require_integer(self.runs, "runs", 1)
-        require_integer(self.seed, "seed", 0)
+        if self.runs * len(self.scenarios) > MAX_CAMPAIGN_RUNS:
+            raise ValueError(f"runs = {self.runs} of {len(self.scenarios)} scenarios is "
+                             f"{self.runs * len(self.scenarios)} runs; a campaign holds at most {MAX_CAMPAIGN_RUNS}")
+        require_integer(self.seed, "seed", 0, MAX_SEED)
         require_choice(self.plant, "plant", PLANTS)
-        require_number(self.series_interval, "series_interval")
+        require_in_range(self.series_interval, "series_interval")
         for s in self.scenarios:
             series_stride(self.series_interval, s)
 
@@ -116,13 +119,14 @@ def campaign_from_toml(path: str | Path) -> Campaign:
         entries = [entries]
     scenarios = [_load_scenario(e, path.parent, f"{path} scenarios") for e in entries]
     if "duration" in doc:
-        scenarios = [validated(f"{path} duration", lambda s=s: s.replace(duration=doc["duration"])) for s in scenarios]
+        scenarios = [validated(f"{path}: scenario {s.name}", lambda s=s: s.replace(duration=doc["duration"]))
+                     for s in scenarios]
     table = doc.get("dispersions", {})
     if not isinstance(table, dict):
         raise ScenarioFileError(f"{path}: dispersions must be a table ([dispersions]), got {table!r}")
     fields = tuple(f.name for f in dataclasses.fields(Dispersions))
     check_keys(table, fields, f"{path} [dispersions]")
-    dispersions = validated(f"{path} [dispersions]", lambda: Dispersions(**table))
+    dispersions = validated(str(path), lambda: Dispersions(**table))
     top = {k: doc[k] for k in ("runs", "seed", "plant", "series_interval") if k in doc}
-    return validated(str(path), lambda: Campaign(name=doc.get("name", path.stem), scenarios=tuple(scenarios),
+    return validated(str(path), lambda: Campaign(name=doc.get("name", default_name(path)), scenarios=tuple(scenarios),
                                                   dispersions=dispersions, **top))

@@ -16,25 +16,26 @@ Top-level keys: ``base`` (required), ``name``, ``description``, ``duration``, ``
 configuration dataclasses. ``[wheels]`` holds ``axes`` and ``positions`` (spin axes and
 wheel centres; new axes without positions put the wheels at the centre of mass),
 ``max_torque`` [N m], ``max_speed`` [rad/s], ``coulomb_friction`` [N m] and
-``viscous_friction`` [N m s/rad]. Every value is validated by the dataclass it lands in;
-unknown keys are refused with the nearest valid name.
+``viscous_friction`` [N m s/rad]. Every value is validated by the dataclass it lands in,
+against its range (:data:`testbed.config.validation.RANGES`); errors name the file and the
+key as the file spells it; unknown keys are refused with the nearest valid name. A UTF-8
+byte-order mark is accepted.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import difflib
+import re
 import tomllib
 from pathlib import Path
 
 from testbed.config.registry import get_scenario
 from testbed.config.scenario import EstimatorConfig, PlannerConfig, Scenario, SensorConfig
 from testbed.config.spacecraft import PRESETS, SpacecraftConfig
+from testbed.config.validation import MAX_NAME_CHARS, WHEEL_KEYS
 
 TOP_LEVEL = ("base", "name", "description", "duration", "seed", "control_dt", "omega0_BN_B", "nu0", "plant")
-WHEEL_KEYS = {"axes": "spin_axes_B", "positions": "wheel_positions_B", "max_torque": "max_wheel_torque",
-              "max_speed": "max_wheel_speed", "coulomb_friction": "wheel_coulomb_friction",
-              "viscous_friction": "wheel_viscous_friction"}
 TABLES = {
     "spacecraft": tuple(f.name for f in dataclasses.fields(SpacecraftConfig)
                         if f.name not in WHEEL_KEYS.values()) + ("preset",),
@@ -66,24 +67,37 @@ def _table(doc: dict, name: str, path: Path) -> dict:
 
 
 def validated(where: str, build):
+    """``build()``, its ValueError (whose message names the key) prefixed with ``where`` (the file)."""
     try:
         return build()
     except ScenarioFileError:
         raise
-    except (ValueError, TypeError) as e:
+    except ValueError as e:
         raise ScenarioFileError(f"{where}: {e}") from None
 
 
 def read_toml(path: Path, what: str) -> dict:
     """The TOML document at ``path``; ``what`` ("scenario", "campaign") names it in errors."""
+    if path.is_dir():
+        raise ScenarioFileError(f"{what} file {str(path)!r} is a directory")
     if not path.is_file():
         raise ScenarioFileError(f"{what} file {str(path)!r} does not exist")
     try:
-        return tomllib.loads(path.read_text())
+        text = path.read_bytes().decode("utf-8-sig")  # a byte-order mark is valid UTF-8
+    except OSError as e:
+        raise ScenarioFileError(f"{what} file {str(path)!r} cannot be read: {e.strerror}") from None
+    except UnicodeDecodeError:
+        raise ScenarioFileError(f"{path}: not a UTF-8 text file") from None
+    try:
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise ScenarioFileError(f"{path}: malformed TOML: {e}") from None
-    except UnicodeDecodeError:
-        raise ScenarioFileError(f"{path}: not a text file") from None
+
+
+def default_name(path: Path) -> str:
+    """The file's stem as a safe name (letters, digits and ``_ . + -``), for a file without ``name``."""
+    stem = re.sub(r"[^A-Za-z0-9_.+-]", "_", path.stem).replace("..", "_").lstrip("_.+-")[:MAX_NAME_CHARS]
+    return stem or "scenario"
 
 
 def scenario_from_toml(path: str | Path) -> Scenario:
@@ -94,22 +108,22 @@ def scenario_from_toml(path: str | Path) -> Scenario:
                 TOP_LEVEL + tuple(TABLES), str(path))
     if "base" not in doc:
         raise ScenarioFileError(f"{path}: missing 'base' (the registered scenario to start from, e.g. base = \"paper-case3\")")
-    base = validated(f"{path} base", lambda: get_scenario(doc["base"]))
+    base = validated(f"{path}", lambda: get_scenario(doc["base"]))
 
     sc_table = dict(_table(doc, "spacecraft", path))
     wheels = _table(doc, "wheels", path)
     preset = sc_table.pop("preset", None)
-    if preset is not None and preset not in PRESETS:
-        raise ScenarioFileError(f"{path} [spacecraft] preset: unknown {preset!r}; choose from {', '.join(PRESETS)}")
+    if preset is not None and (not isinstance(preset, str) or preset not in PRESETS):
+        raise ScenarioFileError(f"{path}: [spacecraft] preset: unknown {preset!r}; choose from {', '.join(PRESETS)}")
     sc_base = PRESETS[preset] if preset else base.spacecraft
     sc_changes = {**sc_table, **{WHEEL_KEYS[k]: v for k, v in wheels.items()}}
     if "axes" in wheels and "positions" not in wheels:
         sc_changes["wheel_positions_B"] = None  # the base's positions belong to its own axes
-    spacecraft = validated(f"{path} [spacecraft]/[wheels]", lambda: dataclasses.replace(sc_base, **sc_changes))
+    spacecraft = validated(str(path), lambda: dataclasses.replace(sc_base, **sc_changes))
 
-    parts = {name: validated(f"{path} [{name}]", lambda n=name: dataclasses.replace(getattr(base, n), **_table(doc, n, path)))
+    parts = {name: validated(str(path), lambda n=name: dataclasses.replace(getattr(base, n), **_table(doc, n, path)))
              for name in ("sensors", "estimator", "planner")}
     top = {k: doc[k] for k in TOP_LEVEL if k in doc and k != "base"}
     if "name" not in top:
-        top["name"] = path.stem
+        top["name"] = default_name(path)
     return validated(str(path), lambda: base.replace(spacecraft=spacecraft, **parts, **top))

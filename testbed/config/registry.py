@@ -48,6 +48,7 @@ SCENARIOS.update({s.name: s for s in (
 
 
 def get_scenario(name: str) -> Scenario:
-    if name not in SCENARIOS:
+    """The registered scenario ``name``; ValueError naming the choices for anything else."""
+    if not isinstance(name, str) or name not in SCENARIOS:
         raise ValueError(f"unknown scenario {name!r}; `testbed list` shows: {', '.join(SCENARIOS)}")
     return SCENARIOS[name]

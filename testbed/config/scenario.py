@@ -8,7 +8,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from estimators.covariance import CRITERIA
-from testbed.config.validation import require_choice, require_integer, require_nonnegative, require_number
+from testbed.config.validation import (MAX_CONTROL_STEPS, MAX_SEED, file_key, number_text, require_choice,
+                                       require_file_stem, require_in_range, require_integer, require_rows, require_text,
+                                       require_vector)
 from testbed.config.spacecraft import PAPER, PAPER_AXES_ESTIMATE_0, SpacecraftConfig
 
 ESTIMATORS = ("rls", "gradient", "rls-bc", "rls-unknown-H")
@@ -34,9 +36,10 @@ class SensorConfig:
 
     def __post_init__(self) -> None:
         for name in ("sigma_gyro", "sigma_wheel", "sigma_attitude", "dropout_probability"):
-            require_nonnegative(getattr(self, name), f"sensors.{name}")
-        if self.dropout_probability >= 1:
-            raise ValueError(f"sensors.dropout_probability must be in [0, 1), got {self.dropout_probability!r}")
+            require_in_range(getattr(self, name), f"sensors.{name}")
+        if self.sigma_gyro == 0 and self.sigma_wheel == 0:
+            raise ValueError(f"{file_key('sensors.sigma_gyro')} and {file_key('sensors.sigma_wheel')} are both 0: the "
+                             "measurement covariance R (eq. 8) would be singular; give either a noise level > 0")
 
 
 @dataclass(frozen=True)
@@ -67,13 +70,10 @@ class EstimatorConfig:
     def __post_init__(self) -> None:
         require_choice(self.kind, "estimator.kind", ESTIMATORS)
         require_choice(self.regressor_rates, "estimator.regressor_rates", REGRESSOR_RATES)
-        require_number(self.pH0, "estimator.pH0")
-        require_number(self.gamma, "estimator.gamma")
-        require_number(self.p0, "estimator.p0")
+        for name in ("pH0", "gamma", "p0"):
+            require_in_range(getattr(self, name), f"estimator.{name}")
         require_choice(self.R_wheel_model, "estimator.R_wheel_model", ("paper", "axes"))
-        a = np.array(self.theta0, dtype=float)
-        if a.ndim != 2 or a.shape[1] != 3 or not np.all(np.isfinite(a)):
-            raise ValueError(f"estimator.theta0 must be a list of finite 3-vectors, got {self.theta0!r}")
+        require_rows(self.theta0, "estimator.theta0")
 
 
 @dataclass(frozen=True)
@@ -101,21 +101,21 @@ class PlannerConfig:
 
     def __post_init__(self) -> None:
         require_choice(self.kind, "planner.kind", PLANNERS)
-        require_number(self.gain, "planner.gain")
+        for name in ("gain", "rho_start", "rho_floor", "rho_t_floor"):
+            require_in_range(getattr(self, name), f"planner.{name}")
         require_integer(self.window, "planner.window", 1)
         require_integer(self.horizon, "planner.horizon", 1)
-        require_number(self.rho_start, "planner.rho_start")
-        require_number(self.rho_floor, "planner.rho_floor")
-        require_number(self.rho_t_floor, "planner.rho_t_floor")
         require_choice(self.criterion, "planner.criterion", tuple(CRITERIA))
         if self.rho_floor > self.rho_start:
-            raise ValueError(f"planner.rho_floor = {self.rho_floor} must not exceed planner.rho_start = {self.rho_start}")
+            raise ValueError(f"{file_key('planner.rho_floor')} = {self.rho_floor} must not exceed "
+                             f"{file_key('planner.rho_start')} = {self.rho_start}")
 
 
 @dataclass(frozen=True)
 class Scenario:
     """Everything one run needs. ``duration`` and ``control_dt`` in seconds; ``plant`` is the
-    truth engine ("mujoco", or "analytic" for the twin)."""
+    truth engine ("mujoco", or "analytic" for the twin). ``name`` is a safe file stem (it
+    names the outputs); every number has its range (:data:`testbed.config.validation.RANGES`)."""
 
     name: str
     description: str
@@ -132,18 +132,45 @@ class Scenario:
     paper_figures: dict = field(default_factory=dict, compare=False)
 
     def __post_init__(self) -> None:
-        require_number(self.duration, "duration")
-        require_number(self.control_dt, "control_dt")
-        require_integer(self.seed, "seed", 0)
+        require_file_stem(self.name, "name")
+        require_text(self.description, "description")
+        for part, cls in (("spacecraft", SpacecraftConfig), ("sensors", SensorConfig), ("estimator", EstimatorConfig),
+                          ("planner", PlannerConfig)):
+            if not isinstance(getattr(self, part), cls):
+                raise ValueError(f"{part} must be a {cls.__name__}, got {getattr(self, part)!r}")
+        require_in_range(self.duration, "duration")
+        require_in_range(self.control_dt, "control_dt")
+        self.control_steps  # a whole number of control intervals, not too many
+        require_integer(self.seed, "seed", 0, MAX_SEED)
         require_choice(self.plant, "plant", PLANTS)
         n = self.spacecraft.n_wheels
-        if len(self.estimator.theta0) != n:
-            raise ValueError(f"estimator.theta0 has {len(self.estimator.theta0)} axes for {n} wheels")
+        require_rows(self.estimator.theta0, "estimator.theta0", n)
         if self.planner.kind == "receding-horizon" and self.estimator.kind == "gradient":
-            raise ValueError("planner.kind = 'receding-horizon' predicts the covariance P: use estimator.kind = 'rls' "
-                             "(or 'rls-bc', 'rls-unknown-H')")
-        if self.nu0 is not None and len(self.nu0) != n:
-            raise ValueError(f"nu0 has {len(self.nu0)} rates for {n} wheels")
+            raise ValueError(f"{file_key('planner.kind')} = 'receding-horizon' predicts the covariance P: use "
+                             f"{file_key('estimator.kind')} = 'rls' (or 'rls-bc', 'rls-unknown-H')")
+        require_vector(self.omega0_BN_B, "omega0_BN_B", 3, norm=True)
+        if self.nu0 is not None:
+            nu0 = require_vector(self.nu0, "nu0", n)
+            limit = self.spacecraft.max_wheel_speed
+            if np.abs(nu0).max() > limit:
+                raise ValueError(f"nu0 = {list(self.nu0)!r} exceeds {file_key('spacecraft.max_wheel_speed')} = "
+                                 f"{number_text(limit)} rad/s")
+        if not isinstance(self.paper_figures, dict):
+            raise ValueError(f"paper_figures must be a dict, got {self.paper_figures!r}")
+
+    @property
+    def control_steps(self) -> int:
+        """N, the number of control intervals: ``duration`` must be a whole number of ``control_dt``,
+        at most :data:`~testbed.config.validation.MAX_CONTROL_STEPS` of them."""
+        N = round(self.duration / self.control_dt)
+        if N < 1 or abs(N * self.control_dt - self.duration) > 1e-9 * self.duration:
+            raise ValueError(f"duration = {number_text(self.duration)} s must be a whole number of control_dt = "
+                             f"{number_text(self.control_dt)} s")
+        if N > MAX_CONTROL_STEPS:
+            raise ValueError(f"duration = {number_text(self.duration)} s is {N} steps of control_dt = "
+                             f"{number_text(self.control_dt)} s; a run holds at most {MAX_CONTROL_STEPS} (shorten "
+                             "duration or lengthen control_dt)")
+        return N
 
     def replace(self, **changes) -> "Scenario":
         return dataclasses.replace(self, **changes)

@@ -11,13 +11,19 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from testbed.config.validation import is_numeric, require_limit, require_matrix, require_nonnegative, require_number
-from testbed.geometry import axes_from_rows, check_wheel_set, inertia_problem, triangle_problem, unit_axes
+from testbed.config.validation import (MAX_NAME_CHARS, MAX_WHEELS, MIN_WHEELS, RANGES, file_key, number_text,
+                                       require_bool, require_in_range, require_limit, require_matrix, require_rows,
+                                       require_text)
+from testbed.geometry import (axes_from_rows, check_wheel_set, inertia_problem, principal_moments, triangle_problem,
+                              unit_axes)
 
 
 @dataclass(frozen=True)
 class SpacecraftConfig:
-    """A free-floating bus with n >= 4 reaction wheels.
+    """A free-floating bus with 4 <= n <= 8 reaction wheels.
+
+    Every numeric field has a valid range (:data:`testbed.config.validation.RANGES`);
+    messages name the scenario-file keys (``[wheels] axes`` for ``spin_axes_B``).
 
     Parameters
     ----------
@@ -67,31 +73,46 @@ class SpacecraftConfig:
     note: str = field(default="", compare=False)
 
     def __post_init__(self) -> None:
-        J = require_matrix(self.J_B, (3, 3), "J_B")
-        axes = np.array(self.spin_axes_B, dtype=float) if is_numeric(self.spin_axes_B) else None
-        if axes is None or axes.ndim != 2 or axes.shape[1] != 3:
-            raise ValueError(f"spin_axes_B must be a list of 3-vectors, got {self.spin_axes_B!r}")
-        check_wheel_set(unit_axes(axes_from_rows(axes)))
+        require_text(self.name, "spacecraft.name", MAX_NAME_CHARS)
+        require_text(self.note, "spacecraft.note")
+        J = require_matrix(self.J_B, (3, 3), "spacecraft.J_B")
+        axes = require_rows(self.spin_axes_B, "spacecraft.spin_axes_B")
         n = axes.shape[0]
-        for name in ("I_w", "I_transverse", "wheel_mass", "bus_mass"):
-            require_number(getattr(self, name), name)
+        if not MIN_WHEELS <= n <= MAX_WHEELS:
+            raise ValueError(f"{file_key('spacecraft.spin_axes_B')} lists {n} wheels; null motion needs at least "
+                             f"{MIN_WHEELS}, and at most {MAX_WHEELS} are supported")
+        try:
+            check_wheel_set(unit_axes(axes_from_rows(axes)))
+        except ValueError as e:
+            raise ValueError(f"{file_key('spacecraft.spin_axes_B')}: {e}") from None
+        for name in ("I_w", "I_transverse", "wheel_mass", "bus_mass", "wheel_coulomb_friction",
+                     "wheel_viscous_friction"):
+            require_in_range(getattr(self, name), f"spacecraft.{name}")
         for name in ("max_wheel_torque", "max_wheel_speed"):
-            require_limit(getattr(self, name), name)
-        for name in ("wheel_coulomb_friction", "wheel_viscous_friction"):
-            require_nonnegative(getattr(self, name), name)
+            require_limit(getattr(self, name), f"spacecraft.{name}")
         if self.wheel_coulomb_friction >= self.max_wheel_torque:
-            raise ValueError(f"wheel_coulomb_friction = {self.wheel_coulomb_friction} N m must be below "
-                             f"max_wheel_torque = {self.max_wheel_torque} N m, or the wheels can never turn")
+            raise ValueError(f"{file_key('spacecraft.wheel_coulomb_friction')} = {self.wheel_coulomb_friction} N m "
+                             f"must be below {file_key('spacecraft.max_wheel_torque')} = {self.max_wheel_torque} N m, "
+                             "or the wheels can never turn")
         if self.I_transverse < 0.5 * self.I_w:
             raise ValueError(
-                f"I_transverse = {self.I_transverse} < I_w / 2 = {0.5 * self.I_w}: "
-                "no rigid axisymmetric wheel has that; raise I_transverse"
+                f"{file_key('spacecraft.I_transverse')} = {self.I_transverse} < {file_key('spacecraft.I_w')} / 2 = "
+                f"{0.5 * self.I_w}: no rigid axisymmetric wheel has that; raise I_transverse"
             )
         if self.wheel_positions_B is not None:
-            require_matrix(self.wheel_positions_B, (n, 3), "wheel_positions_B")
-        if not isinstance(self.allow_nonphysical_inertia, bool):
-            raise ValueError(f"allow_nonphysical_inertia must be true or false, got {self.allow_nonphysical_inertia!r}")
-        for label, M in (("J_B", J), ("the bus (J_B minus the wheels)", self.bus_inertia_B())):
+            require_rows(self.wheel_positions_B, "spacecraft.wheel_positions_B", n)
+        require_bool(self.allow_nonphysical_inertia, "spacecraft.allow_nonphysical_inertia")
+        J_key = file_key("spacecraft.J_B")
+        why = inertia_problem(J)
+        if why is None:
+            low, high, _ = RANGES["spacecraft.J_B"]
+            moments = principal_moments(J)
+            if moments[0] < low or moments[-1] > high:
+                why = (f"principal moments {', '.join(f'{m:.6g}' for m in moments)} must be in "
+                       f"[{number_text(low)}, {number_text(high)}] kg m^2")
+        if why is not None:
+            raise ValueError(f"{J_key}: {why}")
+        for label, M in ((J_key, J), (f"the bus ({J_key} minus the wheels)", self.bus_inertia_B())):
             why = inertia_problem(M)
             if why is not None:
                 raise ValueError(f"{label}: {why}; no physical body has this inertia")
@@ -99,7 +120,7 @@ class SpacecraftConfig:
             if why is not None and not self.allow_nonphysical_inertia:
                 raise ValueError(
                     f"{label}: {why}; no physical body has this inertia "
-                    "(set allow_nonphysical_inertia = true to simulate it anyway)"
+                    f"(set {file_key('spacecraft.allow_nonphysical_inertia')} = true to simulate it anyway)"
                 )
 
     # Derived arrays ------------------------------------------------------------------

@@ -1,3 +1,4 @@
+import re
 import textwrap
 
 import numpy as np
@@ -51,32 +52,32 @@ BAD = {
     "unknown top key": ('base = "paper-case1"\nduraton = 10', "did you mean 'duration'"),
     "unknown table": ('base = "paper-case1"\n[planer]\nhorizon = 3', "did you mean 'planner'"),
     "unknown table key": ('base = "paper-case3"\n[planner]\nhorizn = 3', "did you mean 'horizon'"),
-    "wrong type": ('base = "paper-case1"\nduration = "long"', "duration must be a finite number"),
-    "nan duration": ('base = "paper-case1"\nduration = nan', "duration must be a finite number"),
-    "negative duration": ('base = "paper-case1"\nduration = -5', "duration must be > 0"),
-    "zero duration": ('base = "paper-case1"\nduration = 0', "duration must be > 0"),
-    "inf noise": ('base = "paper-case1"\n[sensors]\nsigma_gyro = inf', "sensors.sigma_gyro"),
-    "negative noise": ('base = "paper-case1"\n[sensors]\nsigma_wheel = -2.0', "sensors.sigma_wheel"),
-    "non-integer seed": ('base = "paper-case1"\nseed = 1.5', "seed must be an integer"),
-    "negative seed": ('base = "paper-case1"\nseed = -1', "seed must be an integer >= 0"),
-    "horizon 0": ('base = "paper-case3"\n[planner]\nhorizon = 0', "planner.horizon must be an integer >= 1"),
-    "unknown planner": ('base = "paper-case1"\n[planner]\nkind = "greedy"', "planner.kind must be one of"),
+    "wrong type": ('base = "paper-case1"\nduration = "long"', "duration must be a number in [0.01, 1e7] s, got 'long'"),
+    "nan duration": ('base = "paper-case1"\nduration = nan', "duration must be a number in [0.01, 1e7] s"),
+    "negative duration": ('base = "paper-case1"\nduration = -5', "duration must be a number in [0.01"),
+    "zero duration": ('base = "paper-case1"\nduration = 0', "duration must be a number in [0.01"),
+    "inf noise": ('base = "paper-case1"\n[sensors]\nsigma_gyro = inf', "[sensors] sigma_gyro must be a number in [0, 1] rad/s, got inf"),
+    "negative noise": ('base = "paper-case1"\n[sensors]\nsigma_wheel = -2.0', "[sensors] sigma_wheel must be a number in [0, 1000] rad/s"),
+    "non-integer seed": ('base = "paper-case1"\nseed = 1.5', "seed must be an integer in [0, 9223372036854775807]"),
+    "negative seed": ('base = "paper-case1"\nseed = -1', "seed must be an integer in [0, "),
+    "horizon 0": ('base = "paper-case3"\n[planner]\nhorizon = 0', "[planner] horizon must be an integer in [1, 1000], got 0"),
+    "unknown planner": ('base = "paper-case1"\n[planner]\nkind = "greedy"', "[planner] kind must be one of"),
     "rho floor above start": ('base = "paper-case3"\n[planner]\nrho_floor = 2.0', "rho_floor"),
-    "RH without covariance": ('base = "paper-case3"\n[estimator]\nkind = "gradient"', "use estimator.kind = 'rls'"),
+    "RH without covariance": ('base = "paper-case3"\n[estimator]\nkind = "gradient"', "use [estimator] kind = 'rls'"),
     "negative inertia": ('base = "paper-case1"\n[spacecraft]\nJ_B = [[-10, 0, 0], [0, 20, 0], [0, 0, 60]]', "not all positive"),
     "nonphysical inertia": ('base = "paper-case1"\n[spacecraft]\nallow_nonphysical_inertia = false', "triangle inequality"),
-    "zero-length axis": ('base = "paper-case1"\n[wheels]\naxes = [[1, 0, 0], [0, 1, 0], [0, 0, 1], [0, 0, 0]]', "zero length"),
+    "zero-length axis": ('base = "paper-case1"\n[wheels]\naxes = [[1, 0, 0], [0, 1, 0], [0, 0, 1], [0, 0, 0]]', "[wheels] axes row 4 has norm 0"),
     "parallel axes": ('base = "paper-case1"\n[wheels]\naxes = [[1, 0, 0], [2, 0, 0], [0, 1, 0], [0, 3, 0]]', "span"),
     "coplanar axes": ('base = "paper-case1"\n[wheels]\naxes = [[1, 0, 0], [0, 1, 0], [1, 1, 0], [1, -1, 0]]', "span"),
     "three wheels": ('base = "paper-case1"\n[wheels]\naxes = [[1, 0, 0], [0, 1, 0], [0, 0, 1]]', "at least 4"),
-    "wheel count mismatch": ('base = "paper-case1"\n[wheels]\naxes = [[1, 0, 0], [0, 1, 0], [0, 0, 1], [1, 1, 1], [1, -1, 1]]', "theta0 has 4 axes for 5 wheels"),
-    "axes not vectors": ('base = "paper-case1"\n[wheels]\naxes = "x"', "spin_axes_B must be a list of 3-vectors"),
+    "wheel count mismatch": ('base = "paper-case1"\n[wheels]\naxes = [[1, 0, 0], [0, 1, 0], [0, 0, 1], [1, 1, 1], [1, -1, 1]]', "[estimator] theta0 has 4 rows for 5 wheels"),
+    "axes not vectors": ('base = "paper-case1"\n[wheels]\naxes = "x"', "[wheels] axes must be a list of 3-vectors"),
     "unknown preset": ('base = "paper-case1"\n[spacecraft]\npreset = "iss"', "unknown 'iss'"),
     "table as value": ('base = "paper-case1"\nplanner = 3', "planner must be a table"),
-    "bool as number": ('base = "paper-case1"\n[estimator]\ngamma = true', "estimator.gamma must be a finite number"),
-    "negative torque limit": ('base = "paper-case1"\n[wheels]\nmax_torque = -1.0', "max_wheel_torque"),
+    "bool as number": ('base = "paper-case1"\n[estimator]\ngamma = true', "[estimator] gamma must be a number in [1e-9, 1e6]"),
+    "negative torque limit": ('base = "paper-case1"\n[wheels]\nmax_torque = -1.0', "[wheels] max_torque must be a number in [1e-9, 1000] N m, or inf"),
     "wheel key in spacecraft": ('base = "paper-case1"\n[spacecraft]\nmax_wheel_speed = 5.0', "unknown key"),
-    "window float": ('base = "paper-case2"\n[planner]\nwindow = 2.5', "planner.window must be an integer"),
+    "window float": ('base = "paper-case2"\n[planner]\nwindow = 2.5', "[planner] window must be an integer in [1, 1000]"),
 }
 
 
@@ -84,7 +85,7 @@ BAD = {
 def test_bad_scenario_files_are_refused_naming_the_problem(tmp_path, case):
     text, needle = BAD[case]
     p = write(tmp_path, text)
-    with pytest.raises(ScenarioFileError, match=needle.replace("(", r"\(").replace(")", r"\)").replace("[", r"\[")):
+    with pytest.raises(ScenarioFileError, match=re.escape(needle)):
         scenario_from_toml(p)
 
 
@@ -93,5 +94,5 @@ def test_missing_and_binary_files(tmp_path):
         scenario_from_toml(tmp_path / "nope.toml")
     p = tmp_path / "bin.toml"
     p.write_bytes(b"\xff\xfe\x00garbage")
-    with pytest.raises(ScenarioFileError, match="not a text file|malformed"):
+    with pytest.raises(ScenarioFileError, match="not a UTF-8 text file"):
         scenario_from_toml(p)

@@ -28,11 +28,11 @@ def test_nonphysical_inertia_refused_without_flag():
     ({"J_B": [[1.0, 2.0], [3.0, 4.0]]}, "shape"),
     ({"J_B": np.diag([np.nan, 20, 60]).tolist()}, "NaN"),
     ({"spin_axes_B": ((1, 0, 0), (0, 1, 0), (0, 0, 1))}, "at least 4"),
-    ({"spin_axes_B": ((1, 0, 0), (0, 1, 0), (1, 1, 0), (0, 0, 0))}, "zero length"),
+    ({"spin_axes_B": ((1, 0, 0), (0, 1, 0), (1, 1, 0), (0, 0, 0))}, r"\[wheels\] axes row 4 has norm 0"),
     ({"I_w": 0.0}, "I_w"),
     ({"I_transverse": 0.0004}, "I_transverse"),
     ({"wheel_mass": -1.0}, "wheel_mass"),
-    ({"wheel_positions_B": ((0, 0, 0),)}, "wheel_positions_B"),
+    ({"wheel_positions_B": ((0, 0, 0),)}, r"\[wheels\] positions has 1 rows for 4 wheels"),
     ({"J_B": np.diag([0.001, 0.001, 0.0015]).tolist()}, "bus"),  # wheels alone outweigh it
 ])
 def test_bad_configs_refused(change, match):

@@ -38,5 +38,5 @@ def test_same_seed_same_bits_and_different_seed_differs():
 @pytest.mark.parametrize("field", ["sigma_gyro", "sigma_wheel", "sigma_attitude"])
 @pytest.mark.parametrize("bad", [-1.0, float("nan"), float("inf"), "2"])
 def test_bad_noise_levels_refused(field, bad):
-    with pytest.raises(ValueError, match=f"sensors.{field}"):
+    with pytest.raises(ValueError, match=rf"\[sensors\] {field} must be a number in \[0, "):
         SensorConfig(**{field: bad})

@@ -68,10 +68,10 @@ def test_speed_limit_stops_the_wheel():
 
 
 @pytest.mark.parametrize("change, match", [
-    ({"max_wheel_torque": 0.0}, "max_wheel_torque"),
-    ({"max_wheel_speed": float("nan")}, "max_wheel_speed"),
-    ({"wheel_coulomb_friction": -1.0}, "wheel_coulomb_friction"),
-    ({"wheel_viscous_friction": float("inf")}, "wheel_viscous_friction"),
+    ({"max_wheel_torque": 0.0}, r"\[wheels\] max_torque must be a number in \[1e-9, 1000\] N m, or inf"),
+    ({"max_wheel_speed": float("nan")}, r"\[wheels\] max_speed must be"),
+    ({"wheel_coulomb_friction": -1.0}, r"\[wheels\] coulomb_friction must be"),
+    ({"wheel_viscous_friction": float("inf")}, r"\[wheels\] viscous_friction must be"),
     ({"wheel_coulomb_friction": 0.01, "max_wheel_torque": 0.005}, "can never turn"),
 ])
 def test_bad_limits_refused(change, match):

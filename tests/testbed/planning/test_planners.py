@@ -311,7 +311,7 @@ def test_rh_needs_a_covariance_and_reset_forgets():
         (lambda: RecedingHorizon(I_W, R, solver="bfgs"), "solver"),
         (lambda: RecedingHorizon(I_W, R, newton_tol=0.0), "newton_tol"),
         (lambda: RecedingHorizon(I_W, R, criterion="det"), "criterion must be one of trace, logdet, maxeig"),
-        (lambda: PlannerConfig(kind="receding-horizon", criterion="D-optimal"), "planner.criterion"),
+        (lambda: PlannerConfig(kind="receding-horizon", criterion="D-optimal"), r"\[planner\] criterion must be one of"),
     ],
 )
 def test_bad_planner_settings_are_refused(make, match):
