@@ -4,10 +4,35 @@ from __future__ import annotations
 
 import numpy as np
 
+PAPER_WHEELS = 4  # the paper's wheel count (Section 4)
 
-def paper_nominal(t: float) -> np.ndarray:
-    """The paper's nominal wheel acceleration D(t) (4,) [rad/s^2], Section 4."""
-    return np.array([0.0, np.sin(0.05 * t + np.pi / 2), np.sin(0.01 * t + np.pi / 4), 0.0])
+
+def paper_nominal(t: float, n_wheels: int = PAPER_WHEELS) -> np.ndarray:
+    """The paper's nominal wheel acceleration D(t) (n_wheels,) [rad/s^2], Section 4.
+
+    The paper gives D for its four wheels: ``sin(0.05 t + pi/2)`` on wheel 2,
+    ``sin(0.01 t + pi/4)`` on wheel 3, zero on wheels 1 and 4. For ``n_wheels > 4`` the
+    added wheels get zero: D stands for the attitude controller's command, which the paper
+    chooses only to keep wheels turning, and leaving it on wheels 2 and 3 keeps the first
+    four wheels' commands exactly the paper's, so a larger array differs from the paper's
+    case only by its added wheels (which the null-motion excitation drives like the others).
+
+    Parameters
+    ----------
+    t : float
+        Time [s].
+    n_wheels : int
+        Wheel count n >= 4.
+
+    Returns
+    -------
+    (n_wheels,) array [rad/s^2]
+    """
+    if isinstance(n_wheels, bool) or not isinstance(n_wheels, (int, np.integer)) or n_wheels < PAPER_WHEELS:
+        raise ValueError(f"the nominal D(t) is defined for n >= {PAPER_WHEELS} wheels, got {n_wheels!r}")
+    D = np.zeros(int(n_wheels))
+    D[1], D[2] = np.sin(0.05 * t + np.pi / 2), np.sin(0.01 * t + np.pi / 4)
+    return D
 
 
 def test_excitation(t: float) -> np.ndarray:
