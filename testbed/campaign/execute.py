@@ -16,8 +16,9 @@ import numpy as np
 
 from testbed.campaign.draws import Draws, dispersed_scenario, draw
 from testbed.campaign.spec import Campaign, series_stride
-from testbed.campaign.store import completed, consolidate, write_record
+from testbed.campaign.store import campaign_lock, consolidate, run_state, write_record
 from testbed.config import Scenario
+from testbed.outputs import interrupts_held
 from testbed.run import RunSeries, run
 
 STATUSES = ("completed", "failed")
@@ -129,7 +130,8 @@ def execute_run(spec: RunSpec) -> dict:
 
 @dataclass(frozen=True)
 class CampaignOutcome:
-    """Counts of one invocation (``skipped``: completed by an earlier one) and the tables written."""
+    """Counts of one invocation (``skipped``: completed by an earlier one), the runs re-run
+    because their files were damaged (their keys), and the tables written."""
 
     total: int
     skipped: int
@@ -137,6 +139,7 @@ class CampaignOutcome:
     failed: int
     summary_path: Path | None
     series_path: Path | None
+    damaged: tuple[str, ...] = ()
 
 
 def run_campaign(campaign: Campaign, out_dir: str | Path, client,
@@ -145,16 +148,24 @@ def run_campaign(campaign: Campaign, out_dir: str | Path, client,
 
     Each finished run is written to ``out_dir/runs`` at once (by this process: workers need
     no shared file system); the consolidated tables are written at the end, also when the
-    campaign is interrupted. ``progress(done, outstanding, summary_row)`` is called per
-    finished run.
+    campaign is interrupted. A run whose files exist but do not read back is re-run
+    (``CampaignOutcome.damaged``). ``progress(done, outstanding, summary_row)`` is called per
+    finished run. The directory is locked for the call (:func:`campaign_lock`): a second
+    campaign on it raises :class:`~testbed.campaign.store.CampaignBusyError`.
     """
+    with campaign_lock(out_dir):
+        return _run_locked(campaign, Path(out_dir), client, progress)
+
+
+def _run_locked(campaign: Campaign, out_dir: Path, client, progress) -> CampaignOutcome:
     from distributed import as_completed
 
-    out_dir = Path(out_dir)
     runs_dir = out_dir / "runs"
     runs_dir.mkdir(parents=True, exist_ok=True)
     specs = run_specs(campaign)
-    todo = [s for s in specs if not completed(runs_dir, s)]
+    states = [run_state(runs_dir, s) for s in specs]
+    todo = [s for s, state in zip(specs, states) if state != "completed"]
+    damaged = tuple(s.key for s, state in zip(specs, states) if state == "damaged")
     futures = {client.submit(execute_run, s, pure=False): s for s in todo}
     counts = dict.fromkeys(STATUSES, 0)
     try:
@@ -170,6 +181,7 @@ def run_campaign(campaign: Campaign, out_dir: str | Path, client,
                 progress(done, len(todo), record["summary"])
     finally:
         client.cancel(list(futures))  # outstanding only when interrupted
-        summary_path, series_path = consolidate(specs, out_dir)
+        with interrupts_held():  # a second Ctrl-C waits for the tables
+            summary_path, series_path = consolidate(specs, out_dir)
     return CampaignOutcome(len(specs), len(specs) - len(todo), counts["completed"], counts["failed"],
-                           summary_path, series_path)
+                           summary_path, series_path, damaged)

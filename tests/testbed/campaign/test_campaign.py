@@ -1,3 +1,4 @@
+import re
 import textwrap
 
 import numpy as np
@@ -8,10 +9,11 @@ from testbed.campaign.cluster import dask_client
 from testbed.campaign.draws import tilt_axes
 from testbed.campaign.execute import run_campaign, run_specs
 from testbed.campaign.spec import Campaign, Dispersions, campaign_from_toml
+from testbed.campaign.store import CampaignBusyError
 from testbed.campaign.report import PERCENTILES, scenario_statistics, write_report
 from testbed.cli import main
 from testbed.geometry import axis_angles_deg
-from testbed.config import get_scenario
+from testbed.config import SCENARIOS, get_scenario
 
 SMALL = """
     name = "small"
@@ -82,7 +84,7 @@ def test_failing_run_is_recorded_and_the_rest_complete(tmp_path, client2):
     assert (out.completed, out.failed) == (3, 1)
     rows = pq.read_table(out.summary_path).to_pylist()
     assert [r["status"] for r in rows] == ["completed", "failed", "completed", "completed"]
-    assert rows[1]["error"].startswith("ValueError: the bus (J_B minus the wheels)")
+    assert rows[1]["error"].startswith("ValueError: the bus ([spacecraft] J_B minus the wheels)")
     assert rows[1]["param_error_norm"] is None and rows[0]["error"] is None
     assert set(pq.read_table(out.series_path)["run"].to_pylist()) == {0, 2, 3}
     # Re-running skips the completed runs and retries the failed one.
@@ -190,17 +192,23 @@ BAD = {
     "unknown dispersion": ('scenarios = ["paper-case1"]\nruns = 2\nseed = 0\n[dispersions]\naxis_misalignment = 1',
                            "did you mean 'axis_misalignment_deg'"),
     "negative sigma": ('scenarios = ["paper-case1"]\nruns = 2\nseed = 0\n[dispersions]\nestimate_error_deg = -1',
-                       "dispersions.estimate_error_deg must be >= 0"),
+                       "[dispersions] estimate_error_deg must be a number in [0, 90] deg"),
     "bad initial estimate": ('scenarios = ["paper-case1"]\nruns = 2\nseed = 0\n[dispersions]\n'
-                             'initial_estimate = "nominal"', "dispersions.initial_estimate must be one of"),
-    "zero runs": ('scenarios = ["paper-case1"]\nruns = 0\nseed = 0', "runs must be an integer >= 1"),
-    "negative seed": ('scenarios = ["paper-case1"]\nruns = 1\nseed = -3', "seed must be an integer >= 0"),
+                             'initial_estimate = "nominal"', "[dispersions] initial_estimate must be one of"),
+    "zero runs": ('scenarios = ["paper-case1"]\nruns = 0\nseed = 0', "runs must be an integer in [1, 10000]"),
+    "too many runs": (f"scenarios = {list(SCENARIOS)}\nruns = 10000\nseed = 0".replace("'", '"'),
+                      f"runs = 10000 of {len(SCENARIOS)} scenarios is {10000 * len(SCENARIOS)} runs; a campaign holds "
+                      "at most 100000"),
+    "a billion runs": ('scenarios = ["paper-case1"]\nruns = 1000000000\nseed = 0', "runs must be an integer in [1, 10000], got 1000000000"),
+    "fractional duration": ('scenarios = ["paper-case1"]\nruns = 1\nseed = 0\nduration = 20.5', "scenario paper-case1: duration = 20.5 s must be a whole number of control_dt = 1 s"),
+    "unsafe name": ('name = "../up"\nscenarios = ["paper-case1"]\nruns = 1\nseed = 0', "name = '../up' is not a safe file name"),
+    "negative seed": ('scenarios = ["paper-case1"]\nruns = 1\nseed = -3', "seed must be an integer in [0, 9223372036854775807]"),
     "unknown scenario": ('scenarios = ["paper-case9"]\nruns = 1\nseed = 0', "unknown scenario 'paper-case9'"),
     "missing scenario file": ('scenarios = ["nope.toml"]\nruns = 1\nseed = 0', "does not exist"),
     "scenario listed twice": ('scenarios = ["paper-case1", "paper-case1"]\nruns = 1\nseed = 0', "listed twice"),
     "scenario not a name": ('scenarios = [3]\nruns = 1\nseed = 0', "scenario names or .toml paths"),
     "bad plant": ('scenarios = ["paper-case1"]\nruns = 1\nseed = 0\nplant = "bullet"', "plant must be one of"),
-    "negative duration": ('scenarios = ["paper-case1"]\nruns = 1\nseed = 0\nduration = -5', "duration must be > 0"),
+    "negative duration": ('scenarios = ["paper-case1"]\nruns = 1\nseed = 0\nduration = -5', "duration must be a number in [0.01, 1e7] s"),
     "series off the step grid": ('scenarios = ["paper-case1"]\nruns = 1\nseed = 0\nseries_interval = 2.5',
                                  "series_interval = 2.5 s must be a whole number"),
     "dispersions not a table": ('scenarios = ["paper-case1"]\nruns = 1\nseed = 0\ndispersions = 1',
@@ -211,10 +219,59 @@ BAD = {
 @pytest.mark.parametrize("case", BAD)
 def test_malformed_campaign_file_names_the_field(tmp_path, case):
     text, message = BAD[case]
-    with pytest.raises(ValueError, match=message.replace("(", r"\(").replace(")", r"\)")):
+    with pytest.raises(ValueError, match=re.escape(message)):
         campaign_from_toml(write(tmp_path, text))
 
 
 def test_missing_campaign_file():
     with pytest.raises(ValueError, match="does not exist"):
         campaign_from_toml("no/such/campaign.toml")
+
+
+def test_a_damaged_per_run_file_is_re_run_and_said_so(tmp_path, client2, capsys):
+    path = write(tmp_path, 'name = "damaged"\nscenarios = ["paper-fig18"]\nruns = 3\nseed = 4\nduration = 10\n')
+    out = tmp_path / "out"
+    argv = ["campaign", str(path), "--scheduler", client2.scheduler.address, "--out", str(out)]
+    assert main(argv) == 0
+    first = pq.read_table(out / "summary.parquet")
+    series_files = sorted((out / "runs").glob("*.series.parquet"))
+    summary_files = sorted((out / "runs").glob("*.summary.parquet"))
+    series_files[1].write_bytes(series_files[1].read_bytes()[:100])  # cut short, as by a full disk
+    summary_files[2].write_bytes(b"")  # emptied
+    capsys.readouterr()
+    assert main(argv) == 0
+    err, stdout = capsys.readouterr()[::-1]
+    damaged = sorted(p.name.split(".")[0] for p in (series_files[1], summary_files[2]))
+    assert f"re-ran 2 runs whose result files were damaged: {', '.join(damaged)}" in err
+    assert "2 completed, 0 failed, 1 completed before" in stdout
+    again = pq.read_table(out / "summary.parquet")
+    assert again["run"].to_pylist() == [0, 1, 2] and set(again["status"].to_pylist()) == {"completed"}
+    assert_same_table(again, first, ignore=("wall_s",))  # the re-runs reproduce the lost results
+
+
+def test_two_campaigns_on_one_directory_are_prevented_by_a_lock(tmp_path, client2, capsys):
+    import subprocess
+    import sys
+
+    out = tmp_path / "out"
+    holder = subprocess.Popen([sys.executable, "-c", "import sys, time\n"
+                               "from testbed.campaign.store import campaign_lock\n"
+                               "with campaign_lock(sys.argv[1]):\n"
+                               "    print('locked', flush=True)\n"
+                               "    time.sleep(60)\n", str(out)], stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "locked"
+        campaign = Campaign("locked", (get_scenario("paper-fig18").replace(duration=2.0),), runs=1, seed=0)
+        with pytest.raises(CampaignBusyError, match=f"in use by another campaign \\(pid {holder.pid}\\)"):
+            run_campaign(campaign, out, client2)
+        path = write(tmp_path, 'scenarios = ["paper-fig18"]\nruns = 1\nseed = 0\nduration = 2\n')
+        assert main(["campaign", str(path), "--scheduler", client2.scheduler.address, "--out", str(out)]) == 1
+        assert capsys.readouterr().err.strip().splitlines() == [
+            f"testbed: error: campaign directory {out} is in use by another campaign (pid {holder.pid}); "
+            "wait for it to finish or give another --out"]
+        assert not (out / "runs").exists()
+    finally:
+        holder.kill()
+        holder.wait()
+    # The lock goes with its process.
+    assert run_campaign(campaign, out, client2).completed == 1
