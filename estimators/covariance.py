@@ -281,6 +281,8 @@ class KronInformation:
         """
         if guess is not None and self._accepts(P, *guess):
             return guess
+        if abs(self._c_scale) < 1e-9:  # R^-1 proportional to I_3: c and G are not separable
+            return None
         m = P.shape[0]
         n = m // 3
         U, info = lapack.dpotrf(P)

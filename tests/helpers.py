@@ -47,3 +47,43 @@ class FlakyPlanner:
 
     def excitation_weight(self, t):
         return self._planner.excitation_weight(t)
+
+
+def strict_json_loads(text: str):
+    """``json.loads`` as a strict parser reads it: NaN and Infinity are errors."""
+    import json
+
+    def refuse(constant):
+        raise ValueError(f"non-standard JSON constant {constant}")
+
+    return json.loads(text, parse_constant=refuse)
+
+
+def toml_value(value) -> str:
+    """``value`` (bool, int, float incl. nan/inf, str, list, dict) as a TOML value."""
+    import json
+    import math
+
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        if math.isnan(value):
+            return "nan"
+        return ("-inf" if value < 0 else "inf") if math.isinf(value) else repr(value)
+    if isinstance(value, str):
+        return json.dumps(value)
+    if isinstance(value, dict):
+        return "{" + ", ".join(f"{k} = {toml_value(v)}" for k, v in value.items()) + "}"
+    return "[" + ", ".join(toml_value(v) for v in value) + "]"
+
+
+def toml_document(base: str, overrides: dict) -> str:
+    """A scenario file: ``base`` and ``{(table, key): value}`` (table "" for top-level keys)."""
+    lines = [f"base = {toml_value(base)}"]
+    lines += [f"{k} = {toml_value(v)}" for (t, k), v in overrides.items() if not t]
+    for table in sorted({t for t, _ in overrides if t}):
+        lines.append(f"[{table}]")
+        lines += [f"{k} = {toml_value(v)}" for (t, k), v in overrides.items() if t == table]
+    return "\n".join(lines) + "\n"

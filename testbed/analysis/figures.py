@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import io
 from pathlib import Path
 
 import numpy as np
 from matplotlib.figure import Figure  # no pyplot: no backend to choose, nothing global to change
 
+from testbed.outputs import write_bytes_atomic
 from testbed.run import RunSeries, RunSummary
 
 # name -> (series key, y label, legend prefix, time key)
@@ -41,8 +43,15 @@ def panels_for(series: RunSeries) -> list[str]:
     return out
 
 
+def save_png(fig: Figure, path: str | Path, dpi: int) -> Path:
+    """Write ``fig`` as a PNG atomically (:func:`testbed.outputs.write_bytes_atomic`)."""
+    png = io.BytesIO()
+    fig.savefig(png, format="png", dpi=dpi)
+    return write_bytes_atomic(path, png.getvalue())
+
+
 def write_figures(summary: RunSummary, series: RunSeries, outdir: str | Path, paper_figures: dict | None = None) -> list[Path]:
-    """Write one PNG per panel into ``outdir``; return the paths."""
+    """Write one PNG per panel into ``outdir`` (each atomically); return the paths."""
     outdir = Path(outdir)
     outdir.mkdir(parents=True, exist_ok=True)
     times = {"t": series.t, "t_cmd": series.t[:-1]}
@@ -64,6 +73,5 @@ def write_figures(summary: RunSummary, series: RunSeries, outdir: str | Path, pa
         if prefix is not None and y.shape[1] <= 4:
             ax.legend(fontsize=8, ncol=y.shape[1], loc="best")
         path = outdir / f"{summary.scenario}_{name}.png"
-        fig.savefig(path, dpi=110)
-        paths.append(path)
+        paths.append(save_png(fig, path, dpi=110))
     return paths

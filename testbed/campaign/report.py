@@ -14,6 +14,9 @@ import pyarrow.parquet as pq
 from matplotlib import colormaps
 from matplotlib.figure import Figure  # no pyplot: no backend to choose, nothing global to change
 
+from testbed.analysis.figures import save_png
+from testbed.outputs import write_bytes_atomic
+
 # summary column -> label (no '|': the labels go into Markdown tables);
 # "axis_error_deg_max" is the worst of the axis_error_deg_i columns.
 METRICS = {
@@ -121,7 +124,7 @@ def write_fan_chart(summary: pa.Table, series: pa.Table, path: str | Path) -> Pa
     fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
+    save_png(fig, path, dpi=120)
     return path
 
 
@@ -133,7 +136,7 @@ def write_report(campaign_dir: str | Path, out_dir: str | Path | None = None) ->
     out_dir.mkdir(parents=True, exist_ok=True)
     table = format_table(scenario_statistics(summary))
     report = out_dir / "report.md"
-    report.write_text(table + "\n")
+    write_bytes_atomic(report, (table + "\n").encode())
     paths = [report]
     if series is not None:
         paths.append(write_fan_chart(summary, series, out_dir / "param_error_fan.png"))

@@ -20,6 +20,7 @@ import mujoco
 import numpy as np
 
 from testbed.config.spacecraft import SpacecraftConfig
+from testbed.outputs import write_bytes_atomic
 
 MODELS_DIR = Path(__file__).resolve().parents[2] / "models"
 BUS = "bus"
@@ -132,7 +133,7 @@ def load_model_file(path: str | Path, cfg: SpacecraftConfig) -> mujoco.MjModel:
 
 
 def export_model(cfg: SpacecraftConfig, path: str | Path) -> None:
-    """Write ``cfg`` as MJCF, noting a placeholder bus inertia when there is one."""
+    """Write ``cfg`` as MJCF (atomically), noting a placeholder bus inertia when there is one."""
     xml = build_spec(cfg).to_xml()
     if not cfg.is_physical:
         bus_I = BusInertia.of(cfg.bus_inertia_B())
@@ -145,7 +146,7 @@ def export_model(cfg: SpacecraftConfig, path: str | Path) -> None:
         )
         head, sep, rest = xml.partition(">\n")
         xml = head + sep + comment + rest
-    Path(path).write_text(xml)
+    write_bytes_atomic(path, xml.encode())
 
 
 def spin_axes_from_model(model: mujoco.MjModel) -> np.ndarray:

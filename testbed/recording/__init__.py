@@ -10,7 +10,8 @@ Modules: :mod:`~testbed.recording.streams` (timeline, property, colours, scalar 
 from testbed.recording.provenance import shell_command
 from testbed.recording.read import Recording, describe, read_recording
 from testbed.recording.viewer import viewer_command
-from testbed.recording.write import write_compare_recording, write_crosscheck_recording, write_run_recording
+from testbed.recording.write import (run_recording_bytes, write_compare_recording, write_crosscheck_recording,
+                                     write_run_recording)
 
-__all__ = ["Recording", "describe", "read_recording", "shell_command", "viewer_command", "write_compare_recording",
-           "write_crosscheck_recording", "write_run_recording"]
+__all__ = ["Recording", "describe", "read_recording", "run_recording_bytes", "shell_command", "viewer_command",
+           "write_compare_recording", "write_crosscheck_recording", "write_run_recording"]

@@ -3,12 +3,12 @@ property that ``testbed info`` reads, colours, and scalar columns with their leg
 
 from __future__ import annotations
 
-import json
 import uuid
-from pathlib import Path
 
 import numpy as np
 import rerun as rr
+
+from testbed.outputs import strict_json
 
 TIMELINE = "sim_time"
 APP_RUN, APP_CROSSCHECK, APP_COMPARE = "testbed-run", "testbed-crosscheck", "testbed-compare"
@@ -24,22 +24,24 @@ PALETTE = ((31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 1
 
 
 
-def open_stream(path, application_id: str, name: str, blueprint, *, kind: str, summary, command: str, extra=None):
-    """A recording stream saving to ``path`` with the blueprint and the ``testbed`` property."""
+def open_stream(application_id: str, name: str, blueprint, *, kind: str, summary, command: str, extra=None):
+    """A recording stream into memory with the blueprint (as the default) and the ``testbed``
+    property; :func:`close_stream` returns its bytes for an atomic write."""
     rec = rr.RecordingStream(application_id, recording_id=f"{kind}-{uuid.uuid4().hex}")
-    rec.save(str(path), default_blueprint=blueprint)
+    stream = rec.binary_stream()
+    rec.send_blueprint(blueprint, make_active=False, make_default=True)
     rec.send_recording_name(name)
-    fields = {"kind": kind, "summary_json": json.dumps(summary), "command": command}
-    fields.update({f"{k}_json": json.dumps(v) for k, v in (extra or {}).items()})
+    fields = {"kind": kind, "summary_json": strict_json(summary), "command": command}
+    fields.update({f"{k}_json": strict_json(v) for k, v in (extra or {}).items()})
     rec.send_property(PROPERTY, rr.AnyValues(**fields))
-    return rec
+    return rec, stream
 
 
-def close_stream(rec, path) -> Path:
-    """Flush everything (the footer included) to the file."""
+def close_stream(rec, stream) -> bytes:
+    """Flush everything, the footer included, and return the ``.rrd`` bytes."""
     rec.flush()
     rec.disconnect()
-    return Path(path)
+    return stream.read(flush=True) or b""
 
 
 def send_scalars(rec, entity: str, t_s: np.ndarray, values: np.ndarray, names: list[str], *,

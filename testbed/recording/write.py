@@ -77,6 +77,7 @@ import numpy as np
 import rerun as rr
 from scipy.spatial.transform import Rotation
 
+from testbed.outputs import check_not_input, write_bytes_atomic
 from testbed.recording.blueprints import compare_blueprint, crosscheck_blueprint, run_blueprint
 from testbed.recording.documents import compare_document, crosscheck_document, plain, run_document
 from testbed.recording.read import read_recording
@@ -86,7 +87,7 @@ from testbed.recording.streams import (APP_COMPARE, APP_CROSSCHECK, APP_RUN, BLU
 
 
 def write_run_recording(result, scn, path, command: str) -> Path:
-    """Write one identification run as a Rerun recording.
+    """Write one identification run as a Rerun recording, atomically (:mod:`testbed.outputs`).
 
     Parameters
     ----------
@@ -105,6 +106,12 @@ def write_run_recording(result, scn, path, command: str) -> Path:
     Path
         The written file.
     """
+    return write_bytes_atomic(path, run_recording_bytes(result, scn, command))
+
+
+def run_recording_bytes(result, scn, command: str) -> bytes:
+    """The ``.rrd`` bytes :func:`write_run_recording` writes (for a caller that writes them
+    together with other files, e.g. the summary JSON beside them)."""
     S, s = result.series, result.summary
     sc = scn.spacecraft
     t_s = S.t
@@ -140,7 +147,7 @@ def write_run_recording(result, scn, path, command: str) -> Path:
     plots = [p for p in plots if len(p[1]) and np.isfinite(p[2]).any()]
     logged = {p[0] for p in plots}
 
-    rec = open_stream(path, APP_RUN, f"{s.scenario} seed {s.seed} ({s.plant})", run_blueprint(logged),
+    rec, stream = open_stream(APP_RUN, f"{s.scenario} seed {s.seed} ({s.plant})", run_blueprint(logged),
                 kind="run", summary=s.to_dict(), command=command, extra={"scenario": plain(dataclasses.asdict(scn))})
     rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
     rec.log("world/bus", rr.TransformAxes3D(axis_length=0.6), static=True)
@@ -166,7 +173,7 @@ def write_run_recording(result, scn, path, command: str) -> Path:
         send_scalars(rec, entity, times, values, names, colors=colors, step=step)
     rec.log("run/metadata", rr.TextDocument(run_document(result, scn, command), media_type=rr.MediaType.MARKDOWN),
             static=True)
-    return close_stream(rec, path)
+    return close_stream(rec, stream)
 
 
 def write_crosscheck_recording(summaries: dict, traces: dict, path, command: str) -> Path:
@@ -188,7 +195,7 @@ def write_crosscheck_recording(summaries: dict, traces: dict, path, command: str
     """
     from testbed.run.crosscheck import TARGETS
 
-    rec = open_stream(path, APP_CROSSCHECK, "cross-check MuJoCo vs analytic", crosscheck_blueprint(list(traces)),
+    rec, stream = open_stream(APP_CROSSCHECK, "cross-check MuJoCo vs analytic", crosscheck_blueprint(list(traces)),
                 kind="crosscheck", summary=summaries, command=command)
     for start, tr in traces.items():
         wheels = [f"{i + 1}" for i in range(tr.nu_mj.shape[1])]
@@ -205,7 +212,7 @@ def write_crosscheck_recording(summaries: dict, traces: dict, path, command: str
                       ["|H_N − H_N(0)| [N m s]"])
     doc = crosscheck_document(summaries, TARGETS, command)
     rec.log("crosscheck/metadata", rr.TextDocument(doc, media_type=rr.MediaType.MARKDOWN), static=True)
-    return close_stream(rec, path)
+    return write_bytes_atomic(path, close_stream(rec, stream))
 
 
 #: compare entity -> (run entity it comes from, reduction over the components of a sample)
@@ -237,17 +244,19 @@ def write_compare_recording(paths, out, command: str) -> Path:
     Raises
     ------
     ValueError
-        Fewer than one input, an unreadable input, or one that is not a run recording.
+        Fewer than one input, an unreadable input, one that is not a run recording, or an
+        output that is one of the inputs.
     """
     if not paths:
         raise ValueError("compare needs at least one run recording")
+    check_not_input(out, paths)
     runs = [read_recording(p) for p in paths]
     for p, r in zip(paths, runs):
         if r.kind != "run":
             raise ValueError(f"{p} is a {r.kind or 'non-testbed'} recording; compare takes `testbed run` recordings")
     labels = _unique_labels([r.summary for r in runs])
     present = [q for q, (src, _) in COMPARED.items() if any(src in r.scalars for r in runs)]
-    rec = open_stream(out, APP_COMPARE, "compare " + " ".join(labels), compare_blueprint(present),
+    rec, stream = open_stream(APP_COMPARE, "compare " + " ".join(labels), compare_blueprint(present),
                 kind="compare", summary={label: r.summary for label, r in zip(labels, runs)}, command=command)
     for i, (label, r) in enumerate(zip(labels, runs)):
         color = [PALETTE[i % len(PALETTE)]]
@@ -257,7 +266,7 @@ def write_compare_recording(paths, out, command: str) -> Path:
                 send_scalars(rec, f"compare/{quantity}/{label}", t_s, reduce(values), [label], colors=color)
     doc = compare_document(labels, runs, paths, command)
     rec.log("compare/metadata", rr.TextDocument(doc, media_type=rr.MediaType.MARKDOWN), static=True)
-    return close_stream(rec, out)
+    return write_bytes_atomic(out, close_stream(rec, stream))
 
 
 def _unique_labels(summaries: list[dict]) -> list[str]:

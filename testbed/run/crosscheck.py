@@ -4,13 +4,15 @@ Both plants receive, every ``command_dt`` seconds, the zero-order-hold command
 ``nu_dot = D(t_k) - Gamma(theta_hat_0) n(t_k)`` with the paper's nominal ``D``, a fixed
 excitation ``n`` and the paper's *initial estimate* of the axes in ``Gamma`` (so the
 excitation does move the bus). Two starts: from rest (H = 0, the paper's case) and from a
-tumble with spinning wheels (H != 0).
+tumble with spinning wheels (H != 0). Ctrl-C (KeyboardInterrupt) stops it at the current
+command, keeping what it compared (``status`` "interrupted"; later starts are skipped).
 """
 
 from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 
@@ -47,9 +49,12 @@ class CrosscheckTrace:
     H_N_mj: np.ndarray  # (N+1, 3) [N m s]
 
 
-def run_start(start: str, duration: float, cfg: SpacecraftConfig = PAPER,
-              command_dt: float = 1.0) -> tuple[dict, CrosscheckTrace]:
-    """Drive both plants from ``start`` for ``duration`` seconds; return summary and traces."""
+def run_start(start: str, duration: float, cfg: SpacecraftConfig = PAPER, command_dt: float = 1.0,
+              progress: Callable[[int, int], None] | None = None) -> tuple[dict, CrosscheckTrace]:
+    """Drive both plants from ``start`` for ``duration`` seconds; return summary and traces.
+
+    ``progress(k, N)`` is called after each command.
+    """
     if start not in STARTS:
         raise ValueError(f"unknown start {start!r}; choose from {sorted(STARTS)}")
     if not np.isfinite(duration) or duration <= 0:
@@ -59,17 +64,23 @@ def run_start(start: str, duration: float, cfg: SpacecraftConfig = PAPER,
     states = [(truth.reset(**STARTS[start]), twin.reset(**STARTS[start]))]
     wall = {"mujoco": 0.0, "analytic": 0.0}
     n_cmd = int(np.ceil(duration / command_dt - 1e-9))
-    for k in range(n_cmd):
-        t = k * command_dt
-        h = min(command_dt, duration - t)
-        u = paper_nominal(t) - gamma @ test_excitation(t)
-        t0 = time.perf_counter()
-        s_mj = truth.step(u, h)
-        t1 = time.perf_counter()
-        s_an = twin.step(u, h)
-        wall["mujoco"] += t1 - t0
-        wall["analytic"] += time.perf_counter() - t1
-        states.append((s_mj, s_an))
+    status = "completed"
+    try:
+        for k in range(n_cmd):
+            t = k * command_dt
+            h = min(command_dt, duration - t)
+            u = paper_nominal(t) - gamma @ test_excitation(t)
+            t0 = time.perf_counter()
+            s_mj = truth.step(u, h)
+            t1 = time.perf_counter()
+            s_an = twin.step(u, h)
+            wall["mujoco"] += t1 - t0
+            wall["analytic"] += time.perf_counter() - t1
+            states.append((s_mj, s_an))
+            if progress is not None:
+                progress(k + 1, n_cmd)
+    except KeyboardInterrupt:
+        status = "interrupted"
 
     mj, an = zip(*states)
     tr = CrosscheckTrace(
@@ -94,6 +105,7 @@ def run_start(start: str, duration: float, cfg: SpacecraftConfig = PAPER,
         "max_drive_accel_err": truth.drive_error_max_,
         "mujoco_wall_s": wall["mujoco"],
         "analytic_wall_s": wall["analytic"],
+        "status": status,
     }
     summary["passes"] = passes(start, summary)
     return summary, tr
@@ -109,7 +121,12 @@ def passes(start: str, s: dict) -> bool:
     return bool(ok)
 
 
-def run_crosscheck(duration: float, cfg: SpacecraftConfig = PAPER) -> tuple[dict, dict]:
-    """Both starts: ``({start: summary}, {start: trace})``."""
-    results = {s: run_start(s, duration, cfg) for s in STARTS}
-    return {s: r[0] for s, r in results.items()}, {s: r[1] for s, r in results.items()}
+def run_crosscheck(duration: float, cfg: SpacecraftConfig = PAPER,
+                   progress: Callable[[int, int], None] | None = None) -> tuple[dict, dict]:
+    """Both starts: ``({start: summary}, {start: trace})``; an interrupted start ends it."""
+    summaries, traces = {}, {}
+    for start in STARTS:
+        summaries[start], traces[start] = run_start(start, duration, cfg, progress=progress)
+        if summaries[start]["status"] != "completed":
+            break
+    return summaries, traces

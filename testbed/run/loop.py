@@ -34,19 +34,11 @@ from testbed.physics.nominal import paper_nominal
 from testbed.physics.plant import Plant, PlantInstability
 from testbed.physics.sensors import Sensors
 from testbed.planning import Planner, limit_excitation
-from testbed.run.parts import make_estimator, make_plant, make_planner, make_sensors, noise_covariance
+from testbed.run.parts import build_parts, noise_covariance
 from testbed.run.results import RunResult, RunSeries, RunSummary
 
 # What a planner may fail with numerically; anything else is a bug and propagates.
 NUMERICAL_FAILURES = (ArithmeticError, np.linalg.LinAlgError)
-
-
-def control_steps(scn: Scenario) -> int:
-    """N, the number of control intervals in the run (duration is a whole number of control_dt)."""
-    N = int(round(scn.duration / scn.control_dt))
-    if N < 1 or abs(N * scn.control_dt - scn.duration) > 1e-9 * scn.duration:
-        raise ValueError(f"duration = {scn.duration} s must be a whole number of control_dt = {scn.control_dt} s")
-    return N
 
 
 def _plan_or_reason(planner: Planner, t, theta_hat, P, nu, D) -> tuple[np.ndarray | None, str]:
@@ -68,25 +60,29 @@ def run(scenario: Scenario, *, plant: Plant | None = None, estimator: Estimator 
         progress: Callable[[int, int], None] | None = None) -> RunResult:
     """Run ``scenario`` and return its summary and series.
 
-    Parts not given are built from the scenario (:mod:`testbed.run.parts`); a given part
+    Parts not given are built from the scenario (:func:`testbed.run.parts.build_parts`, which
+    refuses what cannot run with a ValueError before anything is simulated); a given part
     replaces the scenario's (its noise covariance, spacecraft and seed are then the part's
     own business). ``recorder`` receives the finished result: the series are written in
     columns once, which costs milliseconds where logging every step would cost seconds.
     ``progress(k, N)`` is called after each command.
 
-    A run stopped by Ctrl-C (KeyboardInterrupt) or by a plant instability returns what it
-    completed, with ``summary.status`` saying why ("interrupted", "failed: ...").
+    A run stopped by Ctrl-C (KeyboardInterrupt), a plant instability or a numerical failure
+    (``ArithmeticError``, ``LinAlgError``) returns what it completed, with ``summary.status``
+    saying why ("interrupted", "failed: ...").
     """
     scn = scenario
     wall0 = time.perf_counter()
-    N = control_steps(scn)
+    N = scn.control_steps
     dt = scn.control_dt
     sc = scn.spacecraft
     R = noise_covariance(scn)
-    plant = make_plant(scn) if plant is None else plant
-    estimator = make_estimator(scn, R) if estimator is None else estimator
-    planner = make_planner(scn, R) if planner is None else planner
-    sensors = make_sensors(scn) if sensors is None else sensors
+    if None in (plant, estimator, planner, sensors):
+        built = build_parts(scn)  # the start-of-run checks, as `testbed validate` makes them
+        plant = built.plant if plant is None else plant
+        estimator = built.estimator if estimator is None else estimator
+        planner = built.planner if planner is None else planner
+        sensors = built.sensors if sensors is None else sensors
     J = sc.J_B_array
     G_true = plant.G_B
     theta_true = theta_from_axes(G_true)
@@ -137,7 +133,7 @@ def run(scenario: Scenario, *, plant: Plant | None = None, estimator: Estimator 
             if k == N:
                 break
             t = k * dt
-            D = paper_nominal(t)
+            D = paper_nominal(t, n_w)
             # Plan from the last sample that arrived (the nominal rates before any did).
             nu_meas = last_valid.nu if last_valid is not None else np.zeros(n_w)
             n, reason = _plan_or_reason(planner, t, theta_hat, P, nu_meas, D)
@@ -164,6 +160,8 @@ def run(scenario: Scenario, *, plant: Plant | None = None, estimator: Estimator 
         status = "interrupted"
     except PlantInstability as e:
         status = f"failed: {e}"
+    except NUMERICAL_FAILURES as e:  # an estimator or plant that broke down numerically: keep what came before
+        status = f"failed: {type(e).__name__} at t = {(k_done - 1) * dt:g} s: {e}"
     # Keep what was completed: samples 0..k_done-1 and the commands between them.
     for key in list(S):
         S[key] = S[key][: max(k_done - 1, 0) if key in RunSeries.PER_COMMAND else k_done]

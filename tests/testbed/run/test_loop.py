@@ -109,7 +109,9 @@ def test_cli_run_refuses_bad_input(args, needle):
 
 
 @pytest.mark.parametrize("exc, status", [(KeyboardInterrupt, "interrupted"),
-                                         (PlantInstability("MuJoCo warning at t = 5"), "failed: MuJoCo warning")])
+                                         (PlantInstability("MuJoCo warning at t = 5"), "failed: MuJoCo warning"),
+                                         (np.linalg.LinAlgError("Eigenvalues did not converge"),
+                                          "failed: LinAlgError at t = 5 s: Eigenvalues did not converge")])
 def test_stopped_run_keeps_what_it_completed(exc, status):
     scn = get_scenario("paper-case3").replace(duration=20.0)
     r = run(scn, plant=StoppingPlant(make_plant(scn), 5.0, exc))

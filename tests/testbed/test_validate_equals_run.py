@@ -1,0 +1,253 @@
+"""validate == run: a property over scenario files drawn from the schema.
+
+Each example is a scenario file (a registered base plus drawn overrides: valid values, range
+boundaries, values just outside, extreme magnitudes, wrong types, wrong shapes, other wheel
+counts). The properties:
+
+* ``testbed validate FILE`` and ``testbed run FILE`` agree: both refuse it with exit 2 and
+  the same one line, run before any simulation and without touching its outputs, or both
+  accept it;
+* a refusal is in the user's words: one line naming the file, no library text, no internal
+  field names;
+* an accepted file runs (its duration overridden to three control steps, the same override
+  given to validate) to a completed run with complete, strictly parseable outputs: nothing
+  knowable at the start fails later.
+"""
+
+import math
+import re
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, assume, event, given, settings
+from hypothesis import strategies as st
+
+import testbed.run
+from testbed.cli import main
+from testbed.config import SCENARIOS
+from testbed.config.files import scenario_from_toml
+from testbed.config.validation import RANGES
+from testbed.recording import read_recording
+from tests.helpers import strict_json_loads, toml_document
+
+BASES = ["paper-case1", "paper-case2", "paper-case3", "paper-fig18-bc", "tumble-unknown-H"]
+#: Library text and internal names that must never reach the user.
+RAW = re.compile(r"Traceback|unhashable|has no len|object of type|could not convert|Maximum allowed|ufunc|numpy|"
+                 r"NoneType|encountered|spin_axes_B|wheel_positions_B|max_wheel_|wheel_coulomb|wheel_viscous|"
+                 r"\b(sensors|estimator|planner|spacecraft)\.\w")
+
+WRONG_TYPES = st.sampled_from(["fast", True, [1], [[1, 2, 3]], {"a": 1}, ""])
+EXTREMES = st.sampled_from([0, 0.0, -0.0, -1, 1e308, -1e308, 1e-308, 5e-324, math.inf, -math.inf, math.nan,
+                            2**63, -(2**63)])
+
+
+def mostly(valid, invalid, p_valid=0.75):
+    """``valid`` with probability about ``p_valid``, else ``invalid``."""
+    return st.floats(0, 1).flatmap(lambda u: valid if u < p_valid else invalid)
+
+
+def number(name, valid):
+    """A value for numeric field ``name``: mostly valid (``valid``, the range's bounds and a value
+    between), else just outside the range, an extreme magnitude or a wrong type."""
+    low, high, _ = RANGES[name]
+    if isinstance(low, int) and isinstance(high, int):
+        inside, outside = [low, high, (low + high) // 2], [low - 1, high + 1, 2.5]
+    else:
+        inside = [low, high, math.sqrt(max(low, 1e-9) * high)]
+        outside = [low / 2 if low > 0 else -1e-3, high * (1 + 1e-6)]
+    return mostly(st.sampled_from(valid + inside), st.one_of(st.sampled_from(outside), EXTREMES, WRONG_TYPES))
+
+
+def rows(n, scale=1.0):
+    """n random 3-vectors (a Gaussian draw: every row has a direction), entries of order ``scale``."""
+    return st.integers(0, 2**32 - 1).map(
+        lambda seed: (scale * np.random.default_rng(seed).normal(size=(n, 3))).round(6).tolist())
+
+
+def row_values(n):
+    """Rows for a (n, 3) field: mostly a drawn set, else a wrong row count, a wrong shape or extremes."""
+    return mostly(rows(n), st.one_of(rows(n + 1), rows(n, 1e4), st.just([[1e308, 0, 0]] * n),
+                                     st.just([[0, 0, 0]] * n), st.just([[1, 2]] * n), st.just([[True, 0, 0]] * n),
+                                     WRONG_TYPES))
+
+
+@st.composite
+def wheel_overrides(draw):
+    """A consistent set of n wheels (axes, theta0, maybe nu0), or a broken one."""
+    n = draw(mostly(st.sampled_from([4, 5, 6, 8]), st.sampled_from([3, 9])))
+    axes = draw(row_values(n))
+    theta0 = draw(mostly(st.just(axes), row_values(n)))
+    out = {("wheels", "axes"): axes, ("estimator", "theta0"): theta0}
+    if draw(st.booleans()):
+        out[("", "nu0")] = draw(mostly(st.lists(st.floats(-50, 50), min_size=n, max_size=n), WRONG_TYPES))
+    return out
+
+
+def choice(valid, invalid):
+    return mostly(st.sampled_from(valid), st.sampled_from(invalid))
+
+
+FIELDS = {
+    ("", "duration"): mostly(number("duration", [2.0, 10.0]), st.sampled_from([20.5, 3.3])),
+    ("", "control_dt"): mostly(number("control_dt", [0.5, 1.0, 2.0]), st.sampled_from([0.3, 0.005, 0.015])),
+    ("", "seed"): number("seed", [0, 7, 2**40]),
+    ("", "omega0_BN_B"): mostly(st.lists(st.floats(-0.5, 0.5), min_size=3, max_size=3),
+                                st.sampled_from([[1e308, 0, 0], [2, 0, 0], [0, 0], "fast", [0, 0, math.nan]])),
+    ("", "plant"): choice(["mujoco", "analytic"], ["bullet", 3]),
+    ("", "name"): choice(["ok-name", "x" * 100], ["../../x", "a/b", "x" * 300, "", ".hidden", 5, "case 3"]),
+    ("", "description"): choice(["fine", "y" * 2000], [[1], 3, "y" * 3000]),
+    ("spacecraft", "preset"): choice(["paper", "realizable"], ["iss", [], 3]),
+    ("spacecraft", "I_w"): number("spacecraft.I_w", [0.001, 0.002]),
+    ("spacecraft", "I_transverse"): number("spacecraft.I_transverse", [0.0006, 0.001]),
+    ("spacecraft", "wheel_mass"): number("spacecraft.wheel_mass", [1.0, 2.0]),
+    ("spacecraft", "bus_mass"): number("spacecraft.bus_mass", [100.0, 300.0]),
+    ("spacecraft", "J_B"): choice([[[30, 0, 0], [0, 40, 0], [0, 0, 60]], [[1e7, 0, 0], [0, 1e7, 0], [0, 0, 1e7]],
+                                   [[1e-4, 0, 0], [0, 1e-4, 0], [0, 0, 1e-4]]],
+                                  [[[1e308, 0, 0], [0, 1e308, 0], [0, 0, 1e308]], [[30, 1, 0], [0, 40, 0], [0, 0, 60]],
+                                   [[1, 2], [3, 4]], "fast", [[True, 0, 0], [0, 1, 0], [0, 0, 1]]]),
+    ("spacecraft", "allow_nonphysical_inertia"): choice([True, False], ["yes", 1]),
+    ("wheels", "positions"): row_values(4),
+    ("wheels", "max_torque"): number("spacecraft.max_wheel_torque", [0.05, math.inf]),
+    ("wheels", "max_speed"): number("spacecraft.max_wheel_speed", [600.0, math.inf]),
+    ("wheels", "coulomb_friction"): number("spacecraft.wheel_coulomb_friction", [1e-4, 0.0]),
+    ("wheels", "viscous_friction"): number("spacecraft.wheel_viscous_friction", [1e-6, 0.0]),
+    ("sensors", "sigma_gyro"): number("sensors.sigma_gyro", [5e-4, 0.0]),
+    ("sensors", "sigma_wheel"): number("sensors.sigma_wheel", [2.0, 0.0]),
+    ("sensors", "sigma_attitude"): number("sensors.sigma_attitude", [0.0, 1e-3]),
+    ("sensors", "dropout_probability"): number("sensors.dropout_probability", [0.0, 0.3]),
+    ("estimator", "kind"): choice(["rls", "gradient", "rls-bc", "rls-unknown-H"], ["kalman", ["rls"]]),
+    ("estimator", "gamma"): number("estimator.gamma", [10.0, 1.0]),
+    ("estimator", "p0"): number("estimator.p0", [1 / 3, 1.0]),
+    ("estimator", "pH0"): number("estimator.pH0", [1.0]),
+    ("estimator", "R_wheel_model"): choice(["paper", "axes"], ["none"]),
+    ("estimator", "regressor_rates"): choice(["measured", "true"], ["noisy"]),
+    ("planner", "kind"): choice(["none", "local-gradient", "receding-horizon"], ["greedy"]),
+    ("planner", "gain"): number("planner.gain", [1.0, 0.5]),
+    ("planner", "window"): number("planner.window", [10, 3]),
+    ("planner", "horizon"): number("planner.horizon", [10, 3]),
+    ("planner", "rho_start"): number("planner.rho_start", [1.0]),
+    ("planner", "rho_floor"): number("planner.rho_floor", [0.1]),
+    ("planner", "rho_t_floor"): number("planner.rho_t_floor", [1000.0]),
+    ("planner", "criterion"): choice(["trace", "logdet", "maxeig"], ["minvar"]),
+}
+
+
+@st.composite
+def scenario_documents(draw):
+    """``{(table, key): value}`` overrides and the base they apply to."""
+    keys = draw(st.lists(st.sampled_from(sorted(FIELDS)), min_size=1, max_size=4, unique=True))
+    overrides = {k: draw(FIELDS[k]) for k in keys}
+    if draw(st.integers(0, 3)) == 0:
+        overrides |= draw(wheel_overrides())
+    return draw(st.sampled_from(BASES)), overrides
+
+
+def cli(capsys, *argv):
+    code = main([*map(str, argv)])
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def no_simulation(*args, **kwargs):
+    raise AssertionError("a refused scenario reached the simulation")
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(doc=scenario_documents())
+def test_validate_and_the_start_of_run_agree_and_accepted_files_run(doc, capsys, monkeypatch):
+    base, overrides = doc
+    horizon = overrides.get(("planner", "horizon"))
+    axes = overrides.get(("wheels", "axes"))
+    # Bounded test time: the generic receding-horizon path is slow for long horizons on many wheels.
+    assume(not (isinstance(horizon, int) and horizon > 20 and isinstance(axes, list) and len(axes) > 4))
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        path = tmp / "drawn.toml"
+        path.write_text(toml_document(base, overrides))
+        out = tmp / "out" / "r.rrd"
+        code_v, _, err_v = cli(capsys, "validate", path, "--out", out)
+        event("refused" if code_v else "accepted")
+        if code_v != 0:
+            assert code_v == 2, err_v
+            lines = err_v.strip().splitlines()
+            assert len(lines) == 1 and lines[0].startswith(f"testbed: error: {path}"), err_v
+            assert not RAW.search(err_v), err_v
+            with monkeypatch.context() as m:
+                m.setattr(testbed.run, "run", no_simulation)
+                code_r, _, err_r = cli(capsys, "run", path, "--out", out)
+            assert (code_r, err_r) == (code_v, err_v)
+            assert not out.parent.exists()  # refused before any output was touched
+            return
+        # Accepted: three control steps, the same override for both commands.
+        scn = scenario_from_toml(path)
+        short = repr(3 * scn.control_dt)
+        code_v, _, err_v = cli(capsys, "validate", path, "--duration", short, "--out", out)
+        assert code_v == 0, err_v
+        code_r, stdout, err_r = cli(capsys, "run", path, "--duration", short, "--out", out, "--json")
+        assert code_r == 0, err_r
+        assert not RAW.search(err_r), err_r
+        summary = strict_json_loads(stdout)
+        assert summary["status"] == "completed"
+        assert strict_json_loads(out.with_suffix(".json").read_text()) == summary
+        rec = read_recording(out)
+        assert rec.kind == "run" and rec.summary == summary
+        assert len(rec.scalars["telemetry/nu"][0]) == 4 and rec.scalars["telemetry/nu"][1].shape[1] == len(
+            scn.spacecraft.spin_axes_B)
+
+
+def test_every_registered_scenario_validates_as_it_runs(capsys):
+    for name in SCENARIOS:
+        code, out, err = cli(capsys, "validate", name, "--out", "unused/x.rrd")
+        assert code == 0 and name in out, err
+    assert not Path("unused").exists()  # validate creates nothing
+
+
+@pytest.mark.parametrize("text, needle", [
+    # The defects this property was written against, as regressions with their messages.
+    ("description = [1]", "description must be a string, got [1]"),
+    ("omega0_BN_B = \"fast\"", "omega0_BN_B must be a list of 3 numbers, got 'fast'"),
+    ("control_dt = 0.3", "duration = 5000 s must be a whole number of control_dt = 0.3 s"),
+    ("duration = 1e9", "duration must be a number in [0.01, 1e7] s"),
+    ("duration = 1e7\ncontrol_dt = 0.5", "a run holds at most 100000"),
+    ("[sensors]\nsigma_gyro = 0\nsigma_wheel = 0", "[sensors] sigma_gyro and [sensors] sigma_wheel are both 0"),
+    ("[sensors]\nsigma_wheel = 1e308", "[sensors] sigma_wheel must be a number in [0, 1000] rad/s"),
+    ("[estimator]\np0 = 1e308", "[estimator] p0 must be a number in [1e-12, 1e6]"),
+    ("[estimator]\ntheta0 = [[1e308, 0, 0], [0, 1e308, 0], [0, 0, 1e308], [1e308, 1e308, 0]]",
+     "[estimator] theta0 row 1 has norm 1e+308; each must be in [0.001, 1000]"),
+    ("[planner]\nhorizon = 1000000000", "[planner] horizon must be an integer in [1, 1000]"),
+    ("[planner]\nhorizon = 100000", "[planner] horizon must be an integer in [1, 1000]"),
+    ("[wheels]\nmax_torque = -1", "[wheels] max_torque must be a number in"),
+    ("[wheels]\naxes = 5", "[wheels] axes must be a list of 3-vectors"),
+    ("base = []", "unknown scenario []"),
+    ("[spacecraft]\npreset = []", "[spacecraft] preset: unknown []"),
+    ("nu0 = 5", "nu0 must be a list of 4 numbers, got 5"),
+    ("[wheels]\naxes = " + "[" * 40 + "1" + "]" * 40, "[wheels] axes must be a list of 3-vectors"),
+])
+def test_known_defects_are_refused_in_the_users_words(tmp_path, capsys, text, needle):
+    path = tmp_path / "s.toml"
+    body = text if text.startswith("base") else f'base = "paper-case3"\n{text}'
+    path.write_text(body)
+    code, _, err = cli(capsys, "validate", path)
+    assert code == 2 and needle in err and len(err.strip().splitlines()) == 1, err
+    assert not RAW.search(err), err
+
+
+def test_a_byte_order_mark_is_read_as_utf8(tmp_path, capsys):
+    path = tmp_path / "bom.toml"
+    path.write_bytes('\ufeffbase = "paper-case1"\nduration = 10\n'.encode())
+    code, out, err = cli(capsys, "validate", path)
+    assert code == 0 and "10 s" in out, err
+
+
+def test_summary_json_is_strict(tmp_path, capsys):
+    """The summary of a run whose numbers include NaN (no covariance, no excitation) parses strictly."""
+    out = tmp_path / "r.rrd"
+    code, stdout, err = cli(capsys, "run", "paper-case1", "--duration", "3", "--out", out, "--json")
+    assert code == 0, err
+    for text in (stdout, out.with_suffix(".json").read_text()):
+        assert "NaN" not in text and "Infinity" not in text
+        assert strict_json_loads(text)["trace_P"] is None
+    # The configuration in the recording: an infinite limit (none) is null there too.
+    assert read_recording(out).properties["scenario"]["spacecraft"]["max_wheel_torque"] is None
