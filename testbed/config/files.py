@@ -92,6 +92,8 @@ def read_toml(path: Path, what: str) -> dict:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise ScenarioFileError(f"{path}: malformed TOML: {e}") from None
+    except RecursionError:
+        raise ScenarioFileError(f"{path}: malformed TOML: arrays or tables nested too deeply") from None
 
 
 def default_name(path: Path) -> str:

@@ -103,9 +103,12 @@ class SpacecraftConfig:
             require_rows(self.wheel_positions_B, "spacecraft.wheel_positions_B", n)
         require_bool(self.allow_nonphysical_inertia, "spacecraft.allow_nonphysical_inertia")
         J_key = file_key("spacecraft.J_B")
+        low, high, _ = RANGES["spacecraft.J_B"]
+        if np.abs(J).max() > high:  # beyond the range, before any arithmetic on it can overflow
+            raise ValueError(f"{J_key}: entries must be at most {number_text(high)} kg m^2 in magnitude, "
+                             f"got {np.abs(J).max():.3g}")
         why = inertia_problem(J)
         if why is None:
-            low, high, _ = RANGES["spacecraft.J_B"]
             moments = principal_moments(J)
             if moments[0] < low or moments[-1] > high:
                 why = (f"principal moments {', '.join(f'{m:.6g}' for m in moments)} must be in "

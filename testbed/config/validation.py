@@ -14,6 +14,7 @@ memory or finish in reasonable time.
 
 from __future__ import annotations
 
+import math
 import re
 
 import numpy as np
@@ -95,6 +96,12 @@ def number_text(x: float) -> str:
     return text.replace("e+0", "e").replace("e+", "e").replace("e-0", "e-")
 
 
+def shown(value, max_chars: int = 80) -> str:
+    """``repr(value)``, cut to ``max_chars`` characters for a one-line message."""
+    text = repr(value)
+    return text if len(text) <= max_chars else text[: max_chars - 3] + "..."
+
+
 def _range_text(name: str) -> tuple[str, str, str]:
     low, high, unit = RANGES[name]
     return number_text(low), number_text(high), f" {unit}" if unit else ""
@@ -102,19 +109,31 @@ def _range_text(name: str) -> tuple[str, str, str]:
 
 def _in_range(value, name: str) -> bool:
     low, high, _ = RANGES[name]
-    return _is_real(value) and bool(np.isfinite(value)) and low <= value <= high
+    return _finite(value) and low <= value <= high
 
 
 def _is_real(value) -> bool:
     return not isinstance(value, (bool, np.bool_)) and isinstance(value, (int, float, np.integer, np.floating))
 
 
+def _float(value) -> float:
+    """A real number as a float; an integer beyond the float range is +-inf."""
+    try:
+        return float(value)
+    except OverflowError:
+        return math.inf if value > 0 else -math.inf
+
+
+def _finite(value) -> bool:
+    return _is_real(value) and math.isfinite(_float(value))
+
+
 def require_number(value, name: str, positive: bool = True) -> float:
     """A finite real number, > 0 unless ``positive`` is False."""
-    if not _is_real(value) or not np.isfinite(value):
-        raise ValueError(f"{file_key(name)} must be a finite number, got {value!r}")
+    if not _finite(value):
+        raise ValueError(f"{file_key(name)} must be a finite number, got {shown(value)}")
     if positive and value <= 0:
-        raise ValueError(f"{file_key(name)} must be > 0, got {value!r}")
+        raise ValueError(f"{file_key(name)} must be > 0, got {shown(value)}")
     return float(value)
 
 
@@ -122,7 +141,7 @@ def require_in_range(value, name: str) -> float:
     """A finite real number within ``RANGES[name]``."""
     if not _in_range(value, name):
         low, high, unit = _range_text(name)
-        raise ValueError(f"{file_key(name)} must be a number in [{low}, {high}]{unit}, got {value!r}")
+        raise ValueError(f"{file_key(name)} must be a number in [{low}, {high}]{unit}, got {shown(value)}")
     return float(value)
 
 
@@ -130,7 +149,7 @@ def require_limit(value, name: str) -> float:
     """A number within ``RANGES[name]``, or inf (no limit)."""
     if not (_is_real(value) and value == float("inf")) and not _in_range(value, name):
         low, high, unit = _range_text(name)
-        raise ValueError(f"{file_key(name)} must be a number in [{low}, {high}]{unit}, got {value!r}")
+        raise ValueError(f"{file_key(name)} must be a number in [{low}, {high}]{unit}, got {shown(value)}")
     return float(value)
 
 
@@ -141,28 +160,28 @@ def require_integer(value, name: str, minimum: int, maximum: int | None = None) 
     ok = not isinstance(value, (bool, np.bool_)) and isinstance(value, (int, np.integer)) and value >= minimum
     if not ok or (maximum is not None and value > maximum):
         rule = f">= {minimum}" if maximum is None else f"in [{minimum}, {maximum}]"
-        raise ValueError(f"{file_key(name)} must be an integer {rule}, got {value!r}")
+        raise ValueError(f"{file_key(name)} must be an integer {rule}, got {shown(value)}")
     return int(value)
 
 
 def require_choice(value, name: str, options: tuple[str, ...]) -> str:
     """One of ``options``."""
     if not isinstance(value, str) or value not in options:
-        raise ValueError(f"{file_key(name)} must be one of {', '.join(options)}; got {value!r}")
+        raise ValueError(f"{file_key(name)} must be one of {', '.join(options)}; got {shown(value)}")
     return value
 
 
 def require_bool(value, name: str) -> bool:
     """true or false."""
     if not isinstance(value, (bool, np.bool_)):
-        raise ValueError(f"{file_key(name)} must be true or false, got {value!r}")
+        raise ValueError(f"{file_key(name)} must be true or false, got {shown(value)}")
     return bool(value)
 
 
 def require_text(value, name: str, max_chars: int = MAX_TEXT_CHARS) -> str:
     """A string of at most ``max_chars`` characters."""
     if not isinstance(value, str):
-        raise ValueError(f"{file_key(name)} must be a string, got {value!r}")
+        raise ValueError(f"{file_key(name)} must be a string, got {shown(value)}")
     if len(value) > max_chars:
         raise ValueError(f"{file_key(name)} has {len(value)} characters; at most {max_chars} are allowed")
     return value
@@ -177,21 +196,24 @@ def require_file_stem(value, name: str) -> str:
     it stay inside the folder they are written to)."""
     require_text(value, name, MAX_NAME_CHARS)
     if not _STEM.fullmatch(value) or ".." in value:
-        raise ValueError(f"{file_key(name)} = {value!r} is not a safe file name: use letters, digits and _ . + - "
+        raise ValueError(f"{file_key(name)} = {shown(value)} is not a safe file name: use letters, digits and _ . + - "
                          "(starting with a letter or digit, no '..', no path separators)")
     return value
 
 
-def _real_array(value) -> np.ndarray | None:
-    """``value`` as a float array when it is a number or a rectangular nest of lists of
-    numbers (booleans and strings are not numbers), else None."""
+MAX_NESTING = 3  # no configuration array has more dimensions
+
+
+def _real_array(value, depth: int = 0) -> np.ndarray | None:
+    """``value`` as a float array when it is a number or a rectangular nest (at most
+    :data:`MAX_NESTING` deep) of lists of numbers (booleans and strings are not numbers), else None."""
     if _is_real(value):
-        return np.array(float(value))
-    if not isinstance(value, (list, tuple, np.ndarray)):
+        return np.array(_float(value))
+    if not isinstance(value, (list, tuple, np.ndarray)) or depth >= MAX_NESTING:
         return None
     if isinstance(value, np.ndarray):
         return value.astype(float) if value.dtype.kind in "iuf" else None
-    rows = [_real_array(v) for v in value]
+    rows = [_real_array(v, depth + 1) for v in value]
     if any(r is None for r in rows) or len({r.shape for r in rows}) > 1:
         return None
     return np.array(rows, dtype=float) if rows else np.zeros((0,))
@@ -206,11 +228,11 @@ def require_matrix(value, shape: tuple[int, ...], name: str) -> np.ndarray:
     """A finite float array of ``shape``."""
     a = _real_array(value)
     if a is None:
-        raise ValueError(f"{file_key(name)} must be numbers of shape {shape}, got {value!r}")
+        raise ValueError(f"{file_key(name)} must be numbers of shape {shape}, got {shown(value)}")
     if a.shape != shape:
         raise ValueError(f"{file_key(name)} must have shape {shape}, got {a.shape}")
     if not np.all(np.isfinite(a)):
-        raise ValueError(f"{file_key(name)} contains NaN or inf: {value!r}")
+        raise ValueError(f"{file_key(name)} contains NaN or inf: {shown(value)}")
     return a
 
 
@@ -225,11 +247,11 @@ def require_rows(value, name: str, rows: int | None = None) -> np.ndarray:
     """``rows`` (any count when None) finite 3-vectors whose norms lie within ``RANGES[name]``; (rows, 3)."""
     a = _real_array(value)
     if a is None or a.ndim != 2 or a.shape[1] != 3:
-        raise ValueError(f"{file_key(name)} must be a list of 3-vectors [[x, y, z], ...], got {value!r}")
+        raise ValueError(f"{file_key(name)} must be a list of 3-vectors [[x, y, z], ...], got {shown(value)}")
     if rows is not None and a.shape[0] != rows:
         raise ValueError(f"{file_key(name)} has {a.shape[0]} rows for {rows} wheels")
     if not np.all(np.isfinite(a)):
-        raise ValueError(f"{file_key(name)} contains NaN or inf: {value!r}")
+        raise ValueError(f"{file_key(name)} contains NaN or inf: {shown(value)}")
     low, high, _ = RANGES[name]
     norms = _norms(a)
     bad = np.flatnonzero((norms < low) | (norms > high))
@@ -245,11 +267,11 @@ def require_vector(value, name: str, size: int, norm: bool = False) -> np.ndarra
     """A finite (size,) vector: its norm (``norm``) or each entry's magnitude within ``RANGES[name]``."""
     a = _real_array(value)
     if a is None or a.shape != (size,):
-        raise ValueError(f"{file_key(name)} must be a list of {size} numbers, got {value!r}")
+        raise ValueError(f"{file_key(name)} must be a list of {size} numbers, got {shown(value)}")
     if not np.all(np.isfinite(a)):
-        raise ValueError(f"{file_key(name)} contains NaN or inf: {value!r}")
+        raise ValueError(f"{file_key(name)} contains NaN or inf: {shown(value)}")
     size_of = _norms(a[None, :])[0] if norm else np.abs(a).max()
     if size_of > RANGES[name][1]:
         _, high, unit = _range_text(name)
-        raise ValueError(f"{file_key(name)} = {value!r} is out of range: at most {high}{unit}")
+        raise ValueError(f"{file_key(name)} = {shown(value)} is out of range: at most {high}{unit}")
     return a

@@ -17,6 +17,7 @@ counts). The properties:
 import math
 import re
 import tempfile
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -40,7 +41,7 @@ RAW = re.compile(r"Traceback|unhashable|has no len|object of type|could not conv
 
 WRONG_TYPES = st.sampled_from(["fast", True, [1], [[1, 2, 3]], {"a": 1}, ""])
 EXTREMES = st.sampled_from([0, 0.0, -0.0, -1, 1e308, -1e308, 1e-308, 5e-324, math.inf, -math.inf, math.nan,
-                            2**63, -(2**63)])
+                            2**63, -(2**63), 10**400, -(10**400)])
 
 
 def mostly(valid, invalid, p_valid=0.75):
@@ -145,8 +146,13 @@ def scenario_documents(draw):
 
 
 def cli(capsys, *argv):
-    code = main([*map(str, argv)])
+    """Exit code, stdout and stderr of the command; a numerical warning (library text) fails."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        code = main([*map(str, argv)])
     out, err = capsys.readouterr()
+    leaked = [str(w.message) for w in caught if RAW.search(str(w.message))]
+    assert not leaked, leaked
     return code, out, err
 
 
@@ -224,6 +230,7 @@ def test_every_registered_scenario_validates_as_it_runs(capsys):
     ("[spacecraft]\npreset = []", "[spacecraft] preset: unknown []"),
     ("nu0 = 5", "nu0 must be a list of 4 numbers, got 5"),
     ("[wheels]\naxes = " + "[" * 40 + "1" + "]" * 40, "[wheels] axes must be a list of 3-vectors"),
+    ("[wheels]\naxes = " + "[" * 5000 + "1" + "]" * 5000, "malformed TOML: arrays or tables nested too deeply"),
 ])
 def test_known_defects_are_refused_in_the_users_words(tmp_path, capsys, text, needle):
     path = tmp_path / "s.toml"
