@@ -17,8 +17,17 @@ correction of the wheel-rate error against the integral of the commands:
 
 When the total angular momentum is zero, ``omega x H_B = 0`` and the torque that gives a
 constant ``u`` is itself constant, so the plant holds it over the whole command with
-``mj_step(..., nstep)``. Otherwise (H != 0, or hinge friction) the torque is recomputed every
-physics step.
+``mj_step(..., nstep)``. Otherwise the torque changes with the state through the gyroscopic
+coupling, and holding it within a physics step would make the drive, and so the whole
+simulation, second order in ``dt``. Without friction or limits the plant therefore evaluates
+the law at every RK4 stage: a MuJoCo control callback (``mjcb_control``, installed only
+while this plant steps) computes, from the stage's state and MuJoCo's own factorised mass
+matrix, the hinge accelerations without motor torque, ``x_w = E_w M^-1 (qfrc_passive -
+qfrc_bias)``, and sets ``tau = W (a_des - x_w)``. RK4 then integrates the closed loop
+``nu_dot = a_des(state)``, fourth order, and ``nu_dot = u`` holds at every stage, so the
+wheel rates are integrated exactly up to round-off. With hinge friction (a constraint MuJoCo
+solves after the controls) or a limit the torque is instead recomputed once per physics step
+from the accelerations under the present torques.
 
 Limits (beyond the paper, off in its presets): the drive compensates hinge friction
 (MuJoCo ``frictionloss``/``damping``: it is inside ``qacc_w``) as a real wheel controller
@@ -57,6 +66,14 @@ class MujocoPlant:
                                  for i in range(n)])
         self._H_adr = self.model.sensor_adr[self.model.sensor("H_N").id]
         self._passive = bool(np.any(self.model.dof_damping) or np.any(self.model.dof_frictionloss))
+        # The per-stage drive needs qacc affine in the controls before any constraint and no clipping.
+        self._smooth = not self._passive and not (np.isfinite(cfg.max_wheel_torque) or np.isfinite(cfg.max_wheel_speed))
+        n_v = self.model.nv
+        self._f = np.zeros((1, n_v))  # qfrc_passive - qfrc_bias at a stage [N m]
+        self._x = np.zeros((1, n_v))  # M^-1 of it [rad/s^2]
+        self._w = slice(int(self._dofs[0]), int(self._dofs[-1]) + 1)
+        if not np.array_equal(self._dofs, np.arange(self._w.start, self._w.stop)):
+            raise RuntimeError("MuJoCo did not number the wheel hinges' dofs consecutively")
         #: True spin axes (3, n) as MuJoCo compiled them; the truth for the estimators.
         self.G_B = spin_axes_from_model(self.model)
         self.reset()
@@ -117,6 +134,21 @@ class MujocoPlant:
         d.ctrl[:] = np.clip(tau, -cfg.max_wheel_torque, cfg.max_wheel_torque)
         return bool(np.any(a != a_des) or np.any(d.ctrl != tau))
 
+    def _stage_torque(self, m: mujoco.MjModel, d: mujoco.MjData) -> None:
+        """``mjcb_control``: the torque for ``a_des`` at an RK4 stage's state (time ``d.time``).
+
+        MuJoCo calls it after the position and velocity stages, so ``qfrc_bias``,
+        ``qfrc_passive`` and the factorised mass matrix belong to the stage, and before the
+        actuation stage, so the torque it sets drives that stage.
+        """
+        np.subtract(d.qfrc_passive, d.qfrc_bias, out=self._f[0])
+        mujoco.mj_solveM(m, d, self._x, self._f)
+        w = self._w
+        # Stages lie on the half-step grid; rounding to it drops the error d.time sums up.
+        half = 0.5 * self.dt
+        nu_ref = self._nu_ref + self._u * (half * round((d.time - self._t0) / half))
+        d.ctrl[:] = self._W @ (self._u + (nu_ref - d.qvel[w]) / self.dt - self._x[0, w])
+
     def step(self, nu_dot_cmd, duration: float) -> PlantState:
         u = np.asarray(nu_dot_cmd, dtype=float)
         if u.shape != (self.cfg.n_wheels,) or not np.all(np.isfinite(u)):
@@ -127,6 +159,15 @@ class MujocoPlant:
         if self._hold:
             clipped = self._set_torque(u + (self._nu_ref - nu_start) / duration, duration)
             mujoco.mj_step(m, d, nstep=nsteps)
+            self._forwarded = False
+        elif self._smooth:
+            clipped = False
+            self._u, self._t0 = u, d.time
+            mujoco.set_mjcb_control(self._stage_torque)
+            try:
+                mujoco.mj_step(m, d, nstep=nsteps)
+            finally:
+                mujoco.set_mjcb_control(None)  # the callback is global: other models must not see it
             self._forwarded = False
         else:
             clipped = False
