@@ -11,9 +11,9 @@ Example (``examples/my_scenario.toml``)::
     horizon = 20
 
 Top-level keys: ``base`` (required), ``name``, ``description``, ``duration``, ``seed``,
-``control_dt``, ``omega0_BN_B``, ``nu0``, ``plant``. Tables: ``[spacecraft]``, ``[wheels]``,
-``[sensors]``, ``[estimator]``, ``[planner]``; their keys are the fields of the matching
-configuration dataclasses. ``[wheels]`` holds ``axes`` and ``positions`` (spin axes and
+``control_dt``, ``physics_dt``, ``omega0_BN_B``, ``nu0``, ``plant``. Tables:
+``[spacecraft]``, ``[wheels]``, ``[sensors]``, ``[estimator]``, ``[planner]``; their keys
+are the fields of the matching configuration dataclasses. ``[wheels]`` holds ``axes`` and ``positions`` (spin axes and
 wheel centres; new axes without positions put the wheels at the centre of mass),
 ``max_torque`` [N m], ``max_speed`` [rad/s], ``coulomb_friction`` [N m] and
 ``viscous_friction`` [N m s/rad]. Every value is validated by the dataclass it lands in;
@@ -31,7 +31,8 @@ from testbed.config.registry import get_scenario
 from testbed.config.scenario import EstimatorConfig, PlannerConfig, Scenario, SensorConfig
 from testbed.config.spacecraft import PRESETS, SpacecraftConfig
 
-TOP_LEVEL = ("base", "name", "description", "duration", "seed", "control_dt", "omega0_BN_B", "nu0", "plant")
+TOP_LEVEL = ("base", "name", "description", "duration", "seed", "control_dt", "physics_dt", "omega0_BN_B", "nu0",
+             "plant")
 WHEEL_KEYS = {"axes": "spin_axes_B", "positions": "wheel_positions_B", "max_torque": "max_wheel_torque",
               "max_speed": "max_wheel_speed", "coulomb_friction": "wheel_coulomb_friction",
               "viscous_friction": "wheel_viscous_friction"}

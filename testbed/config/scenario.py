@@ -14,7 +14,7 @@ from testbed.config.spacecraft import PAPER, PAPER_AXES_ESTIMATE_0, SpacecraftCo
 ESTIMATORS = ("rls", "gradient", "rls-bc", "rls-unknown-H")
 REGRESSOR_RATES = ("measured", "true")
 PLANNERS = ("none", "local-gradient", "receding-horizon")
-PLANTS = ("mujoco", "analytic")
+PLANTS = ("mujoco", "analytic", "basilisk")
 
 
 @dataclass(frozen=True)
@@ -114,8 +114,12 @@ class PlannerConfig:
 
 @dataclass(frozen=True)
 class Scenario:
-    """Everything one run needs. ``duration`` and ``control_dt`` in seconds; ``plant`` is the
-    truth engine ("mujoco", or "analytic" for the twin)."""
+    """Everything one run needs. ``duration``, ``control_dt`` and ``physics_dt`` in seconds;
+    ``plant`` is the truth engine ("mujoco", "basilisk", or "analytic" for the twin).
+
+    ``physics_dt`` is the truth's integration step (RK4; MuJoCo and Basilisk, the twin
+    chooses its own) and must divide ``control_dt``.
+    """
 
     name: str
     description: str
@@ -125,6 +129,7 @@ class Scenario:
     planner: PlannerConfig = PlannerConfig()
     duration: float = 5000.0
     control_dt: float = 1.0
+    physics_dt: float = 0.01
     seed: int = 0
     omega0_BN_B: tuple = (0.0, 0.0, 0.0)
     nu0: tuple | None = None
@@ -134,6 +139,11 @@ class Scenario:
     def __post_init__(self) -> None:
         require_number(self.duration, "duration")
         require_number(self.control_dt, "control_dt")
+        require_number(self.physics_dt, "physics_dt")
+        steps = round(self.control_dt / self.physics_dt)
+        if steps < 1 or abs(steps * self.physics_dt - self.control_dt) > 1e-9 * self.control_dt:
+            raise ValueError(f"physics_dt = {self.physics_dt} s must divide control_dt = {self.control_dt} s "
+                             "into a whole number of steps")
         require_integer(self.seed, "seed", 0)
         require_choice(self.plant, "plant", PLANTS)
         n = self.spacecraft.n_wheels

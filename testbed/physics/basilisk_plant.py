@@ -1,7 +1,8 @@
 """Basilisk truth plant: a rigid hub with balanced reaction wheels in Basilisk's spacecraft dynamics.
 
 An optional second truth engine behind the :class:`testbed.physics.plant.Plant` protocol. It needs
-Basilisk (``pip install bsk``); the rest of the testbed imports this module only on use.
+Basilisk (``pip install -e ".[basilisk]"``, which installs ``bsk``); the rest of the testbed
+imports this module only on use (:func:`testbed.run.parts.build_plant`).
 
 Model
 -----
@@ -57,7 +58,8 @@ try:
     from Basilisk.simulation import reactionWheelStateEffector, spacecraft, svIntegrators
     from Basilisk.utilities import RigidBodyKinematics, SimulationBaseClass, simIncludeRW
 except ImportError as exc:  # an optional engine: say how to get it
-    raise ImportError("the Basilisk plant needs Basilisk: pip install bsk") from exc
+    raise ImportError("plant 'basilisk' needs Basilisk, an optional dependency: "
+                      'pip install -e ".[basilisk]" in the project root') from exc
 
 ZERO_MOMENTUM = 1e-12  # |H| [N m s] below which one held torque is exact over a command
 NANO = 1_000_000_000  # Basilisk's clock counts integer nanoseconds

@@ -40,6 +40,10 @@ class PlantInstability(RuntimeError):
     """The engine reported a numerical failure; the run stops and keeps what it completed."""
 
 
+class EngineUnavailable(ValueError):
+    """The engine asked for needs an optional dependency this installation lacks."""
+
+
 class Plant(Protocol):
     """A spacecraft driven by commanded wheel accelerations (eq. 5).
 
@@ -47,7 +51,7 @@ class Plant(Protocol):
     ----------
     cfg : SpacecraftConfig
     engine : str
-        Which truth this is ("mujoco", "analytic", ...), as the summary reports it.
+        Which truth this is ("mujoco", "basilisk", "analytic"), as the summary reports it.
     G_B : (3, n) array
         The true unit spin axes as the engine has them (MuJoCo: as compiled).
     last_drive_error_ : float

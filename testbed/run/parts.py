@@ -15,19 +15,41 @@ from estimators.measurement import measurement_covariance
 from estimators.protocol import Estimator
 from estimators.rls import RecursiveLeastSquares
 from testbed.config import Scenario
+from testbed.config.scenario import PLANTS
+from testbed.config.spacecraft import SpacecraftConfig
 from testbed.geometry import axes_from_rows, theta_from_axes, unit_axes
 from testbed.physics.analytic_plant import AnalyticPlant
 from testbed.physics.mujoco_plant import MujocoPlant
-from testbed.physics.plant import Plant
+from testbed.physics.plant import EngineUnavailable, Plant
 from testbed.physics.sensors import Sensors
 from testbed.planning import LocalGradient, NoExcitation, Planner, RecedingHorizon, RhoSchedule
 
-PLANTS = {"mujoco": MujocoPlant, "analytic": AnalyticPlant}
+
+
+def build_plant(kind: str, cfg: SpacecraftConfig, dt: float) -> Plant:
+    """The engine ``kind`` ("mujoco", "basilisk" or "analytic") for ``cfg`` at the physics step
+    ``dt`` [s] (the analytic twin chooses its own steps).
+
+    Basilisk is an optional dependency, imported only here: without it this raises
+    :class:`testbed.physics.plant.EngineUnavailable`; for a spacecraft it cannot simulate,
+    ValueError saying why.
+    """
+    if kind == "mujoco":
+        return MujocoPlant(cfg, dt)
+    if kind == "analytic":
+        return AnalyticPlant(cfg)
+    if kind == "basilisk":
+        try:
+            from testbed.physics.basilisk_plant import BasiliskPlant
+        except ImportError as e:
+            raise EngineUnavailable(str(e)) from None
+        return BasiliskPlant(cfg, dt)
+    raise ValueError(f"unknown plant {kind!r}; choose from {', '.join(PLANTS)}")
 
 
 def make_plant(scn: Scenario) -> Plant:
-    """The truth engine ``scn.plant`` for ``scn.spacecraft``."""
-    return PLANTS[scn.plant](scn.spacecraft)
+    """The truth engine ``scn.plant`` for ``scn.spacecraft`` at ``scn.physics_dt``."""
+    return build_plant(scn.plant, scn.spacecraft, scn.physics_dt)
 
 
 def make_sensors(scn: Scenario) -> Sensors:

@@ -77,6 +77,10 @@ BAD = {
     "negative torque limit": ('base = "paper-case1"\n[wheels]\nmax_torque = -1.0', "max_wheel_torque"),
     "wheel key in spacecraft": ('base = "paper-case1"\n[spacecraft]\nmax_wheel_speed = 5.0', "unknown key"),
     "window float": ('base = "paper-case2"\n[planner]\nwindow = 2.5', "planner.window must be an integer"),
+    "physics step not dividing": ('base = "paper-case1"\nphysics_dt = 0.3', "physics_dt = 0.3 s must divide control_dt"),
+    "physics step above control": ('base = "paper-case1"\nphysics_dt = 2.0', "physics_dt = 2.0 s must divide"),
+    "physics step zero": ('base = "paper-case1"\nphysics_dt = 0', "physics_dt must be > 0"),
+    "unknown plant": ('base = "paper-case1"\nplant = "bullet"', "plant must be one of mujoco, analytic, basilisk"),
 }
 
 
@@ -86,6 +90,15 @@ def test_bad_scenario_files_are_refused_naming_the_problem(tmp_path, case):
     p = write(tmp_path, text)
     with pytest.raises(ScenarioFileError, match=needle.replace("(", r"\(").replace(")", r"\)").replace("[", r"\[")):
         scenario_from_toml(p)
+
+
+def test_physics_step_from_a_file_reaches_the_plant(tmp_path):
+    from testbed.run.parts import make_plant
+
+    scn = scenario_from_toml(write(tmp_path, 'base = "paper-case1"\nphysics_dt = 0.05\ncontrol_dt = 0.5\n'))
+    assert scn.physics_dt == 0.05 and get_scenario("paper-case1").physics_dt == 0.01
+    plant = make_plant(scn)
+    assert plant.dt == 0.05 and plant.model.opt.timestep == 0.05
 
 
 def test_missing_and_binary_files(tmp_path):

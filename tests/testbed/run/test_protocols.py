@@ -1,12 +1,16 @@
 """The protocol contract: every plant, estimator and planner the scenarios build answers what the loop calls."""
 
+import importlib.util
+
 import numpy as np
 import pytest
 
 from estimators.protocol import UpdateContext
 from testbed.config import SCENARIOS, get_scenario
+from testbed.config.scenario import PLANTS
+from testbed.config.spacecraft import REALIZABLE
 from testbed.physics.plant import PlantState
-from testbed.run.parts import PLANTS, make_estimator, make_planner, noise_covariance
+from testbed.run.parts import build_plant, make_estimator, make_planner, noise_covariance
 
 ESTIMATOR_SCENARIOS = sorted({s.estimator.kind: name for name, s in SCENARIOS.items()}.values())
 PLANNER_SCENARIOS = sorted({s.planner.kind: name for name, s in SCENARIOS.items()}.values())
@@ -14,10 +18,12 @@ PLANNER_SCENARIOS = sorted({s.planner.kind: name for name, s in SCENARIOS.items(
 
 @pytest.mark.parametrize("engine", sorted(PLANTS))
 def test_every_plant_answers_the_plant_protocol(engine):
-    scn = get_scenario("paper-case3")
-    plant = PLANTS[engine](scn.spacecraft)
-    assert plant.engine == engine
-    np.testing.assert_allclose(plant.G_B, scn.spacecraft.G_B, atol=1e-9)  # the truth's axes, (3, n)
+    if engine == "basilisk" and importlib.util.find_spec("Basilisk") is None:
+        pytest.skip("Basilisk (the 'basilisk' extra) is not installed")
+    cfg = REALIZABLE if engine == "basilisk" else get_scenario("paper-case3").spacecraft  # Basilisk refuses the paper's J
+    plant = build_plant(engine, cfg, 0.02)
+    assert plant.engine == engine and getattr(plant, "dt", 0.02) == 0.02
+    np.testing.assert_allclose(plant.G_B, cfg.G_B, atol=1e-9)  # the truth's axes, (3, n)
     s0 = plant.reset(np.zeros(3), np.zeros(4))
     s1 = plant.step(np.array([0.0, 1.0, 0.5, 0.0]), 1.0)
     assert isinstance(s0, PlantState) and isinstance(s1, PlantState) and plant.state.t == pytest.approx(1.0)
