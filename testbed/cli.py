@@ -33,29 +33,88 @@ def _positive_seconds(text: str) -> float:
     return v
 
 
-def _cmd_crosscheck(args: argparse.Namespace) -> int:
-    from testbed.run.crosscheck import TARGETS, run_crosscheck
+def _crosscheck_spacecraft(ref: str | None, engine: str):
+    """``--spacecraft``: a preset, or the spacecraft of a scenario (name or FILE.toml)."""
+    from testbed.config.spacecraft import PRESETS
 
+    if ref is None:
+        return PRESETS["paper" if engine == "mujoco" else "realizable"]
+    if ref in PRESETS:
+        return PRESETS[ref]
+    try:
+        return _resolve_scenario(ref).spacecraft
+    except ValueError as e:
+        raise UsageError(f"--spacecraft {ref!r}: not a preset ({', '.join(PRESETS)}), and as a scenario: {e}") from None
+
+
+def _print_pair(title: str, summaries: dict) -> None:
+    keys = [k for k in next(iter(summaries.values())) if k not in ("duration_s", "H0_norm")]
+    print(title)
+    print(f"{'quantity':<22}" + "".join(f"{s:>14}" for s in summaries))
+    for k in keys:
+        print(f"{k:<22}" + "".join(f"{_fmt(summaries[s][k]):>14}" for s in summaries))
+
+
+def _print_sweep(out: dict) -> None:
+    from testbed.run.crosscheck import MARGIN
+
+    steps = out["steps"]
+    print(f"physics-step sweep over {out['duration_s']:g} s, spacecraft {out['spacecraft']!r}; order p per "
+          f"interval (error ~ dt^p; RK4: 4, a fall of 16x per halving)")
+    for pair, by_start in out["pairs"].items():
+        for start, r in by_start.items():
+            print(f"\n{pair.replace('_vs_', ' vs ')}, from {start}")
+            print(f"{'dt [s]':<22}" + "".join(f"{dt:>11g}" for dt in steps))
+            for q, errors in r["errors"].items():
+                print(f"{q:<22}" + "".join(f"{e:>11.2e}" for e in errors))
+                print(f"{'  order p':<22}{'':>5}" + "".join(f"{'-' if p is None else format(p, '.2f'):>11}"
+                                                            for p in r["order"][q]))
+            print(f"{'margin (x targets)':<22}" + "".join(f"{m:>11.3g}" for m in r["margin"]))
+            largest = r["largest_step"]
+            print(f"largest step {MARGIN:g}x inside the targets: {'none' if largest is None else f'{largest:g} s'}")
+
+
+def _cmd_crosscheck(args: argparse.Namespace) -> int:
+    from testbed.run.crosscheck import TARGETS, run_crosscheck, run_three_way, sweep
+
+    cfg = _crosscheck_spacecraft(args.spacecraft, args.engine)
+    if args.out is not None and (args.engine != "mujoco" or args.dt_sweep):
+        raise UsageError("--out records the MuJoCo cross-check: leave out --engine basilisk and --dt-sweep")
+    if args.dt_sweep:
+        out = sweep(args.duration, cfg, args.engine)
+        if args.json:
+            print(json.dumps(out, indent=2))
+        else:
+            _print_sweep(out)
+        return 0 if all(s["passes"] for by_start in out["pairs"].values() for r in by_start.values()
+                        for s in r["summaries"]) else 1
+    if args.engine == "basilisk":
+        results = run_three_way(args.duration, cfg, args.dt)
+        if args.json:
+            print(json.dumps(results, indent=2))
+        else:
+            print(f"Basilisk, MuJoCo and the analytic twin over {args.duration:g} s, spacecraft {cfg.name!r}, "
+                  f"physics step {args.dt:g} s (targets: {TARGETS})")
+            for pair, summaries in results.items():
+                _print_pair("\n" + pair.replace("_vs_", " vs "), summaries)
+        return 0 if all(s["passes"] for by_start in results.values() for s in by_start.values()) else 1
     out = None
     if args.out is not None:
         from testbed.outputs import check_output_path
 
         out = check_output_path(args.out)
-    summaries, traces = run_crosscheck(args.duration)
+    summaries, traces = run_crosscheck(args.duration, cfg, args.dt)
     if out is not None:
         from testbed.recording import shell_command, write_crosscheck_recording
 
-        command = shell_command(["crosscheck", "--duration", repr(args.duration), "--out", str(out)])
+        command = shell_command(["crosscheck", "--duration", repr(args.duration), "--dt", repr(args.dt),
+                                 *(["--spacecraft", args.spacecraft] if args.spacecraft else []), "--out", str(out)])
         print(f"wrote {write_crosscheck_recording(summaries, traces, out, command)}", file=sys.stderr)
     if args.json:
         print(json.dumps(summaries, indent=2))
     else:
-        keys = ["max_omega_err", "max_omega", "max_nu_err", "max_attitude_err", "momentum_drift_rel",
-                "max_drive_accel_err", "mujoco_wall_s", "analytic_wall_s", "passes"]
-        print(f"MuJoCo truth vs analytic twin over {args.duration:g} s (targets: {TARGETS})")
-        print(f"{'quantity':<22}" + "".join(f"{s:>14}" for s in summaries))
-        for k in keys:
-            print(f"{k:<22}" + "".join(f"{_fmt(summaries[s][k]):>14}" for s in summaries))
+        _print_pair(f"MuJoCo truth vs analytic twin over {args.duration:g} s, spacecraft {cfg.name!r}, physics step "
+                    f"{args.dt:g} s (targets: {TARGETS})", summaries)
     return 0 if all(s["passes"] for s in summaries.values()) else 1
 
 
@@ -282,8 +341,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--debug", action="store_true", help="show tracebacks on errors")
     sub = p.add_subparsers(dest="command", required=True)
 
-    c = sub.add_parser("crosscheck", help="MuJoCo truth vs the analytic twin, from rest and from a tumble")
+    c = sub.add_parser("crosscheck", help="the truth engines vs the analytic twin, from rest and from a tumble")
     c.add_argument("--duration", type=_positive_seconds, default=5000.0, help="seconds to simulate (default 5000)")
+    c.add_argument("--engine", choices=["mujoco", "basilisk"], default="mujoco",
+                   help="mujoco (default): MuJoCo vs the twin; basilisk: Basilisk, MuJoCo and the twin, pair by pair")
+    c.add_argument("--spacecraft", metavar="PRESET|SCENARIO", help="a spacecraft preset (paper, realizable) or a "
+                   "scenario (name or FILE.toml) whose spacecraft to use (default: paper; realizable for basilisk, "
+                   "which refuses the paper's inertia)")
+    step = c.add_mutually_exclusive_group()
+    step.add_argument("--dt", type=_positive_seconds, default=0.01, help="physics step [s] (default 0.01)")
+    step.add_argument("--dt-sweep", action="store_true", help="run at each physics step 0.005 .. 0.1 s and report the "
+                      "observed order of convergence and the largest step 100x inside the targets")
     c.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     c.add_argument("--out", metavar="PATH.rrd", help="also write a Rerun recording of both plants' traces "
                    "(default: none; the cross-check is an acceptance test first)")
@@ -295,7 +363,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("scenario", help="a registered scenario (see `testbed list`) or a scenario file FILE.toml")
     r.add_argument("--duration", type=_positive_seconds, default=None, help="seconds (default: the scenario's, 5000)")
     r.add_argument("--seed", type=_seed, default=None, help="noise seed (default: the scenario's, 0)")
-    r.add_argument("--plant", choices=["mujoco", "analytic"], help="truth plant (default: the scenario's, mujoco)")
+    r.add_argument("--plant", choices=["mujoco", "analytic", "basilisk"],
+                   help="truth plant (default: the scenario's, mujoco; basilisk needs pip install -e \".[basilisk]\")")
     r.add_argument("--figures", metavar="DIR", help="write PNG figures into DIR")
     r.add_argument("--json", action="store_true", help="print one JSON summary object on stdout")
     r.add_argument("--out", metavar="PATH.rrd", help="Rerun recording (default runs/<scenario>-seed<N>.rrd)")
@@ -340,7 +409,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="scenarios to run (several: compared side by side) or run recordings to read")
     d.add_argument("--duration", type=_positive_seconds, default=None, help="seconds (default: the scenario's)")
     d.add_argument("--seed", type=_seed, default=None, help="noise seed (default: the scenario's)")
-    d.add_argument("--plant", choices=["mujoco", "analytic"], help="truth plant (default: the scenario's, mujoco)")
+    d.add_argument("--plant", choices=["mujoco", "analytic", "basilisk"], help="truth plant (default: the scenario's, "
+                   "mujoco)")
     d.add_argument("--json", action="store_true", help="print a JSON list, one object per source")
     d.set_defaults(func=_cmd_identifiability)
 

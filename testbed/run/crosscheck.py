@@ -1,10 +1,19 @@
-"""MuJoCo truth against the analytic twin under the same wheel command.
+"""The truth engines against the analytic twin, and against each other, under the same wheel command.
 
-Both plants receive, every ``command_dt`` seconds, the zero-order-hold command
+Every engine receives, every ``command_dt`` seconds, the zero-order-hold command
 ``nu_dot = D(t_k) - Gamma(theta_hat_0) n(t_k)`` with the paper's nominal ``D``, a fixed
 excitation ``n`` and the paper's *initial estimate* of the axes in ``Gamma`` (so the
-excitation does move the bus). Two starts: from rest (H = 0, the paper's case) and from a
-tumble with spinning wheels (H != 0).
+excitation does move the bus). The commands do not depend on the state, so each engine is
+driven on its own and the traces are compared afterwards. Two starts: from rest (H = 0, the
+paper's case) and from a tumble with spinning wheels (H != 0); a scenario's own start
+(:func:`scenario_start`) can be given instead.
+
+* :func:`run_crosscheck`: the MuJoCo truth against the twin (``testbed crosscheck``);
+* :func:`run_three_way`: Basilisk, MuJoCo and the twin, pair by pair
+  (``testbed crosscheck --engine basilisk``);
+* :func:`sweep`: either of them at each physics step of :data:`STEPS`, with the observed
+  order of convergence and the largest step that stays :data:`MARGIN` times inside
+  :data:`TARGETS` (``testbed crosscheck --dt-sweep``).
 """
 
 from __future__ import annotations
@@ -14,11 +23,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from testbed.physics.nominal import paper_nominal, test_excitation
-from testbed.geometry import axes_from_rows, nullspace_projector, quat_angle
-from testbed.physics.analytic_plant import AnalyticPlant
-from testbed.physics.mujoco_plant import MujocoPlant
+from testbed.config import Scenario
 from testbed.config.spacecraft import PAPER, PAPER_AXES_ESTIMATE_0, SpacecraftConfig
+from testbed.geometry import axes_from_rows, nullspace_projector, quat_angle
+from testbed.physics.nominal import paper_nominal, test_excitation
+from testbed.physics.plant import Plant
+from testbed.run.parts import build_plant
 
 STARTS = {
     "rest": {"omega_BN_B": None, "nu": None},
@@ -27,16 +37,37 @@ STARTS = {
 
 #: Acceptance targets over the run.
 TARGETS = {
-    "max_omega_err_rel": 1e-6,  # max |omega_mj - omega_an| / max |omega|
+    "max_omega_err_rel": 1e-6,  # max |omega_a - omega_b| / max |omega_a|
     "max_nu_err": 1e-6,  # [rad/s]
     "max_attitude_err": 1e-6,  # [rad]
-    "momentum_drift_rel_tumble": 1e-10,
+    "momentum_drift_rel_tumble": 1e-10,  # only where H(0) != 0
 }
+#: The physics steps of the sweep [s], ascending.
+STEPS = (0.005, 0.01, 0.02, 0.05, 0.1)
+#: How far inside :data:`TARGETS` a scenario's physics step must keep its cross-check.
+MARGIN = 100.0
+#: The compared quantities of a summary, as :data:`TARGETS` bounds them.
+ERRORS = ("max_omega_err", "max_nu_err", "max_attitude_err", "momentum_drift_rel")
+#: The pairs compared by :func:`run_three_way`: (checked engine, reference).
+THREE_WAY = (("mujoco", "analytic"), ("basilisk", "analytic"), ("basilisk", "mujoco"))
+
+
+@dataclass
+class EngineTrace:
+    """One engine driven by the cross-check's commands, sampled at t_k = k command_dt (k = 0..N)."""
+
+    t: np.ndarray  # (N+1,) [s]
+    omega_BN_B: np.ndarray  # (N+1, 3) [rad/s]
+    nu: np.ndarray  # (N+1, n) [rad/s]
+    q_BN: np.ndarray  # (N+1, 4) wxyz
+    H_N: np.ndarray  # (N+1, 3) [N m s]
+    wall_s: float  # time in the engine's reset and steps [s]
+    drive_error_max: float  # largest |achieved - commanded| mean wheel acceleration of a command [rad/s^2]
 
 
 @dataclass
 class CrosscheckTrace:
-    """Sampled traces of one start, at the command instants t_k (k = 0..N)."""
+    """Sampled traces of one start, MuJoCo and the twin, at the command instants t_k (k = 0..N)."""
 
     t: np.ndarray  # (N+1,) [s]
     omega_mj: np.ndarray  # (N+1, 3) [rad/s]
@@ -47,69 +78,143 @@ class CrosscheckTrace:
     H_N_mj: np.ndarray  # (N+1, 3) [N m s]
 
 
-def run_start(start: str, duration: float, cfg: SpacecraftConfig = PAPER,
-              command_dt: float = 1.0) -> tuple[dict, CrosscheckTrace]:
-    """Drive both plants from ``start`` for ``duration`` seconds; return summary and traces."""
+def scenario_start(scn: Scenario) -> dict:
+    """The initial state of ``scn`` as a cross-check start."""
+    return {"omega_BN_B": list(scn.omega0_BN_B), "nu": None if scn.nu0 is None else list(scn.nu0)}
+
+
+def _start(start: str | dict) -> dict:
+    if isinstance(start, dict):
+        return start
     if start not in STARTS:
         raise ValueError(f"unknown start {start!r}; choose from {sorted(STARTS)}")
+    return STARTS[start]
+
+
+def drive(plant: Plant, start: str | dict, duration: float, command_dt: float = 1.0) -> EngineTrace:
+    """Reset ``plant`` to ``start`` and drive it with the cross-check's commands for ``duration`` [s]."""
+    initial = _start(start)
     if not np.isfinite(duration) or duration <= 0:
         raise ValueError(f"duration must be a positive number of seconds, got {duration}")
     gamma = nullspace_projector(axes_from_rows(PAPER_AXES_ESTIMATE_0))
-    truth, twin = MujocoPlant(cfg), AnalyticPlant(cfg)
-    states = [(truth.reset(**STARTS[start]), twin.reset(**STARTS[start]))]
-    wall = {"mujoco": 0.0, "analytic": 0.0}
     n_cmd = int(np.ceil(duration / command_dt - 1e-9))
+    t0 = time.perf_counter()
+    states = [plant.reset(**initial)]
     for k in range(n_cmd):
         t = k * command_dt
-        h = min(command_dt, duration - t)
-        u = paper_nominal(t) - gamma @ test_excitation(t)
-        t0 = time.perf_counter()
-        s_mj = truth.step(u, h)
-        t1 = time.perf_counter()
-        s_an = twin.step(u, h)
-        wall["mujoco"] += t1 - t0
-        wall["analytic"] += time.perf_counter() - t1
-        states.append((s_mj, s_an))
+        states.append(plant.step(paper_nominal(t) - gamma @ test_excitation(t), min(command_dt, duration - t)))
+    wall = time.perf_counter() - t0
+    return EngineTrace(t=np.array([s.t for s in states]), omega_BN_B=np.array([s.omega_BN_B for s in states]),
+                       nu=np.array([s.nu for s in states]), q_BN=np.array([s.q_BN for s in states]),
+                       H_N=np.array([s.H_N for s in states]), wall_s=wall,
+                       drive_error_max=float(getattr(plant, "drive_error_max_", 0.0)))
 
-    mj, an = zip(*states)
-    tr = CrosscheckTrace(
-        t=np.array([s.t for s in mj]),
-        omega_mj=np.array([s.omega_BN_B for s in mj]), omega_an=np.array([s.omega_BN_B for s in an]),
-        nu_mj=np.array([s.nu for s in mj]), nu_an=np.array([s.nu for s in an]),
-        attitude_err=np.array([quat_angle(a.q_BN, b.q_BN) for a, b in states]),
-        H_N_mj=np.array([s.H_N for s in mj]),
-    )
-    H0 = tr.H_N_mj[0]
-    drift = np.linalg.norm(tr.H_N_mj - H0, axis=1).max()
-    scale = np.linalg.norm(H0) if np.linalg.norm(H0) > 0 else cfg.I_w * np.abs(tr.nu_mj).max()
-    max_omega = float(np.linalg.norm(tr.omega_mj, axis=1).max())
-    summary = {
-        "duration_s": float(duration),
-        "max_omega_err": float(np.linalg.norm(tr.omega_mj - tr.omega_an, axis=1).max()),
-        "max_omega": max_omega,
-        "max_nu_err": float(np.abs(tr.nu_mj - tr.nu_an).max()),
-        "max_attitude_err": float(tr.attitude_err.max()),
+
+def compare(names: tuple[str, str], a: EngineTrace, b: EngineTrace, cfg: SpacecraftConfig) -> dict:
+    """The summary of engine ``a`` checked against ``b`` (``names`` = their engine names)."""
+    if a.t.shape != b.t.shape or not np.allclose(a.t, b.t, rtol=1e-9, atol=1e-9):  # clocks sum their steps
+        raise ValueError("the two traces are not sampled at the same instants")
+    H0 = a.H_N[0]
+    drift = np.linalg.norm(a.H_N - H0, axis=1).max()
+    scale = np.linalg.norm(H0) if np.linalg.norm(H0) > 0 else cfg.I_w * np.abs(a.nu).max()
+    s = {
+        "duration_s": float(a.t[-1] - a.t[0]),
+        "max_omega_err": float(np.linalg.norm(a.omega_BN_B - b.omega_BN_B, axis=1).max()),
+        "max_omega": float(np.linalg.norm(a.omega_BN_B, axis=1).max()),
+        "max_nu_err": float(np.abs(a.nu - b.nu).max()),
+        "max_attitude_err": max(quat_angle(qa, qb) for qa, qb in zip(a.q_BN, b.q_BN)),
         "momentum_drift_rel": float(drift / scale),
         "H0_norm": float(np.linalg.norm(H0)),
-        "max_drive_accel_err": truth.drive_error_max_,
-        "mujoco_wall_s": wall["mujoco"],
-        "analytic_wall_s": wall["analytic"],
+        "max_drive_accel_err": a.drive_error_max,
+        f"{names[0]}_wall_s": a.wall_s,
+        f"{names[1]}_wall_s": b.wall_s,
     }
-    summary["passes"] = passes(start, summary)
-    return summary, tr
+    s["passes"] = passes(s)
+    return s
 
 
-def passes(start: str, s: dict) -> bool:
-    """Whether one start's summary meets every target in :data:`TARGETS`."""
-    ok = (s["max_omega_err"] <= TARGETS["max_omega_err_rel"] * s["max_omega"]
-          and s["max_nu_err"] <= TARGETS["max_nu_err"]
-          and s["max_attitude_err"] <= TARGETS["max_attitude_err"])
-    if start == "tumble":
-        ok = ok and s["momentum_drift_rel"] <= TARGETS["momentum_drift_rel_tumble"]
-    return bool(ok)
+def margin(s: dict) -> float:
+    """How many times inside :data:`TARGETS` a summary is (the smallest ratio target / error)."""
+    bounds = {"max_omega_err": TARGETS["max_omega_err_rel"] * s["max_omega"], "max_nu_err": TARGETS["max_nu_err"],
+              "max_attitude_err": TARGETS["max_attitude_err"]}
+    if s["H0_norm"] > 0:
+        bounds["momentum_drift_rel"] = TARGETS["momentum_drift_rel_tumble"]
+    return min(bound / s[k] if s[k] > 0 else np.inf for k, bound in bounds.items())
 
 
-def run_crosscheck(duration: float, cfg: SpacecraftConfig = PAPER) -> tuple[dict, dict]:
-    """Both starts: ``({start: summary}, {start: trace})``."""
-    results = {s: run_start(s, duration, cfg) for s in STARTS}
+def passes(s: dict) -> bool:
+    """Whether a summary meets every target in :data:`TARGETS`."""
+    return bool(margin(s) >= 1.0)
+
+
+def run_start(start: str | dict, duration: float, cfg: SpacecraftConfig = PAPER, command_dt: float = 1.0,
+              dt: float = 0.01) -> tuple[dict, CrosscheckTrace]:
+    """MuJoCo at the physics step ``dt`` [s] against the twin from ``start``: summary and traces."""
+    mj = drive(build_plant("mujoco", cfg, dt), start, duration, command_dt)
+    an = drive(build_plant("analytic", cfg, dt), start, duration, command_dt)
+    trace = CrosscheckTrace(t=mj.t, omega_mj=mj.omega_BN_B, omega_an=an.omega_BN_B, nu_mj=mj.nu, nu_an=an.nu,
+                            attitude_err=np.array([quat_angle(a, b) for a, b in zip(mj.q_BN, an.q_BN)]),
+                            H_N_mj=mj.H_N)
+    return compare(("mujoco", "analytic"), mj, an, cfg), trace
+
+
+def run_crosscheck(duration: float, cfg: SpacecraftConfig = PAPER, dt: float = 0.01) -> tuple[dict, dict]:
+    """MuJoCo against the twin from both starts: ``({start: summary}, {start: trace})``."""
+    results = {s: run_start(s, duration, cfg, dt=dt) for s in STARTS}
     return {s: r[0] for s, r in results.items()}, {s: r[1] for s, r in results.items()}
+
+
+def run_three_way(duration: float, cfg: SpacecraftConfig, dt: float = 0.01,
+                  starts: dict | None = None) -> dict:
+    """Basilisk, MuJoCo (both at ``dt`` [s]) and the twin: ``{"a_vs_b": {start: summary}}`` for
+    each pair of :data:`THREE_WAY`, from each of ``starts`` (name: start; default :data:`STARTS`).
+    ValueError when Basilisk refuses ``cfg`` or is not installed."""
+    starts = STARTS if starts is None else starts
+    plants = {engine: build_plant(engine, cfg, dt) for engine in ("basilisk", "mujoco", "analytic")}
+    traces = {name: {engine: drive(plant, spec, duration) for engine, plant in plants.items()}
+              for name, spec in starts.items()}
+    return {f"{a}_vs_{b}": {start: compare((a, b), tr[a], tr[b], cfg) for start, tr in traces.items()}
+            for a, b in THREE_WAY}
+
+
+def observed_order(errors: list[float], steps: tuple[float, ...] = STEPS) -> list[float | None]:
+    """Order ``p`` of each interval of ``steps``, ``error ~ dt^p``: ``log(e_i+1 / e_i) / log(dt_i+1 / dt_i)``
+    (None where an error is 0). RK4's ideal is 4: the error falls 2^4 = 16 times per halving."""
+    return [float(np.log(e2 / e1) / np.log(h2 / h1)) if e1 > 0 and e2 > 0 else None
+            for e1, e2, h1, h2 in zip(errors, errors[1:], steps, steps[1:])]
+
+
+def sweep(duration: float, cfg: SpacecraftConfig = PAPER, engine: str = "mujoco",
+          steps: tuple[float, ...] = STEPS, starts: dict | None = None) -> dict:
+    """The cross-check of ``engine`` against the twin (and, for Basilisk, against MuJoCo) at each
+    physics step of ``steps`` [s], from each start.
+
+    The twin does not depend on the step, so it is driven once per start.
+
+    Returns
+    -------
+    dict
+        ``{"steps": [...], "pairs": {"a_vs_b": {start: {"summaries": [summary per step],
+        "errors": {quantity: [per step]}, "order": {quantity: [per interval]},
+        "margin": [per step], "largest_step": dt or None}}}}``; ``largest_step`` is the largest
+        step whose cross-check is at least :data:`MARGIN` times inside the targets.
+    """
+    steps = tuple(sorted(steps))
+    starts = STARTS if starts is None else starts
+    engines = (engine,) if engine == "mujoco" else (engine, "mujoco")
+    pairs = ((engine, "analytic"),) if engine == "mujoco" else THREE_WAY[1:] + THREE_WAY[:1]
+    out = {"steps": list(steps), "duration_s": float(duration), "spacecraft": cfg.name, "pairs": {}}
+    for start, spec in starts.items():
+        twin = drive(build_plant("analytic", cfg, steps[0]), spec, duration)
+        runs = [{"analytic": twin, **{e: drive(build_plant(e, cfg, dt), spec, duration) for e in engines}}
+                for dt in steps]
+        for a, b in pairs:
+            summaries = [compare((a, b), r[a], r[b], cfg) for r in runs]
+            margins = [margin(s) for s in summaries]
+            errors = {q: [s[q] for s in summaries] for q in ERRORS}
+            inside = [dt for dt, m in zip(steps, margins) if m >= MARGIN]
+            out["pairs"].setdefault(f"{a}_vs_{b}", {})[start] = {
+                "summaries": summaries, "errors": errors,
+                "order": {q: observed_order(v, steps) for q, v in errors.items()},
+                "margin": margins, "largest_step": max(inside) if inside else None}
+    return out
