@@ -1,10 +1,20 @@
-"""The registered scenarios: the paper's four runs (Section 4) and the testbed's own beside them."""
+"""The registered scenarios: the paper's four runs (Section 4) and the testbed's own beside them.
+
+Physics steps: each of the testbed's own scenarios takes the largest step of the cross-check's
+sweep (0.005 .. 0.1 s) whose cross-check from its own start stays 100 times inside the targets
+over 5000 s (``testbed crosscheck --dt-sweep``; the table in docs/truth-model.md): 0.1 s from
+rest, 0.01 s from the tumble, where the momentum drift, at round-off, is what limits it. The
+paper presets keep 0.01 s: a larger step moves their summaries beyond round-off.
+"""
 
 from __future__ import annotations
 
 import dataclasses
 
 from testbed.config.scenario import EstimatorConfig, PlannerConfig, Scenario
+
+REST_STEP = 0.1  # [s] physics step of a scenario that starts from rest
+TUMBLE_STEP = 0.01  # [s] ... from the cross-check's tumble
 
 SCENARIOS: dict[str, Scenario] = {s.name: s for s in (
     Scenario("paper-case1", "Gradient adaptation (12), no excitation (Section 4.1)",
@@ -24,24 +34,27 @@ SCENARIOS: dict[str, Scenario] = {s.name: s for s in (
 # Beyond the paper: the errors-in-variables reference (true rates in the regressor), the
 # bias-compensated estimator, and an unknown total momentum.
 SCENARIOS.update({s.name: s for s in (
+    SCENARIOS["paper-case3"].replace(
+        name="paper-case3-fast", description=f"{SCENARIOS['paper-case3'].description}; physics step "
+        f"{REST_STEP:g} s, the largest its cross-check justifies", physics_dt=REST_STEP),
     *(base.replace(name=f"{base.name}-true-rates", description=f"{base.description}; true wheel rates in the "
                    "regressor (errors-in-variables reference)",
-                   estimator=dataclasses.replace(base.estimator, regressor_rates="true"))
+                   estimator=dataclasses.replace(base.estimator, regressor_rates="true"), physics_dt=REST_STEP)
       for base in (SCENARIOS["paper-fig18"], SCENARIOS["paper-case3"])),
     *(base.replace(name=f"{base.name}-bc", description=f"{base.description}; bias-compensated least squares",
-                   estimator=dataclasses.replace(base.estimator, kind="rls-bc"))
+                   estimator=dataclasses.replace(base.estimator, kind="rls-bc"), physics_dt=REST_STEP)
       for base in (SCENARIOS["paper-fig18"], SCENARIOS["paper-case3"])),
     SCENARIOS["paper-case3"].replace(
         name="tumble-unknown-H",
         description="Case 3 from a tumble with spinning wheels; H_N unknown, estimated with theta",
         estimator=EstimatorConfig(kind="rls-unknown-H"), omega0_BN_B=(0.01, -0.02, 0.015),
-        nu0=(20.0, -30.0, 40.0, 10.0)),
+        nu0=(20.0, -30.0, 40.0, 10.0), physics_dt=TUMBLE_STEP),
 )})
 # Beyond the paper: Case 3 with the D- and E-optimal design criteria in place of trace P in (7).
 SCENARIOS.update({s.name: s for s in (
     SCENARIOS["paper-case3"].replace(
         name=f"paper-case3-{suffix}", description=f"{SCENARIOS['paper-case3'].description}; {phi} in place of trace P",
-        planner=dataclasses.replace(SCENARIOS["paper-case3"].planner, criterion=criterion))
+        planner=dataclasses.replace(SCENARIOS["paper-case3"].planner, criterion=criterion), physics_dt=REST_STEP)
     for suffix, phi, criterion in (("dopt", "D-optimal log det P", "logdet"),
                                    ("eopt", "E-optimal lambda_max(P)", "maxeig"))
 )})

@@ -31,9 +31,12 @@ def test_regressor_gets_the_true_or_the_measured_rates(fig18_runs):
             assert np.all(diff == 0)
         else:
             assert 1.8 < diff.std() < 2.2  # the 2 rad/s wheel-rate noise
-    # Same seed, same noise: the true-rate run differs from the paper's only in the regressor.
-    np.testing.assert_array_equal(fig18_runs["paper-fig18"].series.nu,
-                                  fig18_runs["paper-fig18-true-rates"].series.nu)
+    # Same seed, same noise, same commands (no excitation): the true-rate run differs from the
+    # paper's only in the regressor and in its physics step (0.1 s against 0.01 s), which moves
+    # the truth by round-off (docs/truth-model.md#the-physics-step).
+    assert get_scenario("paper-fig18-true-rates").physics_dt > get_scenario("paper-fig18").physics_dt
+    np.testing.assert_allclose(fig18_runs["paper-fig18"].series.nu, fig18_runs["paper-fig18-true-rates"].series.nu,
+                               rtol=0.0, atol=1e-11)
 
 
 def test_noise_in_the_regressor_shrinks_the_unexcited_axes_and_compensation_removes_it(fig18_runs):
