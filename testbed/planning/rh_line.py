@@ -5,7 +5,10 @@ With four wheels the estimated null space is one direction ``g``, the optimal ex
 (:class:`LineProblem`). The plan is then ``Nc`` scalars, solved by damped Newton
 (:func:`solve_newton`) on an exact gradient and Hessian. Cost, derivatives and the solver are
 C (``testbed/planning/_rh_line.c``, built by ``pip install``): the arithmetic is a few dozen
-numbers per step, so in NumPy the per-call overhead of about 110 small calls would dominate.
+numbers per step, so in NumPy the per-call overhead of many small calls dominates. Where the
+kernel could not be built (no C compiler or Python headers at install time) the same
+mathematics runs in NumPy (``testbed/planning/_rh_line_numpy.py``), with a warning on first use;
+``TESTBED_RH_KERNEL=numpy`` forces that path, ``TESTBED_RH_KERNEL=c`` insists on the kernel.
 
 **Trace criterion along the line** (eq. 9, information form). The rates are
 ``nu_k = b_k + (e_k - g^T b_k) g``, k = 1..N, with fixed ``b_k``. With
@@ -43,16 +46,54 @@ full ``4 Nc`` problem and finite differences, and the step with a dense solve.
 
 from __future__ import annotations
 
+import os
+import warnings
+
 import numpy as np
 from scipy.linalg import lapack
 
-try:
-    from testbed.planning import _rh_line
-except ImportError as exc:  # a checkout used without installing it
-    raise ImportError("the RH-NME kernel testbed/planning/_rh_line.c is not compiled: run `pip install -e .` in the project "
-                      "root (it needs a C compiler and the Python headers)") from exc
+from testbed.planning import _rh_line_numpy
 
+#: The environment variable that chooses the kernel: "c" or "numpy" (unset: C where built).
+KERNEL_ENV = "TESTBED_RH_KERNEL"
 _EPS = float(np.finfo(float).eps)
+
+
+class _Fallback:
+    """The NumPy kernel, warning once on first use that the compiled one is missing."""
+
+    def __init__(self, reason: str):
+        self._reason, self._warned = reason, False
+
+    def __getattr__(self, name):
+        if not self._warned:
+            self._warned = True
+            warnings.warn(f"{self._reason}: RH-NME plans in NumPy, about 30 times slower per plan "
+                          f"(~2 ms instead of ~0.07 ms); `pip install -e .` with a C compiler builds it",
+                          RuntimeWarning, stacklevel=3)
+        return getattr(_rh_line_numpy, name)
+
+
+def _load_kernel():
+    """The kernel :data:`KERNEL_ENV` asks for: the compiled module, or the NumPy one."""
+    choice = os.environ.get(KERNEL_ENV, "")
+    if choice not in ("", "c", "numpy"):
+        raise ImportError(f"{KERNEL_ENV} must be 'c' or 'numpy' (or unset), got {choice!r}")
+    if choice == "numpy":
+        return _rh_line_numpy
+    try:
+        from testbed.planning import _rh_line
+    except ImportError:
+        if choice == "c":
+            raise ImportError(f"{KERNEL_ENV}=c but the RH-NME kernel testbed/planning/_rh_line.c is not compiled: "
+                              "run `pip install -e .` in the project root (it needs a C compiler and the Python "
+                              "headers)") from None
+        return _Fallback("the RH-NME kernel testbed/planning/_rh_line.c is not compiled")
+    return _rh_line
+
+
+#: The kernel in use: ``testbed.planning._rh_line`` (C) or its NumPy twin.
+kernel = _load_kernel()
 
 
 def _c_array(x) -> np.ndarray:
@@ -139,7 +180,7 @@ class LineProblem:
         if e.ndim != 2 or e.shape[1] != self.e_nominal.size:
             raise ValueError(f"e must have shape (B, {self.e_nominal.size}), got {e.shape}")
         J, grad, hess = np.empty(e.shape[0]), np.empty(e.shape), np.empty((*e.shape, e.shape[1]))
-        _rh_line.evaluate(*self._args, e, J, grad, hess, derivatives)
+        kernel.evaluate(*self._args, e, J, grad, hess, derivatives)
         return J, grad, hess
 
 
@@ -174,7 +215,7 @@ def solve_newton(problem: LineProblem, e: np.ndarray, tol: float, max_iter: int)
         Whether that point met the decrement test (False: the best last iterate).
     """
     e_best = np.empty(problem.e_nominal.size)
-    J, n_iter, converged = _rh_line.solve(*problem._args, _c_array(e), float(tol), int(max_iter), e_best)
+    J, n_iter, converged = kernel.solve(*problem._args, _c_array(e), float(tol), int(max_iter), e_best)
     return e_best, J, n_iter, converged
 
 
@@ -199,7 +240,7 @@ def plan(c: float, G0: np.ndarray, a: np.ndarray, basis: np.ndarray, nu: np.ndar
     """
     s = np.empty(horizon)
     has_warm = warm is not None
-    converged, cost, n_iter = _rh_line.plan(float(c), _c_array(G0), _c_array(a), _c_array(basis), _c_array(nu),
+    converged, cost, n_iter = kernel.plan(float(c), _c_array(G0), _c_array(a), _c_array(basis), _c_array(nu),
                                             _c_array(D), float(dT), float(rho), float(trace_P0),
                                             _c_array(warm) if has_warm else np.zeros((horizon, 4)), has_warm,
                                             float(tol), int(max_iter), s)

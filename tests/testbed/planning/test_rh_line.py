@@ -1,14 +1,31 @@
-"""The compiled line problem (testbed.planning.rh_line) against the plain equations."""
+"""The line problem (testbed.planning.rh_line) against the plain equations, on both kernels
+(compiled C and its NumPy twin; tests/testbed/planning/test_rh_kernels.py compares the two)."""
 
 import numpy as np
 import pytest
 
 from estimators.covariance import KronInformation, criterion_horizon_kron, predict_covariance_joseph
 from estimators.measurement import measurement_covariance
-from testbed.planning import rh_line
+from testbed.planning import _rh_line_numpy, rh_line
 from testbed.geometry import axes_from_theta, nullspace_projector
 from testbed.planning.rh_line import LineProblem, null_line_basis, solve_newton
 from tests.helpers import THETA0
+
+try:
+    from testbed.planning import _rh_line as compiled
+except ImportError:  # an install without a C compiler: only the NumPy kernel
+    compiled = None
+KERNELS = {"c": compiled, "numpy": _rh_line_numpy}
+needs_compiled = pytest.mark.skipif(compiled is None, reason="the C kernel was not built")
+
+
+@pytest.fixture(autouse=True, params=sorted(KERNELS))
+def kernel(request, monkeypatch):
+    """Every test of this module on each kernel."""
+    if KERNELS[request.param] is None:
+        pytest.skip("the C kernel was not built")
+    monkeypatch.setattr(rh_line, "kernel", KERNELS[request.param])
+    return request.param
 
 I_W = 1e-3
 R = measurement_covariance(np.diag([10.0, 20.0, 60.0]), 5e-4, 2.0, I_W)
@@ -147,17 +164,20 @@ def test_compiled_plan_equals_its_pieces():
     np.testing.assert_allclose(s_cold, line.excitation(e[None])[0], rtol=1e-10, atol=1e-12)
 
 
-def test_kernel_refuses_bad_buffers():
+def test_kernel_refuses_bad_buffers(kernel):
     _, basis, b, E, line = line_case(15)
     with pytest.raises(ValueError, match="e must have shape"):
         line.value(E[:, :5])
+    if kernel != "c":
+        return
     J = np.empty(3)
     with pytest.raises(ValueError, match="grad must be a C-contiguous float64 array of 30 values"):
-        rh_line._rh_line.evaluate(*line._args, E, J, np.empty(29), np.empty(300), True)
+        compiled.evaluate(*line._args, E, J, np.empty(29), np.empty(300), True)
     with pytest.raises(ValueError, match="E must be a C-contiguous"):
-        rh_line._rh_line.evaluate(*line._args, np.asfortranarray(E), J, np.empty(30), np.empty(300), True)
+        compiled.evaluate(*line._args, np.asfortranarray(E), J, np.empty(30), np.empty(300), True)
 
 
 def test_line_problem_is_for_four_wheels():
     with pytest.raises(ValueError, match="four wheels"):
         LineProblem(3.0, np.eye(5), A, np.eye(5), np.ones((10, 5)), 0.0, 0.0, 1.0, 0.1, 1.0)
+
