@@ -18,6 +18,7 @@ import numpy as np
 AXIS_MIN_NORM = 1e-9  # an axis shorter than this has no direction
 SPAN_MIN_SINGULAR = 1e-6  # smallest singular value of G_B for the axes to span R^3
 INERTIA_TRIANGLE_TOL = 1e-12  # relative slack on A + B >= C
+PINV_RCOND = 1e-15  # numpy.linalg.pinv's default cutoff, relative to the largest singular value
 
 
 def theta_from_axes(G_B: np.ndarray) -> np.ndarray:
@@ -79,8 +80,11 @@ def nullspace_projector(G_B: np.ndarray) -> np.ndarray:
     Returns an (n, n) symmetric idempotent matrix.
     """
     G_B = np.asarray(G_B, dtype=float)
-    n = G_B.shape[1]
-    return np.eye(n) - np.linalg.pinv(G_B) @ G_B
+    # numpy.linalg.pinv's arithmetic (its default cutoff 1e-15 of the largest singular value),
+    # without its general-purpose wrapping: this runs at every control step.
+    u, s, vt = np.linalg.svd(G_B, full_matrices=False)
+    s_inv = np.divide(1.0, s, out=np.zeros_like(s), where=s > PINV_RCOND * s.max())
+    return np.eye(G_B.shape[1]) - (vt.T @ (s_inv[:, None] * u.T)) @ G_B
 
 
 def principal_moments(J: np.ndarray) -> np.ndarray:
@@ -150,9 +154,10 @@ def quat_angle(q1: np.ndarray, q2: np.ndarray) -> float:
 
 
 def axis_angles_deg(G_hat_B: np.ndarray, G_B: np.ndarray) -> np.ndarray:
-    """Angle [deg] between each estimated axis and the true one (columns of (3, n) arrays)."""
-    a = G_hat_B / np.linalg.norm(G_hat_B, axis=0)
-    b = G_B / np.linalg.norm(G_B, axis=0)
-    cross = np.linalg.norm(np.cross(a.T, b.T), axis=1)
-    dot = np.sum(a * b, axis=0)
+    """Angle [deg] between each estimated axis and the true one: columns of (..., 3, n) arrays
+    (stacks broadcast, e.g. a series of estimates against one truth), result (..., n)."""
+    a = G_hat_B / np.linalg.norm(G_hat_B, axis=-2, keepdims=True)
+    b = G_B / np.linalg.norm(G_B, axis=-2, keepdims=True)
+    cross = np.linalg.norm(np.cross(np.swapaxes(a, -1, -2), np.swapaxes(b, -1, -2)), axis=-1)
+    dot = np.sum(a * b, axis=-2)
     return np.degrees(np.arctan2(cross, dot))

@@ -66,8 +66,9 @@ class MujocoPlant:
                                  for i in range(n)])
         self._H_adr = self.model.sensor_adr[self.model.sensor("H_N").id]
         self._passive = bool(np.any(self.model.dof_damping) or np.any(self.model.dof_frictionloss))
+        self._limited = bool(np.isfinite(cfg.max_wheel_torque) or np.isfinite(cfg.max_wheel_speed))
         # The per-stage drive needs qacc affine in the controls before any constraint and no clipping.
-        self._smooth = not self._passive and not (np.isfinite(cfg.max_wheel_torque) or np.isfinite(cfg.max_wheel_speed))
+        self._smooth = not self._passive and not self._limited
         n_v = self.model.nv
         self._f = np.zeros((1, n_v))  # qfrc_passive - qfrc_bias at a stage [N m]
         self._x = np.zeros((1, n_v))  # M^-1 of it [rad/s^2]
@@ -116,7 +117,7 @@ class MujocoPlant:
     def state(self) -> PlantState:
         self._forward()
         d = self.data
-        return PlantState(float(d.time), d.qvel[3:6].copy(), d.qvel[self._dofs].copy(),
+        return PlantState(float(d.time), d.qvel[3:6].copy(), d.qvel[self._w].copy(),
                           d.qpos[3:7].copy(), self._H_N())
 
     # ------------------------------------------------------------------ drive
@@ -127,10 +128,13 @@ class MujocoPlant:
         limit clipped the command.
         """
         self._forward()
-        cfg, d = self.cfg, self.data
-        nu = d.qvel[self._dofs]
+        cfg, d, w = self.cfg, self.data, self._w
+        if not self._limited:
+            d.ctrl[:] = d.ctrl + self._W @ (a_des - d.qacc[w])
+            return False
+        nu = d.qvel[w]
         a = np.clip(a_des, (-cfg.max_wheel_speed - nu) / h, (cfg.max_wheel_speed - nu) / h)
-        tau = d.ctrl + self._W @ (a - d.qacc[self._dofs])
+        tau = d.ctrl + self._W @ (a - d.qacc[w])
         d.ctrl[:] = np.clip(tau, -cfg.max_wheel_torque, cfg.max_wheel_torque)
         return bool(np.any(a != a_des) or np.any(d.ctrl != tau))
 
@@ -155,7 +159,7 @@ class MujocoPlant:
             raise ValueError(f"wheel command must be {self.cfg.n_wheels} finite numbers, got {u}")
         nsteps = steps_in(duration, self.dt)
         m, d = self.model, self.data
-        nu_start = d.qvel[self._dofs].copy()
+        nu_start = d.qvel[self._w].copy()
         if self._hold:
             clipped = self._set_torque(u + (self._nu_ref - nu_start) / duration, duration)
             mujoco.mj_step(m, d, nstep=nsteps)
@@ -173,12 +177,12 @@ class MujocoPlant:
             clipped = False
             nu_ref = self._nu_ref.copy()
             for _ in range(nsteps):
-                clipped |= self._set_torque(u + (nu_ref - d.qvel[self._dofs]) / self.dt, self.dt)
+                clipped |= self._set_torque(u + (nu_ref - d.qvel[self._w]) / self.dt, self.dt)
                 mujoco.mj_step(m, d)
                 self._forwarded = False
                 nu_ref += u * self.dt
         self._check_warnings()
-        nu_end = d.qvel[self._dofs]
+        nu_end = d.qvel[self._w]
         # Anti-windup: after a clipped command, track from where the wheels really are.
         self._nu_ref = nu_end.copy() if clipped else self._nu_ref + u * duration
         self.clipped_commands_ += clipped

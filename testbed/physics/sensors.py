@@ -29,11 +29,16 @@ class Sensors:
 
     def measure(self, s: PlantState) -> Measurement:
         c, rng = self.cfg, self.rng
-        omega = s.omega_BN_B + c.sigma_gyro * rng.standard_normal(3)
-        nu = s.nu + c.sigma_wheel * rng.standard_normal(s.nu.shape)
-        dphi = c.sigma_attitude * rng.standard_normal(3)
-        angle = np.linalg.norm(dphi)
-        dq = np.concatenate([[np.cos(angle / 2)], np.sinc(angle / 2 / np.pi) * dphi / 2])
+        n = s.nu.shape[0]
+        # One draw for gyro, wheels and attitude: the same stream as three draws in that order.
+        z = rng.standard_normal(6 + n)
+        omega = s.omega_BN_B + c.sigma_gyro * z[:3]
+        nu = s.nu + c.sigma_wheel * z[3:3 + n]
         # Always draw the dropout so the noise history does not depend on the probability.
         valid = bool(rng.random() >= c.dropout_probability)
+        if c.sigma_attitude == 0.0:  # a rotation by zero: the true attitude
+            return Measurement(s.t, omega, nu, s.q_BN.copy(), valid)
+        dphi = c.sigma_attitude * z[3 + n:]
+        angle = np.linalg.norm(dphi)
+        dq = np.concatenate([[np.cos(angle / 2)], np.sinc(angle / 2 / np.pi) * dphi / 2])
         return Measurement(s.t, omega, nu, quat_mul(s.q_BN, dq), valid)

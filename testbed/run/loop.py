@@ -100,12 +100,12 @@ def run(scenario: Scenario, *, plant: Plant | None = None, estimator: Estimator 
     S = {
         "t": np.empty(N + 1), "omega_BN_B": np.empty((N + 1, 3)), "nu": np.empty((N + 1, n_w)),
         "q_BN": np.empty((N + 1, 4)),
-        "theta_hat": np.empty((N + 1, 3 * n_w)), "trace_P": np.full(N + 1, np.nan),
-        "max_sigma": np.full(N + 1, np.nan), "n": np.zeros((N, n_w)), "rho": np.full(N, np.nan),
+        "theta_hat": np.empty((N + 1, 3 * n_w)), "n": np.zeros((N, n_w)), "rho": np.full(N, np.nan),
         "drive_error": np.zeros(N), "planner_fallback": np.zeros(N, dtype=bool),
         "covariance_repaired": np.zeros(N + 1, dtype=bool),
         "nu_regressor": np.full((N + 1, n_w), np.nan), "H_N_hat": np.full((N + 1, 3), np.nan),
     }
+    P_diag = None  # (N + 1, dim P) diagonals of P: trace_P and max_sigma come from them after the loop
     status, k_done = "completed", 0
     faults = {"planner_fallbacks": 0, "covariance_repairs": 0, "dropouts": 0, "excitation_limited": 0}
     last_valid = None
@@ -131,8 +131,9 @@ def run(scenario: Scenario, *, plant: Plant | None = None, estimator: Estimator 
             if estimates_H:
                 S["H_N_hat"][k] = estimator.H_N_
             if P is not None:
-                S["trace_P"][k] = np.trace(P)
-                S["max_sigma"][k] = np.sqrt(np.max(np.diag(P)))
+                if P_diag is None:
+                    P_diag = np.full((N + 1, P.shape[0]), np.nan)
+                P_diag[k] = P.diagonal()
             k_done = k + 1
             if k == N:
                 break
@@ -164,6 +165,8 @@ def run(scenario: Scenario, *, plant: Plant | None = None, estimator: Estimator 
         status = "interrupted"
     except PlantInstability as e:
         status = f"failed: {e}"
+    P_diag = np.full((N + 1, 1), np.nan) if P_diag is None else P_diag
+    S["trace_P"], S["max_sigma"] = P_diag.sum(axis=1), np.sqrt(P_diag.max(axis=1))
     # Keep what was completed: samples 0..k_done-1 and the commands between them.
     for key in list(S):
         S[key] = S[key][: max(k_done - 1, 0) if key in RunSeries.PER_COMMAND else k_done]
@@ -173,7 +176,7 @@ def run(scenario: Scenario, *, plant: Plant | None = None, estimator: Estimator 
     gram = cumulative_gram(np.where(absorbed[:, None], S["nu"], 0.0))
     series = RunSeries(
         **S, theta_true=theta_true, theta_error=theta_error,
-        axis_error_deg=np.array([axis_angles_deg(axes_from_theta(th), G_true) for th in S["theta_hat"]]),
+        axis_error_deg=axis_angles_deg(np.swapaxes(S["theta_hat"].reshape(k_done, n_w, 3), 1, 2), G_true),
         h_error=np.array([regressor(nu, sc.I_w) @ e for nu, e in zip(S["nu"], theta_error)]),
         gram_eig=np.linalg.eigvalsh(gram),
         info_min_eig=weakest_information(gram, R, sc.I_w, 1.0 / scn.estimator.p0))

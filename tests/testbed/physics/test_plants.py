@@ -84,12 +84,14 @@ def test_drive_achieves_commanded_acceleration_from_a_tumble():
     assert plant.drive_error_max_ <= 1e-8
 
 
-def test_hold_torque_path_equals_per_step_path_at_zero_momentum():
-    held, stepped = MujocoPlant(PAPER), MujocoPlant(PAPER)
-    stepped._hold = False  # force the per-step torque update
+@pytest.mark.parametrize("per_stage", [True, False])
+def test_hold_torque_path_equals_the_updating_paths_at_zero_momentum(per_stage):
+    held, updated = MujocoPlant(PAPER), MujocoPlant(PAPER)
+    updated._hold = False  # force the torque update: at every RK4 stage, or once per physics step
+    updated._smooth = per_stage
     u = np.array([0.0, 1.0, 0.7, -0.3])
     for _ in range(5):
-        a, b = held.step(u, 1.0), stepped.step(u, 1.0)
+        a, b = held.step(u, 1.0), updated.step(u, 1.0)
     assert np.abs(a.omega_BN_B - b.omega_BN_B).max() <= 1e-15
     assert np.abs(a.nu - b.nu).max() <= 1e-11
 

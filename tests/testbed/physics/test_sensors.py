@@ -3,6 +3,7 @@ import pytest
 
 from testbed.physics.plant import PlantState
 from testbed.config import SensorConfig
+from testbed.geometry import quat_mul
 from testbed.physics.sensors import Sensors
 
 
@@ -33,6 +34,23 @@ def test_same_seed_same_bits_and_different_seed_differs():
     assert np.array_equal(a[0].nu, a[1].nu) and np.array_equal(a[0].omega_BN_B, a[1].omega_BN_B)
     b = Sensors(SensorConfig(), np.random.default_rng(8)).measure(s)
     assert not np.array_equal(a[0].nu, b.nu)
+
+
+@pytest.mark.parametrize("sigma_attitude", [0.0, 1e-3])
+def test_noise_is_drawn_gyro_wheels_attitude_then_dropout(sigma_attitude):
+    # The noise history of a seed, spelled out: three normal draws in that order, then the dropout.
+    cfg = SensorConfig(sigma_gyro=5e-4, sigma_wheel=2.0, sigma_attitude=sigma_attitude, dropout_probability=0.3)
+    s = state()
+    sensors, rng = Sensors(cfg, np.random.default_rng(9)), np.random.default_rng(9)
+    for _ in range(5):
+        m = sensors.measure(s)
+        gyro, wheels, dphi = rng.standard_normal(3), rng.standard_normal(4), sigma_attitude * rng.standard_normal(3)
+        assert np.array_equal(m.omega_BN_B, s.omega_BN_B + 5e-4 * gyro)
+        assert np.array_equal(m.nu, s.nu + 2.0 * wheels)
+        assert m.valid == (rng.random() >= 0.3)
+        angle = np.linalg.norm(dphi)
+        expected = quat_mul(s.q_BN, np.concatenate([[np.cos(angle / 2)], np.sinc(angle / 2 / np.pi) * dphi / 2]))
+        np.testing.assert_array_equal(m.q_BN, expected)
 
 
 @pytest.mark.parametrize("field", ["sigma_gyro", "sigma_wheel", "sigma_attitude"])
