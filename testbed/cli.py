@@ -15,6 +15,7 @@ import json
 import os
 import signal
 import sys
+import warnings
 
 import numpy as np
 
@@ -440,8 +441,14 @@ def single_threaded_blas() -> None:
         threadpool_limits(1, user_api="blas")
 
 
+def _one_line_warning(message, category, filename, lineno, line=None) -> str:
+    """Warnings as one line on stderr, like the errors (no source line)."""
+    return f"testbed: warning: {message}\n"
+
+
 def main(argv: list[str] | None = None) -> int:
     single_threaded_blas()
+    warnings.formatwarning = _one_line_warning
     parser = build_parser()
     args = parser.parse_args(argv)
     signal.signal(signal.SIGTERM, _interrupt)
