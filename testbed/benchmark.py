@@ -1,11 +1,13 @@
 """Performance measurements behind ``testbed bench`` (and ``benchmarks/bench.py``).
 
-Everything is measured in one process run, side by side: the paper-case3 run end to end
-(5000 s, MuJoCo truth, RLS, RH-NME, recording on) in a child process, whose peak resident
-memory is read back with ``getrusage``; the raw ``mj_step`` cost of the same number of
-physics steps on the same model and integrator; run time against duration; the RH-NME
-planner against the naive reference; and the truth cross-check, re-run to show the speed-ups
-left its accuracy unchanged.
+Everything is measured in one process run, side by side: the case-3 run end to end (5000 s,
+MuJoCo truth, RLS, RH-NME, recording on) in a child process, whose peak resident memory is
+read back with ``getrusage``, for :data:`CASE3` (paper-case3 at the physics step its
+cross-check justifies) and for paper-case3 itself (0.01 s); the raw ``mj_step`` cost of the
+same number of physics steps on the same model and integrator; the loop's own time per
+control step (:func:`loop_overhead`); the Basilisk and MuJoCo truths alone (:func:`truth_seconds`);
+run time against duration; the RH-NME planner against the naive reference; and the truth
+cross-check, re-run to show the speed-ups left its accuracy unchanged.
 """
 
 from __future__ import annotations
@@ -25,20 +27,21 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from testbed.geometry import axes_from_theta, nullspace_projector
-from testbed.planning import rh_line
-from testbed.physics.mujoco_plant import MujocoPlant
-from testbed.planning import RecedingHorizon
-from testbed.planning.reference import joseph_cost, solve_naive
-from testbed.planning.protocol import RecordingPlanner
-from testbed.run import run
-from testbed.run.parts import make_planner, noise_covariance
-from testbed.config import get_scenario
+from testbed.config import Scenario, get_scenario
 from testbed.config.spacecraft import REALIZABLE
+from testbed.geometry import axes_from_theta, nullspace_projector
+from testbed.physics.mujoco_plant import MujocoPlant
 from testbed.physics.nominal import paper_nominal
-
+from testbed.physics.plant import EngineUnavailable
+from testbed.planning import RecedingHorizon, rh_line
+from testbed.planning.protocol import RecordingPlanner
+from testbed.planning.reference import joseph_cost, solve_naive
+from testbed.run import RunResult, control_steps, run
+from testbed.run.parts import build_plant, make_plant, make_planner, noise_covariance
 
 HORIZONS = (1, 5, 10, 20, 50)
+#: The case-3 run timed end to end: paper-case3 at the physics step its cross-check justifies.
+CASE3 = "paper-case3-fast"
 
 
 def run_states(duration: float, plant: str = "mujoco") -> list:
@@ -185,9 +188,9 @@ def run_cli_child(args: list[str]) -> tuple[dict, float]:
     return json.loads(proc.stdout), max(peak_kb, before) / 1024.0
 
 
-def physics_floor(n_steps: int) -> float:
-    """Wall time [s] of ``n_steps`` raw ``mj_step`` on the paper model, wheels spinning."""
-    plant = MujocoPlant(get_scenario("paper-case3").spacecraft)
+def physics_floor(n_steps: int, dt: float = 0.01) -> float:
+    """Wall time [s] of ``n_steps`` raw ``mj_step`` on the paper model at the step ``dt`` [s], wheels spinning."""
+    plant = MujocoPlant(get_scenario("paper-case3").spacecraft, dt)
     m, d = plant.model, plant.data
     d.qvel[6:] = [0.0, 20.0, 100.0, 0.0]
     t0 = time.perf_counter()
@@ -209,26 +212,66 @@ def mujoco_truth_seconds(duration: float = 5000.0, dt: float = 0.01) -> float:
     return truth_seconds(MujocoPlant(REALIZABLE, dt), duration)
 
 
-def basilisk_truth_seconds(duration: float = 5000.0, dt: float = 0.01) -> float:
-    """:func:`truth_seconds` of the Basilisk truth (RK4 at ``dt``) on the realizable preset.
+def basilisk_truth_seconds(duration: float = 5000.0, dt: float = 0.01) -> float | None:
+    """:func:`truth_seconds` of the Basilisk truth (RK4 at ``dt``) on the realizable preset, or
+    None without Basilisk (the ``basilisk`` extra).
 
-    The realizable preset because Basilisk refuses the paper's inertia; needs ``pip install bsk``.
+    The realizable preset because Basilisk refuses the paper's inertia.
     """
-    from testbed.physics.basilisk_plant import BasiliskPlant
+    try:
+        plant = build_plant("basilisk", REALIZABLE, dt)
+    except EngineUnavailable:
+        return None
+    return truth_seconds(plant, duration)
 
-    return truth_seconds(BasiliskPlant(REALIZABLE, dt), duration)
+
+def replay_truth(scn: Scenario, result: RunResult) -> tuple[float, bool]:
+    """The truth alone under a finished run's commands: wall time [s] of building ``scn``'s plant,
+    resetting it and stepping it through the commands, and whether it ends in the run's final
+    state bit for bit.
+
+    The commands ``D(t_k) - Gamma(theta_hat_k) n_k`` are rebuilt from the series (as the loop
+    built them) before the clock starts.
+    """
+    S, dt = result.series, scn.control_dt
+    commands = [paper_nominal(k * dt) - nullspace_projector(axes_from_theta(S.theta_hat[k])) @ S.n[k]
+                for k in range(len(S.n))]
+    t0 = time.perf_counter()
+    plant = make_plant(scn)
+    state = plant.reset(scn.omega0_BN_B, scn.nu0)
+    for u in commands:
+        state = plant.step(u, dt)
+    wall = time.perf_counter() - t0
+    exact = bool(np.array_equal(state.omega_BN_B, S.omega_BN_B[-1]) and np.array_equal(state.nu, S.nu[-1])
+                 and np.array_equal(state.q_BN, S.q_BN[-1]))
+    return wall, exact
 
 
-def end_to_end(duration: float, repeat: int, workdir: Path) -> dict:
-    """paper-case3 with recording, against the physics floor, ``repeat`` times alternating."""
+def loop_overhead(name: str = CASE3, duration: float = 5000.0) -> dict:
+    """The loop's own time per control step [ms]: a whole run of scenario ``name`` (no recording)
+    minus the same run's truth alone (:func:`replay_truth`), over its ``N`` control steps.
+
+    What remains is the sensors, the estimator, the planner, the series, the summary and the
+    Python around them.
+    """
+    scn = get_scenario(name).replace(duration=duration)
+    result = run(scn)
+    truth_s, exact = replay_truth(scn, result)
+    wall = result.summary.wall_s
+    return {"loop_scenario": name, "loop_wall_s": wall, "loop_truth_s": truth_s, "loop_replay_exact": exact,
+            "loop_overhead_ms": 1e3 * (wall - truth_s) / control_steps(scn)}
+
+
+def end_to_end(name: str, duration: float, repeat: int, workdir: Path) -> dict:
+    """Scenario ``name`` with recording, against the physics floor at its step, ``repeat`` times alternating."""
     walls, floors, rss = [], [], []
-    dt = MujocoPlant(get_scenario("paper-case3").spacecraft).dt
+    dt = get_scenario(name).physics_dt
     for i in range(repeat):
-        summary, peak = run_cli_child(["run", "paper-case3", "--duration", str(duration),
-                                       "--out", str(workdir / f"case3-{i}.rrd")])
+        summary, peak = run_cli_child(["run", name, "--duration", str(duration),
+                                       "--out", str(workdir / f"{name}-{i}.rrd")])
         walls.append(summary["wall_s"])
         rss.append(peak)
-        floors.append(physics_floor(int(round(duration / dt))))
+        floors.append(physics_floor(int(round(duration / dt)), dt))
     return {"wall_s": statistics.median(walls), "floor_s": statistics.median(floors),
             "ratio": statistics.median(walls) / statistics.median(floors), "peak_rss_mb": max(rss)}
 
@@ -261,9 +304,16 @@ def benchmark(duration: float = 5000.0, repeat: int = 1, crosscheck_duration: fl
                        "mujoco": mujoco.__version__, "load_average": os.getloadavg()[0]}}
     out.update(planner_benchmark(planner_duration))
     with tempfile.TemporaryDirectory() as tmp:
-        e2e = end_to_end(duration, repeat, Path(tmp))
-    out.update(case3_wall_s=e2e["wall_s"], physics_floor_s=e2e["floor_s"], case3_over_floor=e2e["ratio"],
-               case3_peak_rss_mb=e2e["peak_rss_mb"], case3_duration_s=duration)
+        e2e = end_to_end(CASE3, duration, repeat, Path(tmp))
+        paper = end_to_end("paper-case3", duration, repeat, Path(tmp))
+    out.update(case3_scenario=CASE3, case3_physics_dt=get_scenario(CASE3).physics_dt, case3_wall_s=e2e["wall_s"],
+               physics_floor_s=e2e["floor_s"], case3_over_floor=e2e["ratio"], case3_peak_rss_mb=e2e["peak_rss_mb"],
+               case3_duration_s=duration, paper_case3_wall_s=paper["wall_s"], paper_case3_floor_s=paper["floor_s"],
+               paper_case3_over_floor=paper["ratio"])
+    out.update(loop_overhead(CASE3, duration))
+    out["basilisk_truth_s"] = basilisk_truth_seconds(duration)
+    out["mujoco_truth_s"] = mujoco_truth_seconds(duration)
+    out["case3_over_basilisk"] = None if out["basilisk_truth_s"] is None else out["case3_wall_s"] / out["basilisk_truth_s"]
     out["scaling_t"] = scaling_in_duration(list(scaling_durations))
     out["crosscheck"] = crosscheck_accuracy(crosscheck_duration)
     return out
@@ -271,13 +321,15 @@ def benchmark(duration: float = 5000.0, repeat: int = 1, crosscheck_duration: fl
 
 TARGETS = {  # the performance targets: (key, limit, "<=" or ">=")
     "rh_step_ms": (0.1, "<="), "rh_speedup": (50.0, ">="), "rh_cost_rel_diff": (1e-6, "<="),
-    "case3_over_floor": (2.0, "<="), "case3_peak_rss_mb": (500.0, "<="),
+    "case3_over_floor": (2.0, "<="), "case3_peak_rss_mb": (500.0, "<="), "case3_over_basilisk": (0.3, "<="),
+    "loop_overhead_ms": (0.15, "<="),
 }
 
 
 def meets(out: dict) -> dict:
-    """Which targets of :data:`TARGETS` the measurements meet."""
-    return {k: (out[k] <= lim if op == "<=" else out[k] >= lim) for k, (lim, op) in TARGETS.items()}
+    """Which targets of :data:`TARGETS` the measurements meet (None: not measured, e.g. without Basilisk)."""
+    return {k: None if out.get(k) is None else bool(out[k] <= lim if op == "<=" else out[k] >= lim)
+            for k, (lim, op) in TARGETS.items()}
 
 
 def format_table(out: dict) -> str:
@@ -286,10 +338,15 @@ def format_table(out: dict) -> str:
     lines = [f"testbed bench on {m['cpu']} ({m['cores']} cores), load average {m['load_average']:.2f}",
              f"{'measurement':<24}{'value':>14}  target"]
     ok = meets(out)
+    lines.append(f"{'case3_scenario':<24}{out['case3_scenario']:>14}  physics step {out['case3_physics_dt']:g} s")
     for key in ("rh_step_ms", "rh_naive_step_ms", "rh_speedup", "rh_cost_rel_diff", "case3_wall_s",
-                "physics_floor_s", "case3_over_floor", "case3_peak_rss_mb"):
-        target = f"{TARGETS[key][1]} {TARGETS[key][0]:g} {'met' if ok[key] else 'NOT met'}" if key in TARGETS else ""
-        lines.append(f"{key:<24}{out[key]:>14.4g}  {target}")
+                "physics_floor_s", "case3_over_floor", "case3_peak_rss_mb", "paper_case3_wall_s",
+                "paper_case3_floor_s", "paper_case3_over_floor", "loop_overhead_ms", "loop_wall_s", "loop_truth_s",
+                "mujoco_truth_s", "basilisk_truth_s", "case3_over_basilisk"):
+        value = "n/a" if out[key] is None else f"{out[key]:.4g}"
+        verdict = {True: "met", False: "NOT met", None: "not measured"}[ok.get(key)]
+        target = f"{TARGETS[key][1]} {TARGETS[key][0]:g} {verdict}" if key in TARGETS else ""
+        lines.append(f"{key:<24}{value:>14}  {target}")
     for N, ms in out["scaling_nc"].items():
         lines.append(f"{'scaling_nc[' + N + '] ms':<24}{ms:>14.4g}")
     for T, s in out["scaling_t"]["run_s"].items():

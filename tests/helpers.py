@@ -47,3 +47,12 @@ class FlakyPlanner:
 
     def excitation_weight(self, t):
         return self._planner.excitation_weight(t)
+
+
+def has_basilisk() -> bool:
+    """Whether the optional Basilisk engine imports (the 'basilisk' extra installed and working)."""
+    try:
+        import testbed.physics.basilisk_plant  # noqa: F401
+    except ImportError:
+        return False
+    return True

@@ -1,4 +1,8 @@
-from testbed.benchmark import TARGETS, meets, planner_benchmark
+import pytest
+
+from testbed.benchmark import CASE3, TARGETS, basilisk_truth_seconds, loop_overhead, meets, planner_benchmark
+from testbed.config import get_scenario
+from tests.helpers import has_basilisk
 
 
 def test_planner_benchmark_fast_and_naive_reach_the_same_cost():
@@ -11,7 +15,21 @@ def test_planner_benchmark_fast_and_naive_reach_the_same_cost():
 
 def test_meets_compares_against_each_target_in_its_direction():
     good = {"rh_step_ms": 0.05, "rh_speedup": 100.0, "rh_cost_rel_diff": 1e-9, "case3_over_floor": 1.5,
-            "case3_peak_rss_mb": 200.0}
+            "case3_peak_rss_mb": 200.0, "case3_over_basilisk": 0.2, "loop_overhead_ms": 0.1}
     assert all(meets(good).values())
     bad = dict(good, rh_speedup=10.0, case3_over_floor=2.5)
     assert meets(bad) == dict(meets(good), rh_speedup=False, case3_over_floor=False)
+    assert meets(dict(good, case3_over_basilisk=None))["case3_over_basilisk"] is None  # no Basilisk: not measured
+
+
+def test_loop_overhead_is_the_run_less_its_own_truth():
+    out = loop_overhead(CASE3, 40.0)
+    assert out["loop_replay_exact"]  # the replayed truth ends where the run's did, bit for bit
+    assert 0.0 < out["loop_truth_s"] < out["loop_wall_s"]
+    assert out["loop_overhead_ms"] == pytest.approx(1e3 * (out["loop_wall_s"] - out["loop_truth_s"]) / 40)
+    assert get_scenario(CASE3).physics_dt > get_scenario("paper-case3").physics_dt
+
+
+def test_basilisk_truth_is_none_without_basilisk():
+    seconds = basilisk_truth_seconds(3.0)
+    assert (seconds is None) == (not has_basilisk())

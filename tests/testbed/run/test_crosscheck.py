@@ -1,4 +1,3 @@
-import importlib.util
 import json
 import subprocess
 import sys
@@ -12,9 +11,9 @@ from testbed.physics.mujoco_plant import MujocoPlant
 from testbed.run.crosscheck import (MARGIN, STARTS, TARGETS, compare, drive, margin, observed_order, run_crosscheck,
                                     run_start, run_three_way, scenario_start, sweep)
 from testbed.run.parts import build_plant
+from tests.helpers import has_basilisk
 
-HAS_BASILISK = importlib.util.find_spec("Basilisk") is not None
-needs_basilisk = pytest.mark.skipif(not HAS_BASILISK, reason="Basilisk (the 'basilisk' extra) is not installed")
+needs_basilisk = pytest.mark.skipif(not has_basilisk(), reason="Basilisk (the 'basilisk' extra) is not installed")
 
 
 def test_crosscheck_meets_targets_on_a_short_run():

@@ -1,7 +1,5 @@
 """The protocol contract: every plant, estimator and planner the scenarios build answers what the loop calls."""
 
-import importlib.util
-
 import numpy as np
 import pytest
 
@@ -11,6 +9,7 @@ from testbed.config.scenario import PLANTS
 from testbed.config.spacecraft import REALIZABLE
 from testbed.physics.plant import PlantState
 from testbed.run.parts import build_plant, make_estimator, make_planner, noise_covariance
+from tests.helpers import has_basilisk
 
 ESTIMATOR_SCENARIOS = sorted({s.estimator.kind: name for name, s in SCENARIOS.items()}.values())
 PLANNER_SCENARIOS = sorted({s.planner.kind: name for name, s in SCENARIOS.items()}.values())
@@ -18,7 +17,7 @@ PLANNER_SCENARIOS = sorted({s.planner.kind: name for name, s in SCENARIOS.items(
 
 @pytest.mark.parametrize("engine", sorted(PLANTS))
 def test_every_plant_answers_the_plant_protocol(engine):
-    if engine == "basilisk" and importlib.util.find_spec("Basilisk") is None:
+    if engine == "basilisk" and not has_basilisk():
         pytest.skip("Basilisk (the 'basilisk' extra) is not installed")
     cfg = REALIZABLE if engine == "basilisk" else get_scenario("paper-case3").spacecraft  # Basilisk refuses the paper's J
     plant = build_plant(engine, cfg, 0.02)
