@@ -33,8 +33,8 @@ class AugmentedMomentumRLS(RecursiveLeastSquares):
         Initial covariance of ``theta``.
     R : (3, 3) array
         Measurement noise covariance [(N m s)^2].
-    I_w : float
-        Wheel spin inertia [kg m^2].
+    I_w : float or (n,) array
+        Wheel spin inertia [kg m^2], common or per wheel.
     H0_N : (3,) array
         Initial estimate of the total momentum in N [N m s].
     pH0 : float
@@ -54,7 +54,7 @@ class AugmentedMomentumRLS(RecursiveLeastSquares):
 
     estimates_momentum = True
 
-    def __init__(self, theta0: np.ndarray, P0: np.ndarray, R: np.ndarray, I_w: float,
+    def __init__(self, theta0: np.ndarray, P0: np.ndarray, R: np.ndarray, I_w: float | np.ndarray,
                  H0_N: np.ndarray = (0.0, 0.0, 0.0), pH0: float = 1.0):
         theta0 = as_theta(theta0, name="theta0")
         H0_N = np.asarray(H0_N, dtype=float)

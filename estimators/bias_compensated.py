@@ -32,7 +32,7 @@ import numpy as np
 
 from estimators.identifiability import EXCITED_NOISE_SPREADS, as_rate_history, excited_directions, noise_floor
 from estimators.protocol import UpdateContext
-from estimators.regressor import as_covariance, as_theta, require_positive
+from estimators.regressor import as_covariance, as_theta, require_positive, spin_inertia_scale
 
 
 class BiasCompensatedLeastSquares:
@@ -51,7 +51,7 @@ class BiasCompensatedLeastSquares:
     R : (3, 3) array
         Measurement noise covariance [(N m s)^2], the weight of the normal equations.
     I_w : float
-        Wheel spin inertia [kg m^2].
+        Wheel spin inertia [kg m^2], one for every wheel (an array of equal values is accepted).
     sigma_wheel : float
         Standard deviation of the wheel-rate noise in the regressor [rad/s], >= 0 (0: the
         regressor has the true rates, nothing to compensate).
@@ -73,14 +73,16 @@ class BiasCompensatedLeastSquares:
 
     estimates_momentum = False
 
-    def __init__(self, theta0: np.ndarray, p0: float, R: np.ndarray, I_w: float, sigma_wheel: float,
+    def __init__(self, theta0: np.ndarray, p0: float, R: np.ndarray, I_w: float | np.ndarray, sigma_wheel: float,
                  n_spreads: float = EXCITED_NOISE_SPREADS):
         theta0 = as_theta(theta0, name="theta0")
         self.n = theta0.size // 3
         self.c = 1.0 / require_positive("p0", p0)
         self.R = as_covariance(R, 3, "R")
         self.R_inv = np.linalg.inv(self.R)
-        self.I_w = require_positive("I_w", I_w)
+        self.I_w, scale = spin_inertia_scale(I_w)
+        if np.ndim(scale):  # the compensation k sigma^2 I_w^2 (I_n kron R^-1) needs one inertia
+            raise ValueError(f"I_w: the bias compensation needs one spin inertia for every wheel, got {I_w!r}")
         if np.ndim(sigma_wheel) != 0 or not np.isfinite(sigma_wheel) or sigma_wheel < 0:
             raise ValueError(f"sigma_wheel must be a finite number >= 0 [rad/s], got {sigma_wheel!r}")
         self.sigma_wheel = float(sigma_wheel)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from estimators.protocol import UpdateContext
-from estimators.regressor import as_theta, regressor, require_positive
+from estimators.regressor import as_spin_inertia, as_theta, regressor, regressor_gain, require_positive
 
 
 class GradientAdaptation:
@@ -16,7 +16,7 @@ class GradientAdaptation:
     ``gamma I_12``, ``gamma = 10``).
 
     :meth:`update` integrates the law exactly over a sample interval ``dt`` with ``nu`` and
-    ``y`` held (zero-order hold). ``Y_1 Y_1^T = s I_3`` with ``s = I_w^2 |nu|^2``, so the
+    ``y`` held (zero-order hold). ``Y_1 Y_1^T = s I_3`` with ``s = |I_w nu|^2``, so the
     residual ``e = y - Y_1 theta`` obeys ``de/dt = -gamma s e`` and decays as
     ``exp(-lam t)``, ``lam = gamma s``. Integrating ``gamma Y_1^T e``:
 
@@ -30,8 +30,8 @@ class GradientAdaptation:
     ----------
     theta0 : (3n,) array
         Initial estimate ``[a_1; ...; a_n]`` (bus frame).
-    I_w : float
-        Wheel spin inertia [kg m^2].
+    I_w : float or (n,) array
+        Wheel spin inertia [kg m^2], common or per wheel.
     gamma : float
         Adaptation gain [(N m s)^-2 s^-1], > 0.
 
@@ -48,9 +48,9 @@ class GradientAdaptation:
     P_ = None
     estimates_momentum = False
 
-    def __init__(self, theta0: np.ndarray, I_w: float, gamma: float = 10.0):
+    def __init__(self, theta0: np.ndarray, I_w: float | np.ndarray, gamma: float = 10.0):
         self.theta_ = as_theta(theta0, name="theta0").copy()
-        self.I_w = require_positive("I_w", I_w)
+        self.I_w = as_spin_inertia(I_w)
         self.gamma = require_positive("gamma", gamma)
         self.n_updates_ = 0
 
@@ -67,7 +67,7 @@ class GradientAdaptation:
         Y1 = regressor(nu, self.I_w)
         if Y1.shape[1] != self.theta_.size:
             raise ValueError(f"nu has {Y1.shape[1] // 3} wheel rates; the estimate has {self.theta_.size // 3} wheels")
-        x = self.gamma * (self.I_w * np.linalg.norm(nu)) ** 2 * dt  # lam dt
+        x = self.gamma * regressor_gain(nu, self.I_w) ** 2 * dt  # lam dt
         # (1 - exp(-x)) / x without cancellation; its limit at x = 0 is 1.
         phi = 1.0 if x == 0.0 else -np.expm1(-x) / x
         self.theta_ = self.theta_ + self.gamma * dt * phi * (Y1.T @ (y - Y1 @ self.theta_))

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from estimators.regressor import SYMMETRY_RTOL, require_positive
+from estimators.regressor import SYMMETRY_RTOL, as_spin_inertia, require_positive
 
 
 def as_inertia(J_B: np.ndarray) -> np.ndarray:
@@ -46,12 +46,14 @@ def measurement_covariance(
     J_B: np.ndarray,
     sigma_gyro: float | np.ndarray,
     sigma_wheel: float,
-    I_w: float,
+    I_w: float | np.ndarray,
     G_B: np.ndarray | None = None,
 ) -> np.ndarray:
     """Covariance ``R = E[eps eps^T]`` (3, 3) of the measurement error in (8).
 
-    ``R = J diag(sigma_gyro^2) J^T + I_w^2 sigma_wheel^2 W``.
+    ``R = J diag(sigma_gyro^2) J^T + I_w^2 sigma_wheel^2 W``; with per-wheel inertias the
+    exact wheel term is ``sigma_wheel^2 sum_i I_wi^2 a_i a_i^T`` and the paper's ``W = I_3``
+    carries the mean ``I_wi^2``.
 
     The second term is the wheel-rate noise seen through the regressor: with measured rates
     ``nu + dnu``, the momentum ``Y_1 theta`` is off by ``I_w sum_i a_i dnu_i``, whose exact
@@ -70,8 +72,8 @@ def measurement_covariance(
         Gyro noise standard deviation per bus axis [rad/s], >= 0.
     sigma_wheel : float
         Wheel-rate noise standard deviation per wheel [rad/s], >= 0.
-    I_w : float
-        Wheel spin inertia [kg m^2].
+    I_w : float or (n,) array
+        Wheel spin inertia [kg m^2], common or per wheel.
     G_B : (3, n) array, optional
         Spin axes (columns, bus frame) for the exact wheel term; None for the paper's
         ``W = I_3``.
@@ -83,15 +85,17 @@ def measurement_covariance(
     R_gyro = _gyro_covariance(J_B, sigma_gyro)
     if np.ndim(sigma_wheel) != 0 or not np.isfinite(sigma_wheel) or sigma_wheel < 0:
         raise ValueError(f"sigma_wheel must be a finite number >= 0 [rad/s], got {sigma_wheel!r}")
-    I_w = require_positive("I_w", I_w)
-    if G_B is None:
-        W = np.eye(3)
-    else:
-        G_B = np.asarray(G_B, dtype=float)
-        if G_B.ndim != 2 or G_B.shape[0] != 3 or not np.all(np.isfinite(G_B)):
-            raise ValueError(f"G_B must be a finite (3, n) array of spin axes, got shape {G_B.shape}")
-        W = G_B @ G_B.T
-    return R_gyro + (I_w * sigma_wheel) ** 2 * W
+    I_w = as_spin_inertia(I_w)
+    if G_B is None:  # the paper's W = I_3: one wheel's worth per axis (per-wheel inertias: the mean wheel's)
+        wheel = (I_w * sigma_wheel) ** 2 if np.ndim(I_w) == 0 else sigma_wheel**2 * float(np.mean(I_w**2))
+        return R_gyro + wheel * np.eye(3)
+    G_B = np.asarray(G_B, dtype=float)
+    if G_B.ndim != 2 or G_B.shape[0] != 3 or not np.all(np.isfinite(G_B)):
+        raise ValueError(f"G_B must be a finite (3, n) array of spin axes, got shape {G_B.shape}")
+    if np.ndim(I_w) == 0:
+        return R_gyro + (I_w * sigma_wheel) ** 2 * (G_B @ G_B.T)
+    A = G_B * as_spin_inertia(I_w, G_B.shape[1])  # columns I_wi a_i
+    return R_gyro + sigma_wheel**2 * (A @ A.T)
 
 
 def _gyro_covariance(J_B: np.ndarray, sigma_gyro: float | np.ndarray) -> np.ndarray:

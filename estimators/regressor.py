@@ -1,9 +1,18 @@
 """The linear momentum model of the wheel array, ``h_B = Y_1(nu) theta`` (eq. 4).
 
 ``theta = [a_1; a_2; ...; a_n]`` (3n,) stacks the wheel spin axes in the bus frame B,
-``nu`` (n,) [rad/s] are the wheel rates relative to the bus and ``I_w`` [kg m^2] the
-(common) wheel spin inertia. This module also holds the argument checks that the rest of
-the package shares, so every estimator refuses bad input with the same words.
+``nu`` (n,) [rad/s] are the wheel rates relative to the bus and ``I_w`` [kg m^2] the wheel
+spin inertia: one number for every wheel (the paper) or one per wheel, (n,), in which case
+``Y_1 = [I_w1 nu_1 I_3, ..., I_wn nu_n I_3]``. This module also holds the argument checks that
+the rest of the package shares, so every estimator refuses bad input with the same words.
+
+Per-wheel inertias and the information algebra
+----------------------------------------------
+Every information-form result of the package (``Y_1^T R^-1 Y_1 = I_w^2 (nu nu^T) kron R^-1``,
+its Kronecker eigen-structure, the planners' covariance prediction) holds for per-wheel
+inertias with the *scaled rates* ``s * nu`` and one reference inertia ``I_ref``:
+``I_w = I_ref s`` gives ``Y_1(nu; I_w) = Y_1(s nu; I_ref)`` (:func:`spin_inertia_scale`). A common
+``I_w`` has ``s = 1.0``, so the scaled rates are the rates themselves, bit for bit.
 """
 
 from __future__ import annotations
@@ -49,15 +58,49 @@ def as_theta(theta: np.ndarray, n_wheels: int | None = None, name: str = "theta"
     return theta
 
 
-def regressor(nu: np.ndarray, I_w: float) -> np.ndarray:
-    """Regressor ``Y_1(nu) = I_w [nu_1 I_3, ..., nu_n I_3] = I_w (nu^T kron I_3)`` (eq. 4).
+def as_spin_inertia(I_w, n_wheels: int | None = None) -> float | np.ndarray:
+    """``I_w`` as a float (one spin inertia for every wheel) or a (n,) array (one per wheel).
+
+    Every entry must be finite and > 0 [kg m^2]; with ``n_wheels`` given, an array must have
+    that many entries. Raise ValueError otherwise.
+    """
+    if np.ndim(I_w) == 0:
+        return require_positive("I_w", I_w)
+    try:
+        a = np.array(I_w, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"I_w must be a number or a list of numbers > 0 [kg m^2], got {I_w!r}") from None
+    if a.ndim != 1 or a.size == 0 or not np.all(np.isfinite(a)) or np.any(a <= 0):
+        raise ValueError(f"I_w must be a number or a 1-D list of finite numbers > 0 [kg m^2], got {I_w!r}")
+    if n_wheels is not None and a.size != n_wheels:
+        raise ValueError(f"I_w has {a.size} spin inertias for {n_wheels} wheels")
+    return a
+
+
+def spin_inertia_scale(I_w) -> tuple[float, float | np.ndarray]:
+    """``(I_ref, s)`` with ``I_w = I_ref s``, so that ``Y_1(nu; I_w) = Y_1(s nu; I_ref)`` (eq. 4).
+
+    One inertia (a float, or an array whose entries are all equal) gives ``(I_w, 1.0)``;
+    unequal per-wheel inertias give ``I_ref = max(I_w)`` and ``s = I_w / I_ref`` (n,), in (0, 1].
+    """
+    I_w = as_spin_inertia(I_w)
+    if np.ndim(I_w) == 0:
+        return I_w, 1.0
+    if np.all(I_w == I_w[0]):
+        return float(I_w[0]), 1.0
+    I_ref = float(I_w.max())
+    return I_ref, I_w / I_ref
+
+
+def regressor(nu: np.ndarray, I_w: float | np.ndarray) -> np.ndarray:
+    """Regressor ``Y_1(nu) = [I_w1 nu_1 I_3, ..., I_wn nu_n I_3] = (I_w nu)^T kron I_3`` (eq. 4).
 
     Parameters
     ----------
     nu : (n,) array
         Wheel rates relative to the bus [rad/s], n >= 1.
-    I_w : float
-        Wheel spin inertia [kg m^2].
+    I_w : float or (n,) array
+        Wheel spin inertia [kg m^2], common or per wheel.
 
     Returns
     -------
@@ -65,13 +108,20 @@ def regressor(nu: np.ndarray, I_w: float) -> np.ndarray:
         ``h_B = Y1 @ theta`` [N m s].
     """
     nu = as_wheel_rates(nu)
-    # The block row [nu_1 I_3, ..., nu_n I_3] by broadcasting: np.kron costs ~50x more here,
+    # The block row [I_w1 nu_1 I_3, ...] by broadcasting: np.kron costs ~50x more here,
     # and this runs once per sample.
-    return (require_positive("I_w", I_w) * nu[None, :, None] * _EYE3[:, None, :]).reshape(3, 3 * nu.size)
+    return ((as_spin_inertia(I_w, nu.size) * nu)[None, :, None] * _EYE3[:, None, :]).reshape(3, 3 * nu.size)
 
 
-def momentum_from_theta(nu: np.ndarray, theta: np.ndarray, I_w: float) -> np.ndarray:
-    """Wheel angular momentum ``h_B = Y_1(nu) theta = I_w sum_i nu_i a_i`` [N m s] (eq. 4).
+def regressor_gain(nu: np.ndarray, I_w: float | np.ndarray) -> float:
+    """``|I_w nu|`` [N m s], so that ``Y_1(nu) Y_1(nu)^T = |I_w nu|^2 I_3`` (eq. 4)."""
+    nu = as_wheel_rates(nu)
+    I_w = as_spin_inertia(I_w, nu.size)
+    return float(I_w * np.linalg.norm(nu)) if np.ndim(I_w) == 0 else float(np.linalg.norm(I_w * nu))
+
+
+def momentum_from_theta(nu: np.ndarray, theta: np.ndarray, I_w: float | np.ndarray) -> np.ndarray:
+    """Wheel angular momentum ``h_B = Y_1(nu) theta = sum_i I_wi nu_i a_i`` [N m s] (eq. 4).
 
     Parameters
     ----------
@@ -79,8 +129,8 @@ def momentum_from_theta(nu: np.ndarray, theta: np.ndarray, I_w: float) -> np.nda
         Wheel rates relative to the bus [rad/s].
     theta : (3n,) array
         Stacked spin axes ``[a_1; ...; a_n]`` in the bus frame.
-    I_w : float
-        Wheel spin inertia [kg m^2].
+    I_w : float or (n,) array
+        Wheel spin inertia [kg m^2], common or per wheel.
 
     Returns
     -------
@@ -88,7 +138,10 @@ def momentum_from_theta(nu: np.ndarray, theta: np.ndarray, I_w: float) -> np.nda
     """
     nu = as_wheel_rates(nu)
     theta = as_theta(theta, nu.size)
-    return require_positive("I_w", I_w) * (theta.reshape(-1, 3).T @ nu)
+    I_w = as_spin_inertia(I_w, nu.size)
+    if np.ndim(I_w) == 0:
+        return I_w * (theta.reshape(-1, 3).T @ nu)
+    return theta.reshape(-1, 3).T @ (I_w * nu)
 
 
 def as_covariance(M: np.ndarray, size: int, name: str) -> np.ndarray:

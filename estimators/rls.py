@@ -6,7 +6,7 @@ import numpy as np
 from filterpy.kalman import KalmanFilter
 
 from estimators.protocol import UpdateContext
-from estimators.regressor import as_covariance, as_theta, regressor, require_positive
+from estimators.regressor import as_covariance, as_spin_inertia, as_theta, regressor
 
 
 class RecursiveLeastSquares:
@@ -26,8 +26,8 @@ class RecursiveLeastSquares:
     R : (3, 3) array
         Measurement noise covariance [(N m s)^2], see
         :func:`estimators.measurement.measurement_covariance`.
-    I_w : float
-        Wheel spin inertia [kg m^2].
+    I_w : float or (n,) array
+        Wheel spin inertia [kg m^2], common or per wheel.
 
     Attributes
     ----------
@@ -41,10 +41,10 @@ class RecursiveLeastSquares:
 
     estimates_momentum = False
 
-    def __init__(self, theta0: np.ndarray, P0: np.ndarray, R: np.ndarray, I_w: float):
+    def __init__(self, theta0: np.ndarray, P0: np.ndarray, R: np.ndarray, I_w: float | np.ndarray):
         theta0 = as_theta(theta0, name="theta0")
         self.R = as_covariance(R, 3, "R")
-        self.I_w = require_positive("I_w", I_w)
+        self.I_w = as_spin_inertia(I_w)
         self._kf = KalmanFilter(dim_x=theta0.size, dim_z=3)
         self._kf.x = theta0.reshape(-1, 1).copy()
         self._kf.P = as_covariance(P0, theta0.size, "P0").copy()

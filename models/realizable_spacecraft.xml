@@ -1,4 +1,7 @@
 <mujoco model="spacecraft_realizable">
+  <!--Spacecraft 'realizable': Paper's wheel axes on a bus whose inertia diag(30, 40, 60) kg m^2 a rigid body can have.
+     Written by `testbed export-model realizable FILE.xml` at full precision.
+     Bus: the body with the free joint. Wheels: the hinges, in order, each driven by one motor.-->
   <compiler angle="radian" inertiafromgeom="false"/>
 
   <option timestep="0.01" gravity="0 0 0" integrator="RK4">
@@ -7,26 +10,26 @@
 
   <worldbody>
     <body name="bus">
-      <inertial pos="-0.00530458 -0.000491691 -0.00636395" quat="0.999999 -0.000113477 0.000872414 -0.000890496" mass="100" diaginertia="29.7669 39.7212 59.7693"/>
-      <joint name="bus_free" type="free"/>
-      <geom size="0.723137 0.611238 0.269985" type="box" contype="0" conaffinity="0" rgba="0.7 0.7 0.75 0.4"/>
+      <inertial pos="-0.0053045751845579745 -0.0004916912306923507 -0.006363948790478747" quat="0.999999216516135 -0.00011347679797535208 0.0008724141592257029 -0.0008904963038177414" mass="100" diaginertia="29.76694267481867 39.72122748019435 59.76925382051442"/>
+      <freejoint name="bus_free"/>
+      <geom size="0.7231365982262106 0.6112383067294953 0.2699849486707352" type="box" contype="0" conaffinity="0" rgba="0.7 0.7 0.75 0.4"/>
       <site name="imu"/>
-      <body name="wheel1" pos="0.211111 0.0207901 0.212131" quat="0.923879 -0.0375052 0.380842 0">
+      <body name="wheel1" pos="0.21111141550678647 0.020790139398352 0.21213142234595525" quat="0.9238789804820716 -0.03750516362273606 0.38084247678671523 0">
         <inertial pos="0 0 0" mass="1" diaginertia="0.0006 0.0006 0.001"/>
         <joint name="wheel1_hinge"/>
         <geom size="0.08 0.02" type="cylinder" contype="0" conaffinity="0" rgba="0.2 0.4 0.9 1"/>
       </body>
-      <body name="wheel2" pos="0.0207901 0.211111 0.212131" quat="0.923879 -0.380842 0.0375052 0">
+      <body name="wheel2" pos="0.020790139398352 0.21111141550678647 0.21213142234595525" quat="0.9238789804820716 -0.38084247678671523 0.03750516362273606 0">
         <inertial pos="0 0 0" mass="1" diaginertia="0.0006 0.0006 0.001"/>
         <joint name="wheel2_hinge"/>
         <geom size="0.08 0.02" type="cylinder" contype="0" conaffinity="0" rgba="0.2 0.4 0.9 1"/>
       </body>
-      <body name="wheel3" pos="0.298556 0.0293996 0" quat="0.707107 -0.0692955 0.703703 0">
+      <body name="wheel3" pos="0.298555963550659 0.029399602520060877 0" quat="0.7071067811865476 -0.06929552768708051 0.7037031546345156 0">
         <inertial pos="0 0 0" mass="1" diaginertia="0.0006 0.0006 0.001"/>
         <joint name="wheel3_hinge"/>
         <geom size="0.08 0.02" type="cylinder" contype="0" conaffinity="0" rgba="0.2 0.4 0.9 1"/>
       </body>
-      <body name="wheel4" pos="0 -0.212132 0.212132" quat="0.92388 0.382683 0 0">
+      <body name="wheel4" pos="0 -0.21213203435596426 0.21213203435596426" quat="0.9238795325112867 0.3826834323650898 0 -0">
         <inertial pos="0 0 0" mass="1" diaginertia="0.0006 0.0006 0.001"/>
         <joint name="wheel4_hinge"/>
         <geom size="0.08 0.02" type="cylinder" contype="0" conaffinity="0" rgba="0.2 0.4 0.9 1"/>

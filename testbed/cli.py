@@ -41,11 +41,17 @@ def _cmd_crosscheck(args: argparse.Namespace) -> int:
         from testbed.outputs import check_output_path
 
         out = check_output_path(args.out)
-    summaries, traces = run_crosscheck(args.duration)
+    if args.model is None:
+        summaries, traces = run_crosscheck(args.duration)
+    else:
+        from testbed.config.mjcf_reader import read_mjcf
+
+        summaries, traces = run_crosscheck(args.duration, read_mjcf(args.model))
     if out is not None:
         from testbed.recording import shell_command, write_crosscheck_recording
 
-        command = shell_command(["crosscheck", "--duration", repr(args.duration), "--out", str(out)])
+        model = [] if args.model is None else ["--model", args.model]
+        command = shell_command(["crosscheck", "--duration", repr(args.duration), *model, "--out", str(out)])
         print(f"wrote {write_crosscheck_recording(summaries, traces, out, command)}", file=sys.stderr)
     if args.json:
         print(json.dumps(summaries, indent=2))
@@ -99,12 +105,23 @@ class _Progress:
         sys.stderr.flush()
 
 
-def _resolve_scenario(ref: str):
-    """A registered scenario by name, or a scenario file (``*.toml``)."""
+def _resolve_scenario(ref: str, model: str | None = None):
+    """A registered scenario by name, or a scenario file (``*.toml``); ``model``, an MJCF file
+    (``--model``), replaces its spacecraft as the truth."""
     from testbed.config.files import scenario_from_toml
     from testbed.config import get_scenario
 
-    return scenario_from_toml(ref) if ref.endswith(".toml") else get_scenario(ref)
+    scn = scenario_from_toml(ref) if ref.endswith(".toml") else get_scenario(ref)
+    if model is None:
+        return scn
+    from testbed.config.mjcf_reader import read_mjcf
+
+    spacecraft = read_mjcf(model)
+    try:
+        return scn.replace(spacecraft=spacecraft)
+    except ValueError as e:
+        raise UsageError(f"--model {model}: {e} (give the scenario's estimator.theta0 for these wheels "
+                         "in a scenario file)") from None
 
 
 def _cmd_validate(args: argparse.Namespace) -> int:
@@ -120,15 +137,16 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from testbed.run import run
     from testbed.run.results import summary_lines
 
-    scn = _resolve_scenario(args.scenario)
+    scn = _resolve_scenario(args.scenario, args.model)
     changes = {k: v for k, v in (("seed", args.seed), ("duration", args.duration), ("plant", args.plant))
                if v is not None}
     scn = scn.replace(**changes)
     out = check_output_path(args.out or f"runs/{scn.name}-seed{scn.seed}.rrd")
     result = run(scn, progress=_Progress(scn.name))
     # A stopped run is recorded too: what it completed is worth inspecting.
+    model = [] if args.model is None else ["--model", args.model]
     command = shell_command(["run", args.scenario, "--seed", str(scn.seed), "--duration", repr(scn.duration),
-                             "--plant", scn.plant, "--out", str(out)])
+                             "--plant", scn.plant, *model, "--out", str(out)])
     print(f"wrote {write_run_recording(result, scn, out, command)}", file=sys.stderr)
     s = result.summary.to_dict()
     # The summary beside the recording: complete, or marked with why the run stopped early.
@@ -228,7 +246,7 @@ def _cmd_identifiability(args: argparse.Namespace) -> int:
             continue
         from testbed.run import run
 
-        scn = _resolve_scenario(source)
+        scn = _resolve_scenario(source, args.model)
         scn = scn.replace(**{k: v for k, v in (("seed", args.seed), ("duration", args.duration), ("plant", args.plant))
                              if v is not None})
         analyses.append(analyse_run(run(scn, progress=_Progress(scn.name)), scn))
@@ -277,6 +295,9 @@ def _fmt(v) -> str:
     return str(v) if isinstance(v, bool) else f"{v:.3e}"
 
 
+MODEL_HELP = "an MJCF spacecraft as the truth (conventions: docs/truth-model.md)"
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="testbed", description=__doc__.splitlines()[0])
     p.add_argument("--debug", action="store_true", help="show tracebacks on errors")
@@ -285,6 +306,7 @@ def build_parser() -> argparse.ArgumentParser:
     c = sub.add_parser("crosscheck", help="MuJoCo truth vs the analytic twin, from rest and from a tumble")
     c.add_argument("--duration", type=_positive_seconds, default=5000.0, help="seconds to simulate (default 5000)")
     c.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    c.add_argument("--model", metavar="PATH.xml", help=MODEL_HELP + " (default: the paper's spacecraft)")
     c.add_argument("--out", metavar="PATH.rrd", help="also write a Rerun recording of both plants' traces "
                    "(default: none; the cross-check is an acceptance test first)")
     c.set_defaults(func=_cmd_crosscheck)
@@ -296,6 +318,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--duration", type=_positive_seconds, default=None, help="seconds (default: the scenario's, 5000)")
     r.add_argument("--seed", type=_seed, default=None, help="noise seed (default: the scenario's, 0)")
     r.add_argument("--plant", choices=["mujoco", "analytic"], help="truth plant (default: the scenario's, mujoco)")
+    r.add_argument("--model", metavar="PATH.xml", help=MODEL_HELP + " (default: the scenario's spacecraft)")
     r.add_argument("--figures", metavar="DIR", help="write PNG figures into DIR")
     r.add_argument("--json", action="store_true", help="print one JSON summary object on stdout")
     r.add_argument("--out", metavar="PATH.rrd", help="Rerun recording (default runs/<scenario>-seed<N>.rrd)")
@@ -341,6 +364,7 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--duration", type=_positive_seconds, default=None, help="seconds (default: the scenario's)")
     d.add_argument("--seed", type=_seed, default=None, help="noise seed (default: the scenario's)")
     d.add_argument("--plant", choices=["mujoco", "analytic"], help="truth plant (default: the scenario's, mujoco)")
+    d.add_argument("--model", metavar="PATH.xml", help=MODEL_HELP + " for the scenarios run (default: theirs)")
     d.add_argument("--json", action="store_true", help="print a JSON list, one object per source")
     d.set_defaults(func=_cmd_identifiability)
 

@@ -72,15 +72,18 @@ def check_wheel_set(G_B: np.ndarray) -> None:
         )
 
 
-def nullspace_projector(G_B: np.ndarray) -> np.ndarray:
-    """Gamma = I_n - J_a^+ J_a, the projector onto the null space of J_a = I_w G_B (eq. 5).
+def nullspace_projector(G_B: np.ndarray, inertia_scale: float | np.ndarray = 1.0) -> np.ndarray:
+    """Gamma = I_n - J_a^+ J_a, the projector onto the null space of J_a = G_B diag(I_w) (eq. 5).
 
-    The wheel inertia I_w cancels, so the projector depends on the axes only.
-    Returns an (n, n) symmetric idempotent matrix.
+    A common wheel inertia cancels, so the projector then depends on the axes only. With
+    per-wheel inertias ``I_w = I_ref s`` pass their ratios ``inertia_scale = s`` (n,) (see
+    ``estimators.regressor.spin_inertia_scale``): the null motions are those with
+    ``sum_i I_wi a_i nu_dot_i = 0``. Returns an (n, n) symmetric idempotent matrix.
     """
     G_B = np.asarray(G_B, dtype=float)
     n = G_B.shape[1]
-    return np.eye(n) - np.linalg.pinv(G_B) @ G_B
+    A = G_B if np.ndim(inertia_scale) == 0 else G_B * np.asarray(inertia_scale, dtype=float)
+    return np.eye(n) - np.linalg.pinv(A) @ A
 
 
 def principal_moments(J: np.ndarray) -> np.ndarray:

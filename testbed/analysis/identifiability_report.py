@@ -15,7 +15,9 @@ true Gram eigenvalue ``g`` against the wheel-rate noise of the regressor:
 * ``weak``: in between.
 
 The same classes apply to each of the 3n parameter combinations (wheel direction i, bus axis
-l) with that combination's own ``I_w^2 g_i r_l / c``.
+l) with that combination's own ``I_w^2 g_i r_l / c``. Per-wheel spin inertias ``I_ref s`` enter
+as the scaled rates ``s nu`` with ``I_ref`` (:func:`estimators.regressor.spin_inertia_scale`);
+the noise floor is then that of the largest wheel (``s <= 1``), an upper bound.
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ import numpy as np
 from estimators.identifiability import (excitation_threshold, excited_directions, information_eigen, noise_floor,
                                         noise_spread, wheel_gram)
 from estimators.measurement import measurement_covariance
+from estimators.regressor import spin_inertia_scale
 from testbed.geometry import axes_from_rows, unit_axes
 from testbed.run.parts import noise_covariance
 
@@ -111,7 +114,8 @@ def analyse_run(result, scn) -> dict:
     S = result.series
     absorbed = ~np.isnan(S.nu_regressor[:, 0])
     sigma = scn.sensors.sigma_wheel if scn.estimator.regressor_rates == "measured" else 0.0
-    out = analyse(S.nu[absorbed], S.nu_regressor[absorbed], noise_covariance(scn), scn.spacecraft.I_w,
+    I_ref, s = spin_inertia_scale(scn.model_I_w)  # per-wheel inertias: scaled rates (estimators.regressor)
+    out = analyse(S.nu[absorbed] * s, S.nu_regressor[absorbed] * s, noise_covariance(scn), I_ref,
                   1.0 / scn.estimator.p0, sigma)
     return {"label": f"{scn.name} seed {scn.seed} ({result.summary.plant}, {result.summary.completed_s:g} s)",
             **out, "run": _run_numbers(result.summary.to_dict())}
@@ -128,12 +132,16 @@ def analyse_recording(rec) -> dict:
                          "record one with `testbed run`")
     scn = rec.properties["scenario"]
     sc, se, est = scn["spacecraft"], scn["sensors"], scn["estimator"]
+    # The filter's model where the scenario set one, else the truth's values.
+    model = {k: v for k, v in scn.get("model", {}).items() if v is not None}
+    J_B, I_w = model.get("J_B", sc["J_B"]), model.get("I_w", sc["I_w"])
     G_R = None if est["R_wheel_model"] == "paper" else unit_axes(axes_from_rows(est["theta0"]))
-    R = measurement_covariance(np.array(sc["J_B"], dtype=float), se["sigma_gyro"], se["sigma_wheel"], sc["I_w"],
-                               G_B=G_R)
+    R = measurement_covariance(np.array(J_B, dtype=float), model.get("sigma_gyro", se["sigma_gyro"]),
+                               model.get("sigma_wheel", se["sigma_wheel"]), I_w, G_B=G_R)
     sigma = se["sigma_wheel"] if est.get("regressor_rates", "measured") == "measured" else 0.0
     t_s, nus = rec.scalars["telemetry/nu"]
-    out = analyse(nus[t_s > 0], None, R, sc["I_w"], 1.0 / est["p0"], sigma)
+    I_ref, s = spin_inertia_scale(I_w)
+    out = analyse(nus[t_s > 0] * s, None, R, I_ref, 1.0 / est["p0"], sigma)
     summary = rec.summary or {}
     return {"label": f"{rec.path.name} ({scn['name']}, {t_s[-1]:g} s)", **out, "run": _run_numbers(summary)}
 

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from testbed.campaign.spec import Campaign
+from testbed.campaign.spec import Campaign, Dispersions
 from testbed.config import Scenario
 from testbed.geometry import axes_from_rows, unit_axes
 
@@ -23,6 +23,8 @@ class Draws:
     misalignment_deg, estimate_error_deg : (n,) their tilt angles [deg]
     noise_scale : (gyro, wheel) factors [-]
     inertia_scale : (x, y, z) factors on the principal moments of J [-]
+    wheel_inertia_scale : (n,) factors on the wheels' spin inertias [-], or () when not dispersed
+    noise_applies_to, inertia_applies_to, wheel_inertia_applies_to : 'both', 'truth' or 'model'
     """
 
     true_axes: tuple
@@ -31,12 +33,17 @@ class Draws:
     estimate_error_deg: tuple
     noise_scale: tuple
     inertia_scale: tuple
+    wheel_inertia_scale: tuple = ()
+    noise_applies_to: str = "both"
+    inertia_applies_to: str = "both"
+    wheel_inertia_applies_to: str = "both"
 
     def columns(self) -> dict:
         """Summary-table columns of the draws (the axes themselves are in the series' t = 0)."""
         cols = {f"misalignment_deg_{i + 1}": a for i, a in enumerate(self.misalignment_deg)}
         cols |= {f"estimate_error_deg_{i + 1}": a for i, a in enumerate(self.estimate_error_deg)}
         cols |= {"noise_scale_gyro": self.noise_scale[0], "noise_scale_wheel": self.noise_scale[1]}
+        cols |= {f"wheel_inertia_scale_{i + 1}": f for i, f in enumerate(self.wheel_inertia_scale)}
         return cols | {f"inertia_scale_{c}": f for c, f in zip("xyz", self.inertia_scale)}
 
 
@@ -64,9 +71,10 @@ def tilt_axes(axes: np.ndarray, sigma_deg: float, rng: np.random.Generator) -> t
     return tilted, np.degrees(angle)
 
 
-def draw(campaign: Campaign, scn: Scenario, index: int) -> tuple[int, Draws]:
-    """The sensor noise seed and the dispersions of run ``index`` of ``scn``."""
-    d = campaign.dispersions
+def draw(campaign: Campaign, scn: Scenario, index: int, d: Dispersions | None = None) -> tuple[int, Draws]:
+    """The sensor noise seed and the dispersions of run ``index`` of ``scn`` (``d``: its
+    dispersions, default the campaign's)."""
+    d = campaign.dispersions if d is None else d
     noise_seed = int(_stream(campaign.seed, index, NOISE).generate_state(1, np.uint64)[0]) >> 1  # fits int64
     true_axes, misalignment = tilt_axes(scn.spacecraft.spin_axes_B, d.axis_misalignment_deg,
                                         np.random.default_rng(_stream(campaign.seed, index, TRUE_AXES)))
@@ -76,9 +84,13 @@ def draw(campaign: Campaign, scn: Scenario, index: int) -> tuple[int, Draws]:
     rng = np.random.default_rng(_stream(campaign.seed, index, SCALES))
     noise_scale = np.exp(d.noise_scale_sigma * rng.standard_normal(2))
     inertia_scale = np.exp(d.inertia_scale_sigma * rng.standard_normal(3))
+    # Drawn after the others, so adding it left their values as they were.
+    wheel_inertia_scale = np.exp(d.wheel_inertia_scale_sigma * rng.standard_normal(scn.spacecraft.n_wheels))
     return noise_seed, Draws(_tuples(true_axes), tuple(misalignment.tolist()), _tuples(theta0),
                              tuple(estimate_error.tolist()), tuple(noise_scale.tolist()),
-                             tuple(inertia_scale.tolist()))
+                             tuple(inertia_scale.tolist()),
+                             tuple(wheel_inertia_scale.tolist()) if d.wheel_inertia_scale_sigma else (),
+                             d.noise_applies_to, d.inertia_applies_to, d.wheel_inertia_applies_to)
 
 
 def _tuples(a: np.ndarray) -> tuple:
@@ -87,14 +99,36 @@ def _tuples(a: np.ndarray) -> tuple:
 
 
 
+def _disperse(applies_to: str, truth, model, scale):
+    """``(truth, model)`` with ``scale`` applied to the truth, the model or both.
+
+    A model of None follows the truth; it is pinned to the undispersed truth when only the
+    truth changes, and takes the scaled truth when only the model does.
+    """
+    new_truth = truth if applies_to == "model" else scale(truth)
+    if model is None:
+        return new_truth, {"both": None, "truth": truth, "model": scale(truth)}[applies_to]
+    return new_truth, model if applies_to == "truth" else scale(model)
+
+
 def dispersed_scenario(spec: RunSpec) -> Scenario:
     """The scenario of ``spec`` with its draws applied (validated by the config dataclasses)."""
     scn, d = spec.scenario, spec.draws
+    sc, se, model = scn.spacecraft, scn.sensors, scn.model
     S = np.diag(np.sqrt(d.inertia_scale))
-    spacecraft = dataclasses.replace(scn.spacecraft, spin_axes_B=d.true_axes,
-                                     J_B=_tuples(S @ scn.spacecraft.J_B_array @ S))
-    gyro, wheel = d.noise_scale
-    sensors = dataclasses.replace(scn.sensors, sigma_gyro=scn.sensors.sigma_gyro * gyro,
-                                  sigma_wheel=scn.sensors.sigma_wheel * wheel)
+    J_B, model_J_B = _disperse(d.inertia_applies_to, sc.J_B, model.J_B,
+                               lambda J: _tuples(S @ np.array(J, dtype=float) @ S))
+    changes = {"J_B": model_J_B}
+    spacecraft = dataclasses.replace(sc, spin_axes_B=d.true_axes, J_B=J_B)
+    if d.wheel_inertia_scale:
+        I_w, changes["I_w"] = _disperse(d.wheel_inertia_applies_to, sc.I_w, model.I_w,
+                                        lambda I: tuple((np.asarray(I, dtype=float) * d.wheel_inertia_scale).tolist()))
+        spacecraft = dataclasses.replace(spacecraft, I_w=I_w)
+    sensors = se
+    for name, factor in zip(("sigma_gyro", "sigma_wheel"), d.noise_scale):
+        true_sigma, changes[name] = _disperse(d.noise_applies_to, getattr(se, name), getattr(model, name),
+                                              lambda x, f=factor: x * f)
+        sensors = dataclasses.replace(sensors, **{name: true_sigma})
     estimator = dataclasses.replace(scn.estimator, theta0=d.theta0)
-    return scn.replace(spacecraft=spacecraft, sensors=sensors, estimator=estimator, seed=spec.seed)
+    return scn.replace(spacecraft=spacecraft, sensors=sensors, estimator=estimator,
+                       model=dataclasses.replace(model, **changes), seed=spec.seed)

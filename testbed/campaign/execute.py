@@ -65,8 +65,8 @@ def run_specs(campaign: Campaign) -> list[RunSpec]:
     campaign covers the scenarios evenly and long and short runs mix on the workers."""
     specs = []
     for index in range(campaign.runs):
-        for scn in campaign.scenarios:
-            seed, draws = draw(campaign, scn, index)
+        for scn, dispersions in zip(campaign.scenarios, campaign.dispersions_per_scenario()):
+            seed, draws = draw(campaign, scn, index, dispersions)
             stride = series_stride(campaign.series_interval, scn)
             specs.append(RunSpec(scn, index, seed, campaign.plant, stride, draws))
     return specs

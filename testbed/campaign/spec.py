@@ -13,8 +13,9 @@ from testbed.config.validation import require_choice, require_integer, require_n
 
 TOP_LEVEL = ("name", "scenarios", "runs", "seed", "duration", "plant", "series_interval", "dispersions")
 INITIAL_ESTIMATES = ("base", "truth")
-
-
+TARGETS = ("both", "truth", "model")  # what a scale dispersion changes: the truth, the filter's model, or both
+SIGMAS = ("axis_misalignment_deg", "estimate_error_deg", "noise_scale_sigma", "inertia_scale_sigma",
+          "wheel_inertia_scale_sigma")
 
 
 @dataclass(frozen=True)
@@ -27,6 +28,11 @@ class Dispersions:
         'truth' (the run's dispersed true axes)
     noise_scale_sigma : log-sigma [-] of the factors on sigma_gyro and sigma_wheel
     inertia_scale_sigma : log-sigma [-] of the factors on the principal moments of J
+    wheel_inertia_scale_sigma : log-sigma [-] of a factor on each wheel's spin inertia I_w
+    noise_applies_to, inertia_applies_to, wheel_inertia_applies_to : what that scale changes:
+        'both' (the truth and the filter's model, which then agree: the paper's assumption),
+        'truth' (the filter keeps the scenario's value) or 'model' (the truth keeps its value:
+        a model error)
     """
 
     axis_misalignment_deg: float = 0.0
@@ -34,13 +40,25 @@ class Dispersions:
     initial_estimate: str = "base"
     noise_scale_sigma: float = 0.0
     inertia_scale_sigma: float = 0.0
+    wheel_inertia_scale_sigma: float = 0.0
+    noise_applies_to: str = "both"
+    inertia_applies_to: str = "both"
+    wheel_inertia_applies_to: str = "both"
 
     def __post_init__(self) -> None:
-        for f in ("axis_misalignment_deg", "estimate_error_deg", "noise_scale_sigma", "inertia_scale_sigma"):
+        for f in SIGMAS:
             value = getattr(self, f)
             if require_number(value, f"dispersions.{f}", positive=False) < 0:
                 raise ValueError(f"dispersions.{f} must be >= 0, got {value!r}")
         require_choice(self.initial_estimate, "dispersions.initial_estimate", INITIAL_ESTIMATES)
+        for f in ("noise_applies_to", "inertia_applies_to", "wheel_inertia_applies_to"):
+            require_choice(getattr(self, f), f"dispersions.{f}", TARGETS)
+
+    def changes_truth(self) -> list[str]:
+        """The dispersions (names) with sigma > 0 that change the true spacecraft."""
+        out = ["axis_misalignment_deg"] if self.axis_misalignment_deg else []
+        return out + [f"{q}_scale_sigma" for q in ("inertia", "wheel_inertia")
+                      if getattr(self, f"{q}_scale_sigma") and getattr(self, f"{q}_applies_to") != "model"]
 
 
 @dataclass(frozen=True)
@@ -48,7 +66,8 @@ class Campaign:
     """Scenarios run ``runs`` times each with dispersions drawn from ``seed``.
 
     The scenarios carry the campaign's duration already; ``series_interval`` [s] must be a
-    whole number of every scenario's control_dt.
+    whole number of every scenario's control_dt. ``scenario_dispersions``, when given, holds
+    one :class:`Dispersions` per scenario (a sweep) in place of ``dispersions``.
     """
 
     name: str
@@ -58,6 +77,7 @@ class Campaign:
     plant: str = "mujoco"
     series_interval: float = 10.0
     dispersions: Dispersions = Dispersions()
+    scenario_dispersions: tuple[Dispersions, ...] = ()
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name.strip():
@@ -74,6 +94,18 @@ class Campaign:
         require_number(self.series_interval, "series_interval")
         for s in self.scenarios:
             series_stride(self.series_interval, s)
+        if self.scenario_dispersions and len(self.scenario_dispersions) != len(self.scenarios):
+            raise ValueError(f"scenario_dispersions has {len(self.scenario_dispersions)} entries for "
+                             f"{len(self.scenarios)} scenarios")
+        for s, d in zip(self.scenarios, self.dispersions_per_scenario()):
+            truth = d.changes_truth()
+            if s.spacecraft.mjcf is not None and truth:
+                raise ValueError(f"dispersions.{truth[0]} changes the truth, and scenario {s.name!r}'s truth is the "
+                                 f"MJCF file {s.spacecraft.mjcf}: set it to 0 (or its applies_to to 'model')")
+
+    def dispersions_per_scenario(self) -> tuple[Dispersions, ...]:
+        """The :class:`Dispersions` of each scenario, in the order of ``scenarios``."""
+        return self.scenario_dispersions or (self.dispersions,) * len(self.scenarios)
 
     def replace(self, **changes) -> "Campaign":
         return dataclasses.replace(self, **changes)
@@ -122,7 +154,31 @@ def campaign_from_toml(path: str | Path) -> Campaign:
         raise ScenarioFileError(f"{path}: dispersions must be a table ([dispersions]), got {table!r}")
     fields = tuple(f.name for f in dataclasses.fields(Dispersions))
     check_keys(table, fields, f"{path} [dispersions]")
-    dispersions = validated(f"{path} [dispersions]", lambda: Dispersions(**table))
     top = {k: doc[k] for k in ("runs", "seed", "plant", "series_interval") if k in doc}
-    return validated(str(path), lambda: Campaign(name=doc.get("name", path.stem), scenarios=tuple(scenarios),
-                                                  dispersions=dispersions, **top))
+    levels = {k: v for k, v in table.items() if isinstance(v, list)}
+    if not levels:
+        dispersions = validated(f"{path} [dispersions]", lambda: Dispersions(**table))
+        return validated(str(path), lambda: Campaign(name=doc.get("name", path.stem), scenarios=tuple(scenarios),
+                                                      dispersions=dispersions, **top))
+    variants, per_scenario = _sweep(path, table, levels, scenarios)
+    return validated(str(path), lambda: Campaign(name=doc.get("name", path.stem), scenarios=variants,
+                                                  scenario_dispersions=per_scenario, **top))
+
+
+def _sweep(path: Path, table: dict, levels: dict, scenarios: list[Scenario]):
+    """Lists in ``[dispersions]`` are the levels of a sweep: level i takes entry i of every list
+    (the lists have one length), and every scenario runs at every level, named
+    ``"<scenario> [<key>=<value>, ...]"``. Run j of every variant sees the same draws."""
+    lengths = {len(v) for v in levels.values()}
+    if len(lengths) != 1 or 0 in lengths:
+        raise ScenarioFileError(f"{path} [dispersions]: the lists {', '.join(levels)} are the levels of one sweep "
+                                "and must have one length >= 1")
+    variants, per_scenario = [], []
+    for i in range(lengths.pop()):
+        values = {k: v[i] for k, v in levels.items()}
+        d = validated(f"{path} [dispersions] level {i + 1}", lambda: Dispersions(**{**table, **values}))
+        label = ", ".join(f"{k}={v:g}" if isinstance(v, (int, float)) else f"{k}={v}" for k, v in values.items())
+        for s in scenarios:
+            variants.append(s.replace(name=f"{s.name} [{label}]"))
+            per_scenario.append(d)
+    return tuple(variants), tuple(per_scenario)

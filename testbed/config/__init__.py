@@ -2,13 +2,14 @@
 
 :mod:`~testbed.config.validation` (shared validators), :mod:`~testbed.config.spacecraft`
 (the spacecraft and its presets), :mod:`~testbed.config.scenario` (sensors, estimator,
-planner, the run), :mod:`~testbed.config.registry` (registered scenarios) and
-:mod:`~testbed.config.files` (scenario TOML files).
+planner, the filter's model, the run), :mod:`~testbed.config.registry` (registered scenarios),
+:mod:`~testbed.config.files` (scenario TOML files) and :mod:`~testbed.config.mjcf_reader` (a
+spacecraft read from an MJCF file).
 """
 
 from testbed.config.registry import SCENARIOS, get_scenario
-from testbed.config.scenario import EstimatorConfig, PlannerConfig, Scenario, SensorConfig
+from testbed.config.scenario import EstimatorConfig, ModelConfig, PlannerConfig, Scenario, SensorConfig
 from testbed.config.spacecraft import PAPER, PRESETS, REALIZABLE, SpacecraftConfig
 
-__all__ = ["PAPER", "PRESETS", "REALIZABLE", "SCENARIOS", "EstimatorConfig", "PlannerConfig", "Scenario",
+__all__ = ["PAPER", "PRESETS", "REALIZABLE", "SCENARIOS", "EstimatorConfig", "ModelConfig", "PlannerConfig", "Scenario",
            "SensorConfig", "SpacecraftConfig", "get_scenario"]

@@ -12,12 +12,18 @@ Example (``examples/my_scenario.toml``)::
 
 Top-level keys: ``base`` (required), ``name``, ``description``, ``duration``, ``seed``,
 ``control_dt``, ``omega0_BN_B``, ``nu0``, ``plant``. Tables: ``[spacecraft]``, ``[wheels]``,
-``[sensors]``, ``[estimator]``, ``[planner]``; their keys are the fields of the matching
-configuration dataclasses. ``[wheels]`` holds ``axes`` and ``positions`` (spin axes and
-wheel centres; new axes without positions put the wheels at the centre of mass),
+``[sensors]``, ``[estimator]``, ``[planner]``, ``[model]``; their keys are the fields of the
+matching configuration dataclasses. ``[wheels]`` holds ``axes`` and ``positions`` (spin axes
+and wheel centres; new axes without positions put the wheels at the centre of mass),
 ``max_torque`` [N m], ``max_speed`` [rad/s], ``coulomb_friction`` [N m] and
 ``viscous_friction`` [N m s/rad]. Every value is validated by the dataclass it lands in;
 unknown keys are refused with the nearest valid name.
+
+``[spacecraft] mjcf = "PATH.xml"`` (relative to the scenario file) makes that MJCF the truth
+(:mod:`testbed.config.mjcf_reader`); the spacecraft is then what the file says, so no other
+``[spacecraft]`` key goes with it and ``[wheels]`` takes only ``max_speed`` (MJCF has no speed
+limit). ``[model]`` (:class:`~testbed.config.scenario.ModelConfig`) sets what the estimator and
+the planner believe where it differs from the truth.
 """
 
 from __future__ import annotations
@@ -28,7 +34,7 @@ import tomllib
 from pathlib import Path
 
 from testbed.config.registry import get_scenario
-from testbed.config.scenario import EstimatorConfig, PlannerConfig, Scenario, SensorConfig
+from testbed.config.scenario import EstimatorConfig, ModelConfig, PlannerConfig, Scenario, SensorConfig
 from testbed.config.spacecraft import PRESETS, SpacecraftConfig
 
 TOP_LEVEL = ("base", "name", "description", "duration", "seed", "control_dt", "omega0_BN_B", "nu0", "plant")
@@ -42,6 +48,7 @@ TABLES = {
     "sensors": tuple(f.name for f in dataclasses.fields(SensorConfig)),
     "estimator": tuple(f.name for f in dataclasses.fields(EstimatorConfig)),
     "planner": tuple(f.name for f in dataclasses.fields(PlannerConfig)),
+    "model": tuple(f.name for f in dataclasses.fields(ModelConfig)),
 }
 
 
@@ -98,18 +105,40 @@ def scenario_from_toml(path: str | Path) -> Scenario:
 
     sc_table = dict(_table(doc, "spacecraft", path))
     wheels = _table(doc, "wheels", path)
-    preset = sc_table.pop("preset", None)
-    if preset is not None and preset not in PRESETS:
-        raise ScenarioFileError(f"{path} [spacecraft] preset: unknown {preset!r}; choose from {', '.join(PRESETS)}")
-    sc_base = PRESETS[preset] if preset else base.spacecraft
-    sc_changes = {**sc_table, **{WHEEL_KEYS[k]: v for k, v in wheels.items()}}
-    if "axes" in wheels and "positions" not in wheels:
-        sc_changes["wheel_positions_B"] = None  # the base's positions belong to its own axes
-    spacecraft = validated(f"{path} [spacecraft]/[wheels]", lambda: dataclasses.replace(sc_base, **sc_changes))
+    if "mjcf" in sc_table:
+        spacecraft = _spacecraft_from_mjcf(path, sc_table, wheels)
+    else:
+        preset = sc_table.pop("preset", None)
+        if preset is not None and preset not in PRESETS:
+            raise ScenarioFileError(f"{path} [spacecraft] preset: unknown {preset!r}; choose from {', '.join(PRESETS)}")
+        sc_base = PRESETS[preset] if preset else base.spacecraft
+        sc_changes = {**sc_table, **{WHEEL_KEYS[k]: v for k, v in wheels.items()}}
+        if "axes" in wheels and "positions" not in wheels:
+            sc_changes["wheel_positions_B"] = None  # the base's positions belong to its own axes
+        spacecraft = validated(f"{path} [spacecraft]/[wheels]", lambda: dataclasses.replace(sc_base, **sc_changes))
 
     parts = {name: validated(f"{path} [{name}]", lambda n=name: dataclasses.replace(getattr(base, n), **_table(doc, n, path)))
-             for name in ("sensors", "estimator", "planner")}
+             for name in ("sensors", "estimator", "planner", "model")}
     top = {k: doc[k] for k in TOP_LEVEL if k in doc and k != "base"}
     if "name" not in top:
         top["name"] = path.stem
     return validated(str(path), lambda: base.replace(spacecraft=spacecraft, **parts, **top))
+
+
+def _spacecraft_from_mjcf(path: Path, sc_table: dict, wheels: dict) -> SpacecraftConfig:
+    """The spacecraft of ``[spacecraft] mjcf`` (relative to the scenario file ``path``)."""
+    from testbed.config.mjcf_reader import read_mjcf  # compiles with MuJoCo: only when asked
+
+    mjcf = sc_table.pop("mjcf")
+    if sc_table:
+        raise ScenarioFileError(f"{path} [spacecraft] {next(iter(sc_table))}: the spacecraft is read from "
+                                f"mjcf = {mjcf!r}; edit the MJCF, or set what the filter believes in [model]")
+    other = [k for k in wheels if k != "max_speed"]
+    if other:
+        raise ScenarioFileError(f"{path} [wheels] {other[0]}: the wheels are read from [spacecraft] mjcf = {mjcf!r}; "
+                                "only max_speed (which MJCF cannot say) may be set here")
+    if not isinstance(mjcf, str):
+        raise ScenarioFileError(f"{path} [spacecraft] mjcf must be a path to an MJCF file (a string), got {mjcf!r}")
+    spacecraft = validated(f"{path} [spacecraft] mjcf", lambda: read_mjcf(path.parent / mjcf))
+    changes = {WHEEL_KEYS[k]: v for k, v in wheels.items()}
+    return validated(f"{path} [wheels]", lambda: dataclasses.replace(spacecraft, **changes))

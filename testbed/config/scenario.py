@@ -8,8 +8,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from estimators.covariance import CRITERIA
-from testbed.config.validation import require_choice, require_integer, require_nonnegative, require_number
+from testbed.config.validation import (require_choice, require_integer, require_matrix, require_nonnegative,
+                                       require_number, require_per_wheel)
 from testbed.config.spacecraft import PAPER, PAPER_AXES_ESTIMATE_0, SpacecraftConfig
+from testbed.geometry import inertia_problem
 
 ESTIMATORS = ("rls", "gradient", "rls-bc", "rls-unknown-H")
 REGRESSOR_RATES = ("measured", "true")
@@ -113,9 +115,40 @@ class PlannerConfig:
 
 
 @dataclass(frozen=True)
+class ModelConfig:
+    """The estimator's and the planners' model of the spacecraft, where it differs from the truth.
+
+    A field left None takes the truth's value (the spacecraft's J_B and I_w, the sensors' noise
+    levels): the filter knows the spacecraft, as the paper assumes. Set one for a mismatch study.
+
+    J_B : (3, 3) nested tuple [kg m^2], the locked inertia in the measurement (8) and in R
+    I_w : float or (n,) tuple [kg m^2], the spin inertia in the regressor (4), R and the planners
+    sigma_gyro [rad/s], sigma_wheel [rad/s] : the noise levels behind R (eq. 8); the sensors
+        keep their own
+    """
+
+    J_B: tuple | None = None
+    I_w: float | tuple | None = None
+    sigma_gyro: float | None = None
+    sigma_wheel: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.J_B is not None:
+            why = inertia_problem(require_matrix(self.J_B, (3, 3), "model.J_B"))
+            if why is not None:
+                raise ValueError(f"model.J_B: {why}")
+        if self.I_w is not None:
+            require_per_wheel(self.I_w, "model.I_w", 1 if np.ndim(self.I_w) == 0 else len(self.I_w))
+        for name in ("sigma_gyro", "sigma_wheel"):
+            if getattr(self, name) is not None:
+                require_nonnegative(getattr(self, name), f"model.{name}")
+
+
+@dataclass(frozen=True)
 class Scenario:
     """Everything one run needs. ``duration`` and ``control_dt`` in seconds; ``plant`` is the
-    truth engine ("mujoco", or "analytic" for the twin)."""
+    truth engine ("mujoco", or "analytic" for the twin). ``spacecraft`` and ``sensors`` are the
+    truth; ``model`` is what the estimator and the planner believe of them."""
 
     name: str
     description: str
@@ -123,6 +156,7 @@ class Scenario:
     sensors: SensorConfig = SensorConfig()
     estimator: EstimatorConfig = EstimatorConfig()
     planner: PlannerConfig = PlannerConfig()
+    model: ModelConfig = ModelConfig()
     duration: float = 5000.0
     control_dt: float = 1.0
     seed: int = 0
@@ -144,6 +178,25 @@ class Scenario:
                              "(or 'rls-bc', 'rls-unknown-H')")
         if self.nu0 is not None and len(self.nu0) != n:
             raise ValueError(f"nu0 has {len(self.nu0)} rates for {n} wheels")
+        if self.model.I_w is not None and np.ndim(self.model.I_w) != 0 and len(self.model.I_w) != n:
+            raise ValueError(f"model.I_w has {len(self.model.I_w)} spin inertias for {n} wheels")
+
+    @property
+    def model_J_B(self) -> np.ndarray:
+        """The locked inertia (3, 3) [kg m^2] the estimator uses: ``model.J_B`` or the truth's."""
+        return self.spacecraft.J_B_array if self.model.J_B is None else np.array(self.model.J_B, dtype=float)
+
+    @property
+    def model_I_w(self) -> float | np.ndarray:
+        """The spin inertia the estimator and planner use [kg m^2]: a float, or (n,) per wheel."""
+        I_w = self.spacecraft.I_w if self.model.I_w is None else self.model.I_w
+        return float(I_w) if np.ndim(I_w) == 0 else np.array(I_w, dtype=float)
+
+    @property
+    def model_sensors(self) -> SensorConfig:
+        """The noise levels behind R: the sensors' own unless ``model`` sets them."""
+        changes = {k: getattr(self.model, k) for k in ("sigma_gyro", "sigma_wheel") if getattr(self.model, k) is not None}
+        return dataclasses.replace(self.sensors, **changes)
 
     def replace(self, **changes) -> "Scenario":
         return dataclasses.replace(self, **changes)

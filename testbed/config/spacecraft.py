@@ -1,8 +1,10 @@
 """Spacecraft configuration: locked inertia, wheel axes and wheel properties, and presets.
 
-All quantities are SI and resolved in the bus frame B, whose origin is the system centre
-of mass. ``J_B`` is the *locked* (composite) inertia of bus plus wheels about that point,
-the ``J`` of the paper's eq. (1).
+All quantities are SI and resolved in the bus frame B; positions are relative to the system
+centre of mass. ``J_B`` is the *locked* (composite) inertia of bus plus wheels about that
+point, the ``J`` of the paper's eq. (1). A spacecraft read from an MJCF file
+(:mod:`testbed.config.mjcf_reader`) carries the file's path in ``mjcf``: its MuJoCo truth is
+compiled from that file, and the numbers here are what was read from it.
 """
 
 from __future__ import annotations
@@ -11,7 +13,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from testbed.config.validation import is_numeric, require_limit, require_matrix, require_nonnegative, require_number
+from testbed.config.validation import (is_numeric, require_limit, require_matrix, require_nonnegative, require_number,
+                                       require_per_wheel)
 from testbed.geometry import axes_from_rows, check_wheel_set, inertia_problem, triangle_problem, unit_axes
 
 
@@ -27,15 +30,16 @@ class SpacecraftConfig:
         Locked inertia of bus plus wheels about the system centre of mass (eq. 1).
     spin_axes_B : (n, 3) nested tuple
         True wheel spin axes (the paper's theta); normalised on use.
-    I_w : float [kg m^2]
-        Wheel inertia about its spin axis (the paper's I_w).
-    I_transverse : float [kg m^2]
+    I_w : float or (n,) tuple [kg m^2]
+        Wheel inertia about its spin axis (the paper's I_w), one for every wheel or one per wheel.
+    I_transverse : float or (n,) tuple [kg m^2]
         Wheel inertia about any axis through its centre normal to the spin axis; a rigid
         axisymmetric wheel has ``I_transverse >= I_w / 2``.
-    wheel_mass : float [kg]
+    wheel_mass : float or (n,) tuple [kg]
     wheel_positions_B : (n, 3) nested tuple [m] or None
         Wheel centres relative to the system centre of mass; None puts them all there.
     bus_mass : float [kg]
+        Everything but the wheels (bus and the appendages fixed to it).
     max_wheel_torque : float [N m]
         Motor torque limit per wheel (inf: none, the paper's assumption).
     max_wheel_speed : float [rad/s]
@@ -47,6 +51,9 @@ class SpacecraftConfig:
     allow_nonphysical_inertia : bool
         Accept a ``J_B`` (or a bus remainder) whose principal moments violate A + B >= C.
         No rigid body has such an inertia; the paper's does (see ``note``).
+    mjcf : str or None
+        Absolute path of the MJCF file the spacecraft was read from (the MuJoCo truth is
+        compiled from it), or None: the truth is built from these numbers.
     note : str
         Where the numbers come from and anything unusual about them.
     """
@@ -64,6 +71,7 @@ class SpacecraftConfig:
     wheel_coulomb_friction: float = 0.0
     wheel_viscous_friction: float = 0.0
     allow_nonphysical_inertia: bool = False
+    mjcf: str | None = None
     note: str = field(default="", compare=False)
 
     def __post_init__(self) -> None:
@@ -73,8 +81,9 @@ class SpacecraftConfig:
             raise ValueError(f"spin_axes_B must be a list of 3-vectors, got {self.spin_axes_B!r}")
         check_wheel_set(unit_axes(axes_from_rows(axes)))
         n = axes.shape[0]
-        for name in ("I_w", "I_transverse", "wheel_mass", "bus_mass"):
-            require_number(getattr(self, name), name)
+        for name in ("I_w", "I_transverse", "wheel_mass"):
+            require_per_wheel(getattr(self, name), name, n)
+        require_number(self.bus_mass, "bus_mass")
         for name in ("max_wheel_torque", "max_wheel_speed"):
             require_limit(getattr(self, name), name)
         for name in ("wheel_coulomb_friction", "wheel_viscous_friction"):
@@ -82,13 +91,17 @@ class SpacecraftConfig:
         if self.wheel_coulomb_friction >= self.max_wheel_torque:
             raise ValueError(f"wheel_coulomb_friction = {self.wheel_coulomb_friction} N m must be below "
                              f"max_wheel_torque = {self.max_wheel_torque} N m, or the wheels can never turn")
-        if self.I_transverse < 0.5 * self.I_w:
+        thin = np.flatnonzero(self.I_transverse_array < 0.5 * self.I_w_array)
+        if thin.size:
+            i = int(thin[0])
             raise ValueError(
-                f"I_transverse = {self.I_transverse} < I_w / 2 = {0.5 * self.I_w}: "
+                f"wheel {i + 1}: I_transverse = {self.I_transverse_array[i]} < I_w / 2 = {0.5 * self.I_w_array[i]}: "
                 "no rigid axisymmetric wheel has that; raise I_transverse"
             )
         if self.wheel_positions_B is not None:
             require_matrix(self.wheel_positions_B, (n, 3), "wheel_positions_B")
+        if self.mjcf is not None and not isinstance(self.mjcf, str):
+            raise ValueError(f"mjcf must be a path (a string) or None, got {self.mjcf!r}")
         if not isinstance(self.allow_nonphysical_inertia, bool):
             raise ValueError(f"allow_nonphysical_inertia must be true or false, got {self.allow_nonphysical_inertia!r}")
         for label, M in (("J_B", J), ("the bus (J_B minus the wheels)", self.bus_inertia_B())):
@@ -118,6 +131,21 @@ class SpacecraftConfig:
         return unit_axes(axes_from_rows(self.spin_axes_B))
 
     @property
+    def I_w_array(self) -> np.ndarray:
+        """Spin inertia of each wheel (n,) [kg m^2]."""
+        return np.broadcast_to(np.array(self.I_w, dtype=float), (self.n_wheels,)).copy()
+
+    @property
+    def I_transverse_array(self) -> np.ndarray:
+        """Transverse inertia of each wheel (n,) [kg m^2]."""
+        return np.broadcast_to(np.array(self.I_transverse, dtype=float), (self.n_wheels,)).copy()
+
+    @property
+    def wheel_mass_array(self) -> np.ndarray:
+        """Mass of each wheel (n,) [kg]."""
+        return np.broadcast_to(np.array(self.wheel_mass, dtype=float), (self.n_wheels,)).copy()
+
+    @property
     def positions_B(self) -> np.ndarray:
         """Wheel centres (n, 3) [m]."""
         if self.wheel_positions_B is None:
@@ -132,11 +160,14 @@ class SpacecraftConfig:
     def wheel_inertia_B(self, i: int) -> np.ndarray:
         """Inertia (3, 3) of wheel i about its own centre, in the bus frame."""
         a = self.G_B[:, i]
-        return self.I_transverse * np.eye(3) + (self.I_w - self.I_transverse) * np.outer(a, a)
+        I_s, I_t = self.I_w_array[i], self.I_transverse_array[i]
+        return I_t * np.eye(3) + (I_s - I_t) * np.outer(a, a)
 
     def bus_com_B(self) -> np.ndarray:
         """Bus centre of mass (3,) that puts the system centre of mass at the origin."""
-        return -self.wheel_mass * self.positions_B.sum(axis=0) / self.bus_mass
+        if np.ndim(self.wheel_mass) == 0:
+            return -self.wheel_mass * self.positions_B.sum(axis=0) / self.bus_mass
+        return -(self.wheel_mass_array @ self.positions_B) / self.bus_mass
 
     def bus_inertia_B(self) -> np.ndarray:
         """Bus inertia (3, 3) about its own centre of mass such that the locked total is J_B."""
@@ -144,8 +175,8 @@ class SpacecraftConfig:
             return m * (r @ r * np.eye(3) - np.outer(r, r))
 
         J = self.J_B_array.copy()
-        for i, r in enumerate(self.positions_B):
-            J -= self.wheel_inertia_B(i) + shift(self.wheel_mass, r)
+        for i, (m, r) in enumerate(zip(self.wheel_mass_array, self.positions_B)):
+            J -= self.wheel_inertia_B(i) + shift(m, r)
         return J - shift(self.bus_mass, self.bus_com_B())
 
 

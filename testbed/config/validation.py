@@ -69,3 +69,17 @@ def require_matrix(value, shape: tuple[int, ...], name: str) -> np.ndarray:
     if not np.all(np.isfinite(a)):
         raise ValueError(f"{name} contains NaN or inf: {value!r}")
     return a
+
+
+def require_per_wheel(value, name: str, n: int) -> np.ndarray:
+    """A number > 0 for every wheel or a list of n numbers > 0, as an (n,) float array."""
+    if _is_real(value):
+        return np.full(n, require_number(value, name))
+    if not is_numeric(value) or np.ndim(value) != 1:
+        raise ValueError(f"{name} must be a number or a list of {n} numbers (one per wheel), got {value!r}")
+    a = np.array(value, dtype=float)
+    if a.size != n:
+        raise ValueError(f"{name} has {a.size} values for {n} wheels")
+    for i, x in enumerate(a):
+        require_number(float(x), f"{name}[{i}]")
+    return a

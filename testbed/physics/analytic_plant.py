@@ -1,10 +1,10 @@
 """Analytic twin: the paper's eqs. (1)-(3) and attitude kinematics, integrated with DOP853.
 
-State ``x = [omega_BN_B (3), nu (n), q_BN (4)]``. With ``h = I_w G_B nu`` and the commanded
-``nu_dot``:
+State ``x = [omega_BN_B (3), nu (n), q_BN (4)]``. With ``A = G_B diag(I_w)`` (the paper's
+``J_alpha = I_w G_B`` for one spin inertia), ``h = A nu`` and the commanded ``nu_dot``:
 
     nu_dot    = u                                               (eq. 5, as commanded)
-    omega_dot = -J^-1 [ omega x (J omega + h) + I_w G_B u ]     (eqs. 2-3)
+    omega_dot = -J^-1 [ omega x (J omega + h) + A u ]           (eqs. 2-3)
     q_dot     = 1/2 q (x) [0, omega]
 
 This shares no code with the MuJoCo plant beyond the configuration.
@@ -34,7 +34,7 @@ class AnalyticPlant:
         self._J = cfg.J_B_array
         self._J_inv = np.linalg.inv(self._J)
         self.G_B = cfg.G_B
-        self._A = cfg.I_w * self.G_B  # J_alpha(theta), eq. (3)
+        self._A = self.G_B * cfg.I_w_array  # J_alpha(theta), eq. (3), column i = I_wi a_i
         # The twin applies every command exactly and models no limits (the paper's plant).
         self.last_drive_error_ = self.drive_error_max_ = 0.0
         self.clipped_commands_ = 0

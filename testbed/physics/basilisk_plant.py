@@ -68,7 +68,7 @@ def basilisk_problem(cfg: SpacecraftConfig) -> str | None:
     """Why Basilisk cannot simulate ``cfg`` faithfully, or None.
 
     Basilisk refuses a hub inertia that violates the triangle inequality, and this plant
-    models neither wheel friction nor torque or speed limits.
+    models neither wheel friction nor torque or speed limits nor unequal wheels.
     """
     why = triangle_problem(cfg.J_B_array)
     if why is not None:
@@ -82,6 +82,9 @@ def basilisk_problem(cfg: SpacecraftConfig) -> str | None:
     if np.isfinite(cfg.max_wheel_torque) or np.isfinite(cfg.max_wheel_speed):
         return (f"max_wheel_torque = {cfg.max_wheel_torque} and max_wheel_speed = "
                 f"{cfg.max_wheel_speed} must both be inf: the Basilisk plant does not model wheel limits")
+    if np.ndim(cfg.I_w) != 0 or np.ndim(cfg.wheel_mass) != 0:
+        return (f"I_w = {cfg.I_w!r} and wheel_mass = {cfg.wheel_mass!r} must be one number for every wheel: "
+                "the Basilisk plant models identical wheels")
     return None
 
 

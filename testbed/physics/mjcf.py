@@ -1,14 +1,22 @@
-"""MJCF/MjSpec construction of the spacecraft: a free bus and n hinge-driven wheels.
+"""MJCF of the spacecraft: built from a configuration with MjSpec, or compiled from a user's file.
 
-Each wheel body is oriented with ``zaxis`` = its true spin axis, so its hinge axis is the
-body z axis and its inertia is diagonal (I_t, I_t, I_s) there. The bus body carries the
-rest of the locked inertia, ``SpacecraftConfig.bus_inertia_B()``, with its centre of mass
-placed so that the system centre of mass is the bus-frame origin.
+Built (:func:`build_spec`): each wheel body is oriented with ``zaxis`` = its true spin axis,
+so its hinge axis is the body z axis and its inertia is diagonal (I_t, I_t, I_s) there. The
+bus body carries the rest of the locked inertia, ``SpacecraftConfig.bus_inertia_B()``, with
+its centre of mass placed so that the system centre of mass is the bus-frame origin.
 
 MuJoCo's compiler refuses principal moments that violate A + B >= C. A configuration that
-explicitly allows such an inertia (the paper's) is compiled with a placeholder bus inertia,
-and the exact one is then written into ``model.body_inertia``/``body_iquat`` followed by
-``mj_setConst`` (see NOTES-pinned-versions.md).
+explicitly allows such an inertia (the paper's) is compiled with a placeholder bus inertia;
+the exact principal moments and frame go into ``<custom><numeric name="exact_bus_inertia">``
+and are written into ``model.body_inertia``/``body_iquat`` after compiling, followed by
+``mj_setConst`` (:func:`testbed.config.mjcf_reader.apply_exact_bus_inertia`; see
+NOTES-pinned-versions.md).
+
+A spacecraft read from an MJCF file (``SpacecraftConfig.mjcf``) is compiled from that file
+itself, not rebuilt: the truth is exactly the user's model (:mod:`testbed.config.mjcf_reader`).
+
+:func:`export_model` writes MJCF at full precision (``compiler.savecompiled = false``: every
+number as held, 17 significant digits), so loading a shipped model is running its preset.
 """
 
 from __future__ import annotations
@@ -19,6 +27,8 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from testbed.config.mjcf_reader import (EXACT_BUS_INERTIA, apply_exact_bus_inertia, compile_mjcf,
+                                        spacecraft_from_model, wheel_layout)
 from testbed.config.spacecraft import SpacecraftConfig
 
 MODELS_DIR = Path(__file__).resolve().parents[2] / "models"
@@ -49,7 +59,8 @@ class BusInertia:
 
 
 def build_spec(cfg: SpacecraftConfig, dt: float = 0.01, integrator: str = "RK4") -> mujoco.MjSpec:
-    """MjSpec of ``cfg``. With a non-physical bus the bus inertia is a placeholder."""
+    """MjSpec of ``cfg``. With a non-physical bus the bus inertia is a placeholder and the exact
+    one is in the numeric ``exact_bus_inertia`` (principal moments, then iquat)."""
     if integrator not in INTEGRATORS:
         raise ValueError(f"integrator must be one of {sorted(INTEGRATORS)}, got {integrator!r}")
     spec = mujoco.MjSpec()
@@ -70,18 +81,21 @@ def build_spec(cfg: SpacecraftConfig, dt: float = 0.01, integrator: str = "RK4")
     # Placeholder satisfying the triangle inequality; the exact moments go in after compiling.
     bus.inertia = bus_I.moments if cfg.is_physical else np.full(3, bus_I.moments.mean())
     bus.explicitinertial = True
+    if not cfg.is_physical:
+        spec.add_numeric(name=EXACT_BUS_INERTIA, data=np.concatenate([bus_I.moments, bus_I.iquat]), size=7)
     bus.add_site(name=IMU_SITE, pos=[0, 0, 0])
     half = 0.5 * np.sqrt(np.maximum(bus_I.moments.sum() / 2 - bus_I.moments, 1e-6) * 6 / cfg.bus_mass)
     bus.add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, size=half, contype=0, conaffinity=0, rgba=[0.7, 0.7, 0.75, 0.4])
 
-    for i, (a, r) in enumerate(zip(cfg.G_B.T, cfg.positions_B)):
+    wheels = zip(cfg.G_B.T, cfg.positions_B, cfg.wheel_mass_array, cfg.I_transverse_array, cfg.I_w_array)
+    for i, (a, r, mass, I_t, I_s) in enumerate(wheels):
         w = bus.add_body(name=wheel_name(i), pos=r)
         w.alt.type = mujoco.mjtOrientation.mjORIENTATION_ZAXIS
         w.alt.zaxis = a
-        w.mass = cfg.wheel_mass
+        w.mass = mass
         w.ipos = [0, 0, 0]
         w.iquat = [1, 0, 0, 0]
-        w.inertia = [cfg.I_transverse, cfg.I_transverse, cfg.I_w]
+        w.inertia = [I_t, I_t, I_s]
         w.explicitinertial = True
         w.add_joint(name=f"{wheel_name(i)}_hinge", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 0, 1],
                     damping=cfg.wheel_viscous_friction, frictionloss=cfg.wheel_coulomb_friction)
@@ -105,66 +119,87 @@ def build_spec(cfg: SpacecraftConfig, dt: float = 0.01, integrator: str = "RK4")
     return spec
 
 
-def set_exact_bus_inertia(model: mujoco.MjModel, cfg: SpacecraftConfig) -> None:
-    """Write the exact bus inertia into a compiled model and recompute derived constants."""
-    bus_I = BusInertia.of(cfg.bus_inertia_B())
-    bid = model.body(BUS).id
-    model.body_inertia[bid] = bus_I.moments
-    model.body_iquat[bid] = bus_I.iquat
-    data = mujoco.MjData(model)
-    mujoco.mj_setConst(model, data)
+def build_model(cfg: SpacecraftConfig, dt: float | None = None, integrator: str | None = None) -> mujoco.MjModel:
+    """Compiled MuJoCo model of ``cfg`` whose locked inertia is exactly ``cfg.J_B``.
 
-
-def build_model(cfg: SpacecraftConfig, dt: float = 0.01, integrator: str = "RK4") -> mujoco.MjModel:
-    """Compiled MuJoCo model of ``cfg`` whose locked inertia is exactly ``cfg.J_B``."""
-    model = build_spec(cfg, dt, integrator).compile()
-    if not cfg.is_physical:
-        set_exact_bus_inertia(model, cfg)
+    A configuration built here gets ``dt`` [s] (default 0.01) and ``integrator`` (default
+    "RK4"). One read from an MJCF file is compiled from it, with the file's time step and
+    integrator unless ``dt`` or ``integrator`` is given; it must still match the file.
+    """
+    if cfg.mjcf is None:
+        model = build_spec(cfg, 0.01 if dt is None else dt, "RK4" if integrator is None else integrator).compile()
+        apply_exact_bus_inertia(model, model.body(BUS).id)
+        return model
+    if integrator is not None and integrator not in INTEGRATORS:
+        raise ValueError(f"integrator must be one of {sorted(INTEGRATORS)}, got {integrator!r}")
+    model = compile_mjcf(cfg.mjcf)
+    _require_same(cfg, spacecraft_from_model(model, cfg.mjcf))
+    if dt is not None:
+        model.opt.timestep = dt
+    if integrator is not None:
+        model.opt.integrator = INTEGRATORS[integrator]
     return model
 
 
-def load_model_file(path: str | Path, cfg: SpacecraftConfig) -> mujoco.MjModel:
-    """Load an MJCF written by :func:`export_model` and apply ``cfg``'s exact bus inertia."""
-    model = mujoco.MjModel.from_xml_path(str(path))
-    if not cfg.is_physical:
-        set_exact_bus_inertia(model, cfg)
-    return model
+def _require_same(cfg: SpacecraftConfig, read: SpacecraftConfig) -> None:
+    """Refuse a configuration changed after it was read from its MJCF (the truth would differ)."""
+    def close(a, b) -> bool:  # to 1e-12 of the largest entry; inf equals inf
+        a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+        finite = np.abs(b[np.isfinite(b)])
+        scale = finite.max() if finite.size else 1.0
+        return a.shape == b.shape and bool(np.all(np.isclose(a, b, rtol=0, atol=1e-12 * scale)))
+
+    for field in ("J_B_array", "G_B", "I_w_array", "max_wheel_torque", "wheel_coulomb_friction",
+                  "wheel_viscous_friction"):
+        if not close(getattr(cfg, field), getattr(read, field)):
+            raise ValueError(f"spacecraft {cfg.name!r}: {field.removesuffix('_array')} differs from its MJCF file "
+                             f"{cfg.mjcf}; the truth is the file: edit the file, or give the filter's model in [model]")
 
 
 def export_model(cfg: SpacecraftConfig, path: str | Path) -> None:
-    """Write ``cfg`` as MJCF, noting a placeholder bus inertia when there is one."""
-    xml = build_spec(cfg).to_xml()
+    """Write ``cfg`` as MJCF at full precision, with a header saying how to load it."""
+    spec = build_spec(cfg)
+    spec.compiler.savecompiled = False  # every number as held, not 6 significant digits
+    spec.comment = _header(cfg, spec)
+    Path(path).write_text(spec.to_xml())
+
+
+def _header(cfg: SpacecraftConfig, spec: mujoco.MjSpec) -> str:
+    lines = [f"Spacecraft {cfg.name!r}: {cfg.note}",
+             f"Written by `testbed export-model {cfg.name} FILE.xml` at full precision.",
+             "Bus: the body with the free joint. Wheels: the hinges, in order, each driven by one motor."]
     if not cfg.is_physical:
-        bus_I = BusInertia.of(cfg.bus_inertia_B())
-        comment = (
-            "<!-- The bus <inertial> below is a placeholder: the configured inertia violates the\n"
-            "     triangle inequality, which MuJoCo's compiler refuses. testbed.physics.mjcf.load_model_file\n"
-            f"     writes the exact principal moments {np.array2string(bus_I.moments, precision=17)}\n"
-            "     into model.body_inertia after compiling. "
-            + cfg.note.replace("--", "-") + " -->\n"
-        )
-        head, sep, rest = xml.partition(">\n")
-        xml = head + sep + comment + rest
-    Path(path).write_text(xml)
-
-
-def spin_axes_from_model(model: mujoco.MjModel) -> np.ndarray:
-    """Compiled (normalised) spin axes (3, n) in the bus frame, read back from the model."""
-    n = model.nu
-    G = np.empty((3, n))
-    for i in range(n):
-        body = model.body(wheel_name(i))
-        R = np.empty(9)
-        mujoco.mju_quat2Mat(R, body.quat)
-        jnt = model.joint(f"{wheel_name(i)}_hinge")
-        G[:, i] = R.reshape(3, 3) @ jnt.axis
-    return G
+        placeholder = locked_inertia(spec.compile())  # before the exact inertia goes in
+        lines += [
+            "The bus <inertial> below is a PLACEHOLDER: this J violates the triangle inequality,",
+            "which MuJoCo's compiler refuses and no rigid body has. Loaded in plain MuJoCo, the model has",
+            f"the placeholder: a locked inertia of about diag({', '.join(f'{x:.2g}' for x in np.diag(placeholder))}) kg m^2 "
+            f"(diagonal {', '.join(f'{x:.4g}' for x in np.diag(placeholder))}),",
+            f"not diag({', '.join(f'{x:g}' for x in np.diag(cfg.J_B_array))}).",
+            f'The exact bus principal moments and frame (iquat) are in <numeric name="{EXACT_BUS_INERTIA}">.',
+            "The testbed applies them itself (a scenario's [spacecraft] mjcf, or the model option of testbed run).",
+            "In plain MuJoCo, one line of Python:",
+            f'import mujoco; m = mujoco.MjModel.from_xml_path("FILE.xml"); d = m.numeric("{EXACT_BUS_INERTIA}").data; '
+            f'b = m.body("{BUS}"); b.inertia[:], b.iquat[:] = d[:3], d[3:]; mujoco.mj_setConst(m, mujoco.MjData(m))',
+            "Without that line, plain MuJoCo simulates the placeholder.",
+        ]
+    return "\n     ".join(line.replace("--", "-") for line in lines)  # "--" may not appear in an XML comment
 
 
 def locked_inertia(model: mujoco.MjModel) -> np.ndarray:
-    """Rotational block of the free joint's mass matrix: locked inertia about the bus origin, bus frame."""
+    """Locked inertia (3, 3) [kg m^2] about the system centre of mass, bus frame, from the mass matrix.
+
+    The rotational block of the free joint's mass matrix is the locked inertia about the bus
+    origin; the parallel-axis term of the total mass moves it to the centre of mass. A second
+    computation beside the reader's sum over bodies.
+    """
+    lay = wheel_layout(model)
     data = mujoco.MjData(model)
+    adr = model.jnt_qposadr[lay.free]
+    data.qpos[adr:adr + 7] = [0, 0, 0, 1, 0, 0, 0]
     mujoco.mj_forward(model, data)
     M = np.zeros((model.nv, model.nv))
     mujoco.mj_fullM(model, data, M)
-    return M[3:6, 3:6].copy()
+    dof = model.jnt_dofadr[lay.free]
+    c = data.subtree_com[lay.bus]
+    return M[dof + 3:dof + 6, dof + 3:dof + 6] - model.body_subtreemass[lay.bus] * (c @ c * np.eye(3) - np.outer(c, c))

@@ -33,32 +33,41 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from testbed.physics.mjcf import build_model, spin_axes_from_model, wheel_name
-from testbed.physics.plant import PlantInstability, PlantState, initial_state, steps_in
+from testbed.config.mjcf_reader import spin_axes, wheel_layout
 from testbed.config.spacecraft import SpacecraftConfig
+from testbed.physics.mjcf import build_model
+from testbed.physics.plant import PlantInstability, PlantState, initial_state, steps_in
 
 ZERO_MOMENTUM = 1e-12  # |H| [N m s] below which the hold-torque path is exact
 
 
 class MujocoPlant:
-    """Free bus plus hinge wheels in MuJoCo, driven by wheel-acceleration commands."""
+    """Free bus plus hinge wheels in MuJoCo, driven by wheel-acceleration commands.
+
+    The model is built from ``cfg``, or compiled from ``cfg.mjcf`` (a user's MJCF, with its own
+    time step and integrator unless ``dt`` or ``integrator`` is given). The bus is the body with
+    the free joint, the wheels its hinges, each driven by its motor (torque = gear x gain x ctrl);
+    see :mod:`testbed.config.mjcf_reader`.
+    """
 
     engine = "mujoco"
 
-    def __init__(self, cfg: SpacecraftConfig, dt: float = 0.01, integrator: str = "RK4"):
+    def __init__(self, cfg: SpacecraftConfig, dt: float | None = None, integrator: str | None = None):
         self.cfg = cfg
-        self.dt = dt
         self.model = build_model(cfg, dt, integrator)
+        self.dt = float(self.model.opt.timestep)
         self.data = mujoco.MjData(self.model)
-        n = cfg.n_wheels
-        self._dofs = np.array([self.model.jnt_dofadr[self.model.joint(f"{wheel_name(i)}_hinge").id]
-                               for i in range(n)])
-        self._qpos_w = np.array([self.model.jnt_qposadr[self.model.joint(f"{wheel_name(i)}_hinge").id]
-                                 for i in range(n)])
-        self._H_adr = self.model.sensor_adr[self.model.sensor("H_N").id]
-        self._passive = bool(np.any(self.model.dof_damping) or np.any(self.model.dof_frictionloss))
+        m = self.model
+        lay = wheel_layout(m)
+        self._bus = lay.bus
+        q, v = m.jnt_qposadr[lay.free], m.jnt_dofadr[lay.free]
+        self._q_BN, self._omega = slice(q + 3, q + 7), slice(v + 3, v + 6)
+        self._dofs = m.jnt_dofadr[list(lay.hinges)]
+        self._act = np.array(lay.actuators)
+        self._torque_per_ctrl = lay.torque_per_ctrl
+        self._passive = bool(np.any(m.dof_damping) or np.any(m.dof_frictionloss))
         #: True spin axes (3, n) as MuJoCo compiled them; the truth for the estimators.
-        self.G_B = spin_axes_from_model(self.model)
+        self.G_B = spin_axes(m, lay)
         self.reset()
 
     # ------------------------------------------------------------------ state
@@ -66,8 +75,8 @@ class MujocoPlant:
         omega, nu, q = initial_state(self.cfg, omega_BN_B, nu, q_BN)
         m, d = self.model, self.data
         mujoco.mj_resetData(m, d)
-        d.qpos[3:7] = q
-        d.qvel[3:6] = omega
+        d.qpos[self._q_BN] = q
+        d.qvel[self._omega] = omega
         d.qvel[self._dofs] = nu
         mujoco.mj_forward(m, d)
         self._forwarded = True
@@ -93,14 +102,16 @@ class MujocoPlant:
             self._forwarded = True
 
     def _H_N(self) -> np.ndarray:
-        return self.data.sensordata[self._H_adr:self._H_adr + 3].copy()
+        """Total angular momentum about the centre of mass (the subtree of the bus) [N m s], in N."""
+        mujoco.mj_subtreeVel(self.model, self.data)  # a subtreeangmom sensor is not required
+        return self.data.subtree_angmom[self._bus].copy()
 
     @property
     def state(self) -> PlantState:
         self._forward()
         d = self.data
-        return PlantState(float(d.time), d.qvel[3:6].copy(), d.qvel[self._dofs].copy(),
-                          d.qpos[3:7].copy(), self._H_N())
+        return PlantState(float(d.time), d.qvel[self._omega].copy(), d.qvel[self._dofs].copy(),
+                          d.qpos[self._q_BN].copy(), self._H_N())
 
     # ------------------------------------------------------------------ drive
     def _set_torque(self, a_des: np.ndarray, h: float) -> bool:
@@ -113,9 +124,10 @@ class MujocoPlant:
         cfg, d = self.cfg, self.data
         nu = d.qvel[self._dofs]
         a = np.clip(a_des, (-cfg.max_wheel_speed - nu) / h, (cfg.max_wheel_speed - nu) / h)
-        tau = d.ctrl + self._W @ (a - d.qacc[self._dofs])
-        d.ctrl[:] = np.clip(tau, -cfg.max_wheel_torque, cfg.max_wheel_torque)
-        return bool(np.any(a != a_des) or np.any(d.ctrl != tau))
+        tau = self._torque_per_ctrl * d.ctrl[self._act] + self._W @ (a - d.qacc[self._dofs])
+        tau_applied = np.clip(tau, -cfg.max_wheel_torque, cfg.max_wheel_torque)
+        d.ctrl[self._act] = tau_applied / self._torque_per_ctrl
+        return bool(np.any(a != a_des) or np.any(tau_applied != tau))
 
     def step(self, nu_dot_cmd, duration: float) -> PlantState:
         u = np.asarray(nu_dot_cmd, dtype=float)

@@ -5,14 +5,23 @@ from __future__ import annotations
 import numpy as np
 
 
-def paper_nominal(t: float) -> np.ndarray:
-    """The paper's nominal wheel acceleration D(t) (4,) [rad/s^2], Section 4."""
-    return np.array([0.0, np.sin(0.05 * t + np.pi / 2), np.sin(0.01 * t + np.pi / 4), 0.0])
+def paper_nominal(t: float, n_wheels: int = 4) -> np.ndarray:
+    """The paper's nominal wheel acceleration D(t) (n,) [rad/s^2], Section 4.
 
-
-def test_excitation(t: float) -> np.ndarray:
-    """A fixed smooth excitation n(t) (4,) [rad/s^2] of order 0.5, for the cross-check.
-
-    Incommensurate frequencies so the wheel rates visit all of wheel space.
+    The paper has four wheels; wheels beyond the fourth get 0 (a stand-in until a nominal
+    command for n wheels exists).
     """
-    return 0.5 * np.array([np.sin(0.02 * t), np.cos(0.013 * t), np.sin(0.007 * t + 1.0), np.cos(0.03 * t)])
+    D = np.zeros(n_wheels)
+    D[:4] = [0.0, np.sin(0.05 * t + np.pi / 2), np.sin(0.01 * t + np.pi / 4), 0.0]
+    return D
+
+
+def test_excitation(t: float, n_wheels: int = 4) -> np.ndarray:
+    """A fixed smooth excitation n(t) (n,) [rad/s^2] of order 0.5, for the cross-check.
+
+    Incommensurate frequencies so the wheel rates visit all of wheel space; wheels beyond
+    the fourth get sines of 0.017, 0.023, ... rad/s.
+    """
+    first = [np.sin(0.02 * t), np.cos(0.013 * t), np.sin(0.007 * t + 1.0), np.cos(0.03 * t)]
+    more = [np.sin((0.017 + 0.006 * k) * t + 0.5 * k) for k in range(n_wheels - 4)]
+    return 0.5 * np.array(first + more)

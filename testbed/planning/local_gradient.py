@@ -6,7 +6,7 @@ from collections import deque
 
 import numpy as np
 
-from estimators.regressor import as_wheel_rates, require_positive
+from estimators.regressor import as_wheel_rates, require_positive, spin_inertia_scale
 
 
 def excitation_objective(nu_window: np.ndarray, I_w: float) -> tuple[float, np.ndarray]:
@@ -54,16 +54,17 @@ class LocalGradient:
 
     Parameters
     ----------
-    I_w : float
-        Wheel spin inertia [kg m^2].
+    I_w : float or (n,) array
+        Wheel spin inertia [kg m^2], common or per wheel; per-wheel inertias ``I_ref s`` enter
+        :func:`excitation_objective` as the scaled rates ``s nu`` with ``I_ref``.
     gain : float
         ``|n|`` [rad/s^2], > 0.
     window : int
         ``Nb``, the number of samples in ``Q`` (eq. 14), >= 1.
     """
 
-    def __init__(self, I_w: float, gain: float = 1.0, window: int = 10):
-        self.I_w = require_positive("I_w", I_w)
+    def __init__(self, I_w: float | np.ndarray, gain: float = 1.0, window: int = 10):
+        self.I_w, self.inertia_scale = spin_inertia_scale(I_w)
         self.gain = require_positive("gain", gain)
         if not isinstance(window, (int, np.integer)) or window < 1:
             raise ValueError(f"window must be an integer >= 1 (samples), got {window!r}")
@@ -76,7 +77,8 @@ class LocalGradient:
         if self._history and self._history[-1].size != nu.size:
             raise ValueError(f"nu has {nu.size} wheel rates; earlier calls had {self._history[-1].size} (call reset())")
         self._history.append(nu.copy())
-        _, grad = excitation_objective(np.array(self._history), self.I_w)
+        _, grad = excitation_objective(np.array(self._history) * self.inertia_scale, self.I_w)
+        grad = grad * self.inertia_scale  # d f / d nu of the scaled rates
         norm = np.linalg.norm(grad)
         return np.zeros(nu.size) if norm == 0.0 else -self.gain / norm * grad
 

@@ -15,7 +15,7 @@ from estimators.covariance import (
     criterion_horizon_kron,
     criterion_value,
 )
-from estimators.regressor import as_covariance, as_theta, as_wheel_rates, require_positive
+from estimators.regressor import as_covariance, as_spin_inertia, as_theta, as_wheel_rates, require_positive, spin_inertia_scale
 from testbed.geometry import axes_from_theta, nullspace_projector
 from testbed.planning import rh_line
 from testbed.planning.protocol import as_command
@@ -70,6 +70,9 @@ class HorizonProblem:
     horizon : callable
         ``nus (Nc, n) -> (phi(P_k) (Nc,), gradient (Nc, n))``, see
         :func:`estimators.covariance.criterion_horizon_fn`.
+    inertia_scale : float or (n,) array
+        ``s`` of per-wheel spin inertias ``I_w = I_ref s``: ``horizon`` sees the scaled rates
+        ``s nu`` (see :func:`estimators.regressor.spin_inertia_scale`); 1.0 for one inertia.
     """
 
     nu0: np.ndarray
@@ -79,6 +82,7 @@ class HorizonProblem:
     rho: float
     phi_P0: float
     horizon: CriterionHorizon
+    inertia_scale: float | np.ndarray = 1.0
 
     def predicted_rates(self, n_seq: np.ndarray) -> np.ndarray:
         """``nu_1 .. nu_Nc`` (Nc, n) [rad/s] under the excitation sequence ``n_seq`` (Nc, n) (eq. 6)."""
@@ -93,7 +97,8 @@ class HorizonProblem:
         ``dJ/dn_m = -dT Gamma sum_{k>m} dJ/dnu_k + 2 rho n_m``.
         """
         n_seq = np.reshape(n_flat, (-1, self.nu0.size))
-        values, grad_nu = self.horizon(self.predicted_rates(n_seq))
+        values, grad_nu = self.horizon(self.predicted_rates(n_seq) * self.inertia_scale)
+        grad_nu = grad_nu * self.inertia_scale
         grad_tail = np.cumsum(grad_nu[::-1], axis=0)[::-1]  # row m: sum over nu_{m+1} .. nu_Nc
         cost = self.phi_P0 + values.sum() + self.rho * float(np.sum(n_seq**2))
         grad = -self.dT * grad_tail @ self.Gamma + 2.0 * self.rho * n_seq
@@ -143,7 +148,8 @@ class RecedingHorizon:
       makes the fit, the SVD or the cost fail; then the L-BFGS-B path, which checks every
       argument, takes over.
     * ``"lbfgs"``, and the fallback otherwise (the ``"logdet"`` and ``"maxeig"`` criteria,
-      more wheels, no Kronecker structure, a Newton solve that did not converge):
+      more wheels, per-wheel spin inertias, no Kronecker structure, a Newton solve that did
+      not converge):
       :class:`HorizonProblem` in all ``Nc n`` variables (the gradient's criterion part lies in
       the range of ``Gamma`` and the penalty pulls the rest to zero, so the optimum has
       ``Gamma n_k = n_k``), L-BFGS-B on the exact gradient from the
@@ -153,8 +159,10 @@ class RecedingHorizon:
 
     Parameters
     ----------
-    I_w : float
-        Wheel spin inertia [kg m^2].
+    I_w : float or (n,) array
+        Wheel spin inertia [kg m^2], common or per wheel. Per-wheel inertias ``I_ref s`` enter
+        through the scaled rates ``s nu`` (:func:`estimators.regressor.spin_inertia_scale`) and
+        the null space of ``G diag(s)``.
     R : (3, 3) array
         Measurement noise covariance used in the prediction (9).
     horizon : int
@@ -184,7 +192,7 @@ class RecedingHorizon:
 
     def __init__(
         self,
-        I_w: float,
+        I_w: float | np.ndarray,
         R: np.ndarray,
         horizon: int = 10,
         dT: float = 1.0,
@@ -196,9 +204,10 @@ class RecedingHorizon:
         newton_tol: float = 1e-3,
         criterion: str = "trace",
     ):
-        self.I_w = require_positive("I_w", I_w)
+        self.I_w = as_spin_inertia(I_w)
+        I_ref, self.inertia_scale = spin_inertia_scale(self.I_w)
         self.R = as_covariance(R, 3, "R")
-        self.kron = KronInformation(self.R, self.I_w)
+        self.kron = KronInformation(self.R, I_ref)
         if not isinstance(horizon, (int, np.integer)) or horizon < 1:
             raise ValueError(f"horizon must be an integer >= 1 (steps), got {horizon!r}")
         self.horizon = int(horizon)
@@ -218,7 +227,7 @@ class RecedingHorizon:
         as_criterion(criterion)
         self.criterion = criterion
         self._steps = np.arange(1, self.horizon + 1)[:, None] * self.dT
-        self.info_weights = self.I_w**2 * self.kron.R_inv_eigvals
+        self.info_weights = I_ref**2 * self.kron.R_inv_eigvals
         self.reset()
 
     def excitation_weight(self, t: float) -> float:
@@ -250,15 +259,18 @@ class RecedingHorizon:
     def problem(self, t: float, theta_hat: np.ndarray, P: np.ndarray | None, nu: np.ndarray, D: np.ndarray) -> HorizonProblem:
         """The problem (6)-(7) at time ``t`` [s] in all ``Nc n`` variables; arguments as in :meth:`plan`."""
         theta_hat, nu, D = self.check_arguments(theta_hat, P, nu, D)
+        if np.ndim(self.inertia_scale) and self.inertia_scale.size != nu.size:
+            raise ValueError(f"nu has {nu.size} wheel rates; I_w has {self.inertia_scale.size} spin inertias")
         horizon = criterion_horizon_fn(P, self.kron, self.criterion)
         return HorizonProblem(
             nu0=nu,
             D=D,
-            Gamma=nullspace_projector(axes_from_theta(theta_hat)),
+            Gamma=nullspace_projector(axes_from_theta(theta_hat), self.inertia_scale),
             dT=self.dT,
             rho=self.rho(t),
             horizon=horizon,
             phi_P0=criterion_value(P, self.criterion),  # after criterion_horizon_fn has checked P
+            inertia_scale=self.inertia_scale,
         )
 
     def line_problem(self, t: float, theta_hat: np.ndarray, P: np.ndarray | None, nu: np.ndarray,
@@ -280,7 +292,7 @@ class RecedingHorizon:
 
     def plan(self, t: float, theta_hat: np.ndarray, P: np.ndarray | None, nu: np.ndarray, D: np.ndarray) -> np.ndarray:
         """Solve (6)-(7) and return ``n(t|t)`` (n,) [rad/s^2]."""
-        newton = self.solver == "newton" and self.criterion == "trace"
+        newton = self.solver == "newton" and self.criterion == "trace" and np.ndim(self.inertia_scale) == 0
         result = self._plan_newton(t, theta_hat, P, nu, D) if newton else None
         if result is None:
             result = self._plan_lbfgs(t, theta_hat, P, nu, D)

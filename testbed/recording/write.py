@@ -14,7 +14,7 @@ Run recording (application ``testbed-run``)
 ``world/bus/box``               the bus (wireframe box)
 ``world/bus/axes_true``         true spin axes a_i (static arrows, green)
 ``world/bus/axes_estimated``    estimated axes from theta_hat (arrows that move, orange)
-``world/bus/h_B``               wheel momentum h_B = I_w sum nu_i a_i (eq. 4) [arrow]
+``world/bus/h_B``               wheel momentum h_B = sum I_wi nu_i a_i (eq. 4) [arrow]
 ``world/bus/J_omega_B``         bus momentum J omega [arrow]; with H = 0 it cancels h_B
 ``telemetry/omega_BN_B``        bus rate [rad/s], x y z
 ``telemetry/nu``                wheel rates [rad/s], one line per wheel
@@ -111,7 +111,7 @@ def write_run_recording(result, scn, path, command: str) -> Path:
     n_w = sc.n_wheels
     A_true = S.theta_true.reshape(n_w, 3)  # rows a_i
     J_B = sc.J_B_array
-    h_B = sc.I_w * S.nu @ A_true  # eq. (4)
+    h_B = (S.nu * sc.I_w_array) @ A_true  # eq. (4)
     J_omega_B = S.omega_BN_B @ J_B.T
     H_N = Rotation.from_quat(S.q_BN, scalar_first=True).apply(h_B + J_omega_B)  # eq. (1) in N
     t_cmd_s, n_cmd = t_s[: len(S.n)], S.n

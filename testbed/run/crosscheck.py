@@ -2,9 +2,11 @@
 
 Both plants receive, every ``command_dt`` seconds, the zero-order-hold command
 ``nu_dot = D(t_k) - Gamma(theta_hat_0) n(t_k)`` with the paper's nominal ``D``, a fixed
-excitation ``n`` and the paper's *initial estimate* of the axes in ``Gamma`` (so the
-excitation does move the bus). Two starts: from rest (H = 0, the paper's case) and from a
-tumble with spinning wheels (H != 0).
+excitation ``n`` and an *estimate* of the axes in ``Gamma`` (so the excitation does move the
+bus): the paper's initial estimate for the paper's four axes, otherwise every true axis
+tilted by about 3 degrees. Two starts: from rest (H = 0, the paper's case) and from a tumble
+with spinning wheels (H != 0). Any spacecraft with n >= 4 wheels, an MJCF one included
+(``testbed crosscheck --model FILE.xml``), meets the same targets.
 """
 
 from __future__ import annotations
@@ -14,14 +16,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from estimators.regressor import spin_inertia_scale
 from testbed.physics.nominal import paper_nominal, test_excitation
 from testbed.geometry import axes_from_rows, nullspace_projector, quat_angle
 from testbed.physics.analytic_plant import AnalyticPlant
 from testbed.physics.mujoco_plant import MujocoPlant
-from testbed.config.spacecraft import PAPER, PAPER_AXES_ESTIMATE_0, SpacecraftConfig
+from testbed.config.spacecraft import PAPER, PAPER_AXES, PAPER_AXES_ESTIMATE_0, SpacecraftConfig
+from testbed.geometry import unit_axes
 
 STARTS = {
     "rest": {"omega_BN_B": None, "nu": None},
+    # wheel rates repeat for more than four wheels
     "tumble": {"omega_BN_B": [0.01, -0.02, 0.015], "nu": [20.0, -30.0, 40.0, 10.0]},
 }
 
@@ -54,15 +59,18 @@ def run_start(start: str, duration: float, cfg: SpacecraftConfig = PAPER,
         raise ValueError(f"unknown start {start!r}; choose from {sorted(STARTS)}")
     if not np.isfinite(duration) or duration <= 0:
         raise ValueError(f"duration must be a positive number of seconds, got {duration}")
-    gamma = nullspace_projector(axes_from_rows(PAPER_AXES_ESTIMATE_0))
+    n = cfg.n_wheels
+    gamma = nullspace_projector(crosscheck_estimate(cfg), spin_inertia_scale(cfg.I_w)[1])
     truth, twin = MujocoPlant(cfg), AnalyticPlant(cfg)
-    states = [(truth.reset(**STARTS[start]), twin.reset(**STARTS[start]))]
+    omega0, nu0 = STARTS[start]["omega_BN_B"], STARTS[start]["nu"]
+    nu0 = None if nu0 is None else np.resize(nu0, n)
+    states = [(truth.reset(omega0, nu0), twin.reset(omega0, nu0))]
     wall = {"mujoco": 0.0, "analytic": 0.0}
     n_cmd = int(np.ceil(duration / command_dt - 1e-9))
     for k in range(n_cmd):
         t = k * command_dt
         h = min(command_dt, duration - t)
-        u = paper_nominal(t) - gamma @ test_excitation(t)
+        u = paper_nominal(t, n) - gamma @ test_excitation(t, n)
         t0 = time.perf_counter()
         s_mj = truth.step(u, h)
         t1 = time.perf_counter()
@@ -81,7 +89,7 @@ def run_start(start: str, duration: float, cfg: SpacecraftConfig = PAPER,
     )
     H0 = tr.H_N_mj[0]
     drift = np.linalg.norm(tr.H_N_mj - H0, axis=1).max()
-    scale = np.linalg.norm(H0) if np.linalg.norm(H0) > 0 else cfg.I_w * np.abs(tr.nu_mj).max()
+    scale = np.linalg.norm(H0) if np.linalg.norm(H0) > 0 else cfg.I_w_array.max() * np.abs(tr.nu_mj).max()
     max_omega = float(np.linalg.norm(tr.omega_mj, axis=1).max())
     summary = {
         "duration_s": float(duration),
@@ -97,6 +105,14 @@ def run_start(start: str, duration: float, cfg: SpacecraftConfig = PAPER,
     }
     summary["passes"] = passes(start, summary)
     return summary, tr
+
+
+def crosscheck_estimate(cfg: SpacecraftConfig) -> np.ndarray:
+    """The axes (3, n) in the cross-check's ``Gamma``: the paper's initial estimate for the paper's
+    axes, otherwise each true axis ``a_i`` moved by 0.05 towards the bus axis ``e_(i mod 3)`` (about 3 deg)."""
+    if cfg.n_wheels == 4 and np.array_equal(np.array(cfg.spin_axes_B, dtype=float), np.array(PAPER_AXES)):
+        return axes_from_rows(PAPER_AXES_ESTIMATE_0)
+    return unit_axes(cfg.G_B + 0.05 * np.eye(3)[:, np.arange(cfg.n_wheels) % 3])
 
 
 def passes(start: str, s: dict) -> bool:

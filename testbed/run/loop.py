@@ -8,10 +8,13 @@ At every control instant ``t_k = k control_dt`` (k = 0..N):
    ``y = C(q)^T H_N - J omega`` (eq. 8) with the measured wheel rates in the regressor
    (the true ones with ``estimator.regressor_rates = "true"``) and the total momentum H_N
    known from t = 0, the paper's assumption (an estimator that estimates H_N gets
-   ``-J omega`` and the measured attitude instead). A lost sample (dropout) is skipped; a
-   covariance that lost symmetry or definiteness is repaired;
+   ``-J omega`` and the measured attitude instead). ``J`` is the filter's model of the
+   locked inertia (``scn.model_J_B``), which a mismatch study sets apart from the truth's. A
+   lost sample (dropout) is skipped; a covariance that lost symmetry or definiteness is
+   repaired;
 2. for k < N the planner returns n_k (n = 0 for a step where it fails numerically) and the
-   plant holds ``nu_dot = D(t_k) - Gamma(theta_hat) n_k`` (eq. 5) until t_{k+1}.
+   plant holds ``nu_dot = D(t_k) - Gamma(theta_hat) n_k`` (eq. 5) until t_{k+1}; ``Gamma``
+   projects on the null space of the model's ``G diag(I_w)``.
 Every fault handled is counted in the summary and flagged in the series.
 """
 
@@ -26,7 +29,7 @@ import numpy as np
 from estimators.identifiability import cumulative_gram, weakest_information
 from estimators.measurement import measurement
 from estimators.protocol import Estimator, UpdateContext
-from estimators.regressor import regressor
+from estimators.regressor import regressor, spin_inertia_scale
 from estimators.unit_axes import project_unit_axes
 from testbed.config import Scenario
 from testbed.geometry import axes_from_theta, axis_angles_deg, nullspace_projector, quat_to_dcm, theta_from_axes
@@ -87,7 +90,9 @@ def run(scenario: Scenario, *, plant: Plant | None = None, estimator: Estimator 
     estimator = make_estimator(scn, R) if estimator is None else estimator
     planner = make_planner(scn, R) if planner is None else planner
     sensors = make_sensors(scn) if sensors is None else sensors
-    J = sc.J_B_array
+    J = scn.model_J_B
+    I_w = scn.model_I_w
+    I_ref, inertia_scale = spin_inertia_scale(I_w)
     G_true = plant.G_B
     theta_true = theta_from_axes(G_true)
 
@@ -137,7 +142,7 @@ def run(scenario: Scenario, *, plant: Plant | None = None, estimator: Estimator 
             if k == N:
                 break
             t = k * dt
-            D = paper_nominal(t)
+            D = paper_nominal(t, n_w)
             # Plan from the last sample that arrived (the nominal rates before any did).
             nu_meas = last_valid.nu if last_valid is not None else np.zeros(n_w)
             n, reason = _plan_or_reason(planner, t, theta_hat, P, nu_meas, D)
@@ -148,7 +153,7 @@ def run(scenario: Scenario, *, plant: Plant | None = None, estimator: Estimator 
                 faults["planner_fallbacks"] += 1
                 S["planner_fallback"][k] = True
                 n = np.zeros(n_w)
-            Gamma = nullspace_projector(axes_from_theta(theta_hat))
+            Gamma = nullspace_projector(axes_from_theta(theta_hat), inertia_scale)
             if np.isfinite(sc.max_wheel_speed):  # the speed limit as a constraint on the excitation
                 n, limited = limit_excitation(n, Gamma, nu_meas, D, dt, sc.max_wheel_speed)
                 faults["excitation_limited"] += limited
@@ -170,13 +175,14 @@ def run(scenario: Scenario, *, plant: Plant | None = None, estimator: Estimator 
 
     theta_error = S["theta_hat"] - theta_true
     absorbed = ~np.isnan(S["nu_regressor"][:, 0])
-    gram = cumulative_gram(np.where(absorbed[:, None], S["nu"], 0.0))
+    # The information in scaled rates, one reference inertia (estimators.regressor).
+    gram = cumulative_gram(np.where(absorbed[:, None], S["nu"] * inertia_scale, 0.0))
     series = RunSeries(
         **S, theta_true=theta_true, theta_error=theta_error,
         axis_error_deg=np.array([axis_angles_deg(axes_from_theta(th), G_true) for th in S["theta_hat"]]),
-        h_error=np.array([regressor(nu, sc.I_w) @ e for nu, e in zip(S["nu"], theta_error)]),
+        h_error=np.array([regressor(nu, I_w) @ e for nu, e in zip(S["nu"], theta_error)]),
         gram_eig=np.linalg.eigvalsh(gram),
-        info_min_eig=weakest_information(gram, R, sc.I_w, 1.0 / scn.estimator.p0))
+        info_min_eig=weakest_information(gram, R, I_ref, 1.0 / scn.estimator.p0))
     summary = _summarise(scn, plant, estimator, series, status, faults, H_N_true, wall0)
     result = RunResult(summary, series)
     if recorder is not None:

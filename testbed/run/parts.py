@@ -1,7 +1,10 @@
 """The parts of a run built from its scenario: truth, sensors, estimator and planner.
 
 :func:`testbed.run.loop.run` builds whatever it is not given from these, so a test or a
-benchmark injects its own part and lets the scenario build the rest.
+benchmark injects its own part and lets the scenario build the rest. The truth and the
+sensors come from ``scn.spacecraft`` and ``scn.sensors``; the estimator, its R and the
+planner from the filter's model of them (``scn.model_J_B``, ``scn.model_I_w``,
+``scn.model_sensors``: the truth's values unless ``[model]`` says otherwise).
 """
 
 from __future__ import annotations
@@ -36,20 +39,20 @@ def make_sensors(scn: Scenario) -> Sensors:
 
 
 def noise_covariance(scn: Scenario) -> np.ndarray:
-    """R of eq. (8) from the noise levels and J (see estimators.measurement)."""
-    sc, se = scn.spacecraft, scn.sensors
+    """R of eq. (8) from the model's noise levels, J and I_w (see estimators.measurement)."""
+    se = scn.model_sensors
     G = None if scn.estimator.R_wheel_model == "paper" else unit_axes(axes_from_rows(scn.estimator.theta0))
-    return measurement_covariance(sc.J_B_array, se.sigma_gyro, se.sigma_wheel, sc.I_w, G_B=G)
+    return measurement_covariance(scn.model_J_B, se.sigma_gyro, se.sigma_wheel, scn.model_I_w, G_B=G)
 
 
 def make_estimator(scn: Scenario, R: np.ndarray) -> Estimator:
-    e, I_w = scn.estimator, scn.spacecraft.I_w
+    e, I_w = scn.estimator, scn.model_I_w
     theta0 = theta_from_axes(axes_from_rows(e.theta0))
     if e.kind == "rls":
         return RecursiveLeastSquares(theta0, e.p0 * np.eye(theta0.size), R, I_w)
     if e.kind == "rls-bc":
         # The true rates carry no noise to compensate.
-        sigma = scn.sensors.sigma_wheel if e.regressor_rates == "measured" else 0.0
+        sigma = scn.model_sensors.sigma_wheel if e.regressor_rates == "measured" else 0.0
         return BiasCompensatedLeastSquares(theta0, e.p0, R, I_w, sigma)
     if e.kind == "rls-unknown-H":
         return AugmentedMomentumRLS(theta0, e.p0 * np.eye(theta0.size), R, I_w, pH0=e.pH0)
@@ -57,7 +60,7 @@ def make_estimator(scn: Scenario, R: np.ndarray) -> Estimator:
 
 
 def make_planner(scn: Scenario, R: np.ndarray) -> Planner:
-    p, I_w = scn.planner, scn.spacecraft.I_w
+    p, I_w = scn.planner, scn.model_I_w
     if p.kind == "none":
         return NoExcitation()
     if p.kind == "local-gradient":

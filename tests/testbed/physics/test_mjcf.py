@@ -6,8 +6,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from testbed.physics.mjcf import (MODELS_DIR, build_model, export_model, load_model_file, locked_inertia,
-                           spin_axes_from_model)
+from testbed.config.mjcf_reader import EXACT_BUS_INERTIA, compile_mjcf, read_mjcf, spin_axes, wheel_layout
+from testbed.physics.mjcf import MODELS_DIR, build_model, export_model, locked_inertia
 from testbed.config.spacecraft import PAPER, PRESETS, SpacecraftConfig
 
 REL = 1e-12
@@ -34,7 +34,7 @@ def test_locked_inertia_equals_configured_J(cfg):
     J = cfg.J_B_array
     assert np.abs(locked_inertia(model) - J).max() <= REL * np.abs(J).max()
     assert np.abs(composite_inertia_from_bodies(model) - J).max() <= REL * np.abs(J).max()
-    assert np.allclose(spin_axes_from_model(model), cfg.G_B, rtol=0, atol=1e-15)
+    assert np.allclose(spin_axes(model, wheel_layout(model)), cfg.G_B, rtol=0, atol=1e-15)
 
 
 @settings(max_examples=15, deadline=None)
@@ -55,14 +55,20 @@ def test_variants_from_configuration(n, seed):
 
 
 @pytest.mark.parametrize("name", list(PRESETS))
-def test_shipped_mjcf_is_current_and_steps_without_warnings(name, tmp_path):
+def test_shipped_mjcf_is_current_full_precision_and_steps_without_warnings(name, tmp_path):
     shipped = MODELS_DIR / f"{name}_spacecraft.xml"
     fresh = tmp_path / "fresh.xml"
     export_model(PRESETS[name], fresh)
     assert shipped.read_text() == fresh.read_text(), "regenerate with: testbed export-model NAME models/NAME_spacecraft.xml"
-    model = load_model_file(shipped, PRESETS[name])
-    # MJCF keeps 6 significant digits, so the file reproduces J to ~1e-6 relative.
-    assert np.abs(locked_inertia(model) - PRESETS[name].J_B_array).max() <= 1e-5 * 60
+    model = compile_mjcf(shipped)
+    # Full precision: the file's J is the configuration's to round-off (6 digits would give ~1e-6).
+    J = PRESETS[name].J_B_array
+    assert np.abs(locked_inertia(model) - J).max() <= REL * np.abs(J).max()
+    assert np.abs(composite_inertia_from_bodies(model) - J).max() <= REL * np.abs(J).max()
+    # The truth compiled from the file is the one built from the configuration, bit for bit.
+    built = build_model(PRESETS[name])
+    for field in ("body_pos", "body_quat", "body_ipos", "body_iquat", "body_inertia", "body_mass", "jnt_axis"):
+        assert np.array_equal(getattr(model, field), getattr(built, field)), field
     data = mujoco.MjData(model)
     data.qvel[6:] = [50.0, -80.0, 120.0, 10.0]
     data.ctrl[:] = [0.01, -0.02, 0.005, 0.0]
@@ -71,10 +77,21 @@ def test_shipped_mjcf_is_current_and_steps_without_warnings(name, tmp_path):
     assert np.all(np.isfinite(data.qvel))
 
 
-def test_paper_mjcf_says_its_bus_inertia_is_a_placeholder():
-    text = (MODELS_DIR / "paper_spacecraft.xml").read_text()
-    assert "placeholder" in text and "triangle inequality" in text
-    assert "placeholder" not in (MODELS_DIR / "realizable_spacecraft.xml").read_text()
+def test_paper_mjcf_says_its_bus_inertia_is_a_placeholder_and_how_to_load_it_exactly():
+    path = MODELS_DIR / "paper_spacecraft.xml"
+    text = path.read_text()
+    assert "PLACEHOLDER" in text and "triangle inequality" in text and "diag(30" in text
+    assert "placeholder" not in (MODELS_DIR / "realizable_spacecraft.xml").read_text().lower()
+    plain = mujoco.MjModel.from_xml_path(str(path))
+    # Plain MuJoCo gets the placeholder: about diag(30, 30, 30), what the header says.
+    assert np.allclose(np.diag(locked_inertia(plain)), 30.0, rtol=2e-3)
+    # The header's one line of Python gives the exact J without the testbed.
+    snippet = next(line.strip() for line in text.splitlines() if line.strip().startswith("import mujoco;"))
+    scope = {}
+    exec(snippet.replace("FILE.xml", str(path)), scope)
+    assert np.abs(locked_inertia(scope["m"]) - PAPER.J_B_array).max() <= REL * 60
+    assert np.array_equal(scope["m"].body_inertia, compile_mjcf(path).body_inertia)
+    assert EXACT_BUS_INERTIA in text and read_mjcf(path).allow_nonphysical_inertia
 
 
 def test_sensors_present():
