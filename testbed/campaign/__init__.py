@@ -21,6 +21,8 @@ A campaign file is TOML (``examples/campaign_paper_methods.toml``)::
     initial_estimate = "base"     # tilt the scenario's theta_hat(0), or "truth": the run's true axes
     noise_scale_sigma = 0.2       # relative 1-sigma of the gyro and wheel-rate noise levels
     inertia_scale_sigma = 0.05    # relative 1-sigma of the principal moments of J
+    wheel_inertia_scale_sigma = 0 # relative 1-sigma of each wheel's spin inertia
+    inertia_applies_to = "both"   # also noise_, wheel_inertia_: "both", "truth" or "model"
 
 ``scenarios`` lists registered scenarios (``testbed list``) or scenario files (names ending
 in ``.toml``, relative to the campaign file; see :mod:`testbed.config.files`); their names
@@ -38,10 +40,15 @@ Dispersions, drawn independently for every run:
   "base"``) or away from the run's own true axes (``"truth"``: the initial error is then
   exactly the dispersion);
 * a **scale** is a log-normal factor ``exp(sigma z)``, median 1: one for the gyro and one
-  for the wheel-rate noise level, and one per principal axis of J
-  (``J' = S J S``, ``S = diag(sqrt(f_x), sqrt(f_y), sqrt(f_z))``). The estimator's R and
-  the measurement's J follow the dispersed values: the filter knows the noise levels and
-  the inertia, as the paper assumes.
+  for the wheel-rate noise level, one per principal axis of J
+  (``J' = S J S``, ``S = diag(sqrt(f_x), sqrt(f_y), sqrt(f_z))``) and one per wheel's spin
+  inertia. Each applies to the truth and the filter's model (``"both"``, the default: the
+  filter knows the noise levels and the inertias, as the paper assumes), to the truth only
+  (the filter keeps the scenario's value) or to the model only (a model error); see
+  :func:`testbed.campaign.draws.dispersed_scenario`. A truth that is an MJCF file cannot be
+  dispersed;
+* a **list** of values is a sweep: level i takes entry i of every list, and every scenario
+  runs at every level (``"<scenario> [key=value, ...]"``) with the same draws.
 
 Seeds: run ``i`` draws from ``numpy.random.SeedSequence(seed).spawn(runs)[i]``, whose four
 children feed the sensor noise, the true-axis tilts, the estimate tilts and the scales.

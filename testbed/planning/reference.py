@@ -12,7 +12,7 @@ from testbed.geometry import axes_from_theta, nullspace_projector
 from testbed.planning.receding_horizon import RecedingHorizon
 
 
-def joseph_cost(P: np.ndarray, nu: np.ndarray, D: np.ndarray, Gamma: np.ndarray, R: np.ndarray, I_w: float,
+def joseph_cost(P: np.ndarray, nu: np.ndarray, D: np.ndarray, Gamma: np.ndarray, R: np.ndarray, I_w,
                 rho: float, dT: float, n_seq: np.ndarray) -> float:
     """Cost (7) of ``n_seq`` (Nc, n) [rad/s^2] the plain way: (6) and the Joseph form (9), step by step.
 
@@ -28,8 +28,8 @@ def joseph_cost(P: np.ndarray, nu: np.ndarray, D: np.ndarray, Gamma: np.ndarray,
         Null-space projector.
     R : (3, 3) array
         Measurement noise covariance.
-    I_w : float
-        Wheel spin inertia [kg m^2].
+    I_w : float or (n,) array
+        Wheel spin inertia [kg m^2], common or per wheel.
     rho : float
         Excitation weight.
     dT : float
@@ -63,7 +63,7 @@ def solve_naive(planner: RecedingHorizon, t: float, theta_hat: np.ndarray, P: np
     """
     theta_hat, nu, D = planner.check_arguments(theta_hat, P, nu, D)
     n = nu.size
-    Gamma = nullspace_projector(axes_from_theta(theta_hat))
+    Gamma = nullspace_projector(axes_from_theta(theta_hat) * planner.I_w)  # null space of J_a = G diag(I_w)
     args = (np.asarray(P, dtype=float), nu, D, Gamma, planner.R, planner.I_w, planner.rho(t), planner.dT)
     x0 = np.zeros(planner.horizon * n)
     scale = joseph_cost(*args, x0.reshape(-1, n))

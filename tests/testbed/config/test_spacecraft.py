@@ -34,6 +34,11 @@ def test_nonphysical_inertia_refused_without_flag():
     ({"wheel_mass": -1.0}, "wheel_mass"),
     ({"wheel_positions_B": ((0, 0, 0),)}, "wheel_positions_B"),
     ({"J_B": np.diag([0.001, 0.001, 0.0015]).tolist()}, "bus"),  # wheels alone outweigh it
+    ({"I_w": (0.001, 0.001)}, "I_w has 2 values for 4 wheels"),
+    ({"I_w": (0.001, 0.001, -0.001, 0.001)}, r"I_w\[2\] must be > 0"),
+    ({"I_w": (0.001, 0.001, 0.0013, 0.001)}, "wheel 3: I_transverse = 0.0006 < I_w / 2"),
+    ({"wheel_mass": "heavy"}, "wheel_mass must be a number or a list of 4 numbers"),
+    ({"mjcf": 3}, "mjcf must be a path"),
 ])
 def test_bad_configs_refused(change, match):
     with pytest.raises(ValueError, match=match):

@@ -99,3 +99,19 @@ def test_sensors_present():
     names = {model.sensor(i).name for i in range(model.nsensor)}
     assert {"omega_BN_B", "q_BN", "H_N", "wheel1_rate", "wheel4_rate"} <= names
     assert Path(MODELS_DIR).is_dir()
+
+
+def test_per_wheel_configuration_round_trips_through_its_mjcf(tmp_path):
+    """Five unequal wheels off the centre of mass: built, written, read back to 1e-12."""
+    rng = np.random.default_rng(5)
+    cfg = SpacecraftConfig(name="five", J_B=np.diag([30.0, 40.0, 55.0]).tolist(),
+                           spin_axes_B=rng.normal(size=(5, 3)).tolist(),
+                           I_w=tuple(rng.uniform(0.8e-3, 1.2e-3, 5)), I_transverse=tuple(rng.uniform(7e-4, 9e-4, 5)),
+                           wheel_mass=tuple(rng.uniform(0.5, 2.0, 5)), wheel_positions_B=rng.uniform(-0.4, 0.4, (5, 3)).tolist())
+    model = build_model(cfg)
+    assert np.abs(locked_inertia(model) - cfg.J_B_array).max() <= REL * 55
+    export_model(cfg, tmp_path / "five.xml")
+    read = read_mjcf(tmp_path / "five.xml")
+    assert np.abs(read.J_B_array - cfg.J_B_array).max() <= REL * 55
+    assert np.abs(read.G_B - cfg.G_B).max() <= REL
+    assert read.I_w == cfg.I_w and read.I_transverse == cfg.I_transverse and read.wheel_mass == cfg.wheel_mass
