@@ -152,17 +152,18 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _cmd_view(args: argparse.Namespace) -> int:
-    import subprocess
+    from testbed.recording.viewer import (NoDisplayError, check_ports_free, display_missing, run_viewer,
+                                          viewer_command)
 
-    from testbed.recording import viewer_command
-
-    argv, url = viewer_command(args.paths, web=args.web, web_port=args.port, grpc_port=args.grpc_port)
-    if url:
+    argv, url = viewer_command(args.paths, web=args.web, web_port=args.port, grpc_port=args.grpc_port,
+                               bind=args.bind)
+    if not args.web and display_missing():
+        raise NoDisplayError("no display for the desktop viewer ($DISPLAY and $WAYLAND_DISPLAY are unset): "
+                             "add --web to serve it to a browser")
+    if args.web:
+        check_ports_free(args.bind, {"--port": args.port, "--grpc-port": args.grpc_port})
         print(f"serving the web viewer at {url} (Ctrl-C stops it)", flush=True)
-    try:
-        return subprocess.run(argv).returncode
-    except KeyboardInterrupt:
-        return 0  # the usual way to stop the viewer or the server
+    return run_viewer(argv)
 
 
 def _cmd_info(args: argparse.Namespace) -> int:
@@ -303,9 +304,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     v = sub.add_parser("view", help="open recordings in the Rerun viewer")
     v.add_argument("paths", nargs="+", metavar="PATH.rrd", help="recordings (several run recordings share a layout)")
-    v.add_argument("--web", action="store_true", help="serve the web viewer on localhost and print its URL")
+    v.add_argument("--web", action="store_true", help="serve the web viewer and print its URL")
     v.add_argument("--port", type=_port, default=9090, help="web viewer HTTP port with --web (default 9090)")
     v.add_argument("--grpc-port", type=_port, default=9876, help="data port with --web (default 9876)")
+    v.add_argument("--bind", metavar="ADDRESS", default="127.0.0.1",
+                   help="address the viewer listens on (default 127.0.0.1; 0.0.0.0 for every interface)")
     v.set_defaults(func=_cmd_view)
 
     i = sub.add_parser("info", help="summarise a recording without a viewer")

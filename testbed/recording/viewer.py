@@ -1,29 +1,158 @@
-"""The Rerun viewer shipped in the ``rerun-sdk`` wheel, on the desktop or served to a browser."""
+"""The Rerun viewer shipped in the ``rerun-sdk`` wheel, on the desktop or served to a browser.
+
+:func:`run_viewer` runs it in its own session (process group) and stops that whole group
+when the command ends: the viewer exits, Ctrl-C, SIGTERM or SIGHUP. Before that, a desktop
+viewer without a display (:func:`display_missing`) and web-viewer ports that cannot be
+listened on (:func:`check_ports_free`) are refused. Both viewers bind 127.0.0.1 unless
+given another address.
+"""
 
 from __future__ import annotations
 
+import contextlib
+import errno
+import ipaddress
+import os
+import signal
+import socket
+import subprocess
 import sys
+import time
 from urllib.parse import quote
 
 from testbed.recording.read import read_recording
 
+DEFAULT_BIND = "127.0.0.1"
+# Not `python -m rerun_cli`: that exits 0 whatever the viewer does (its __main__ drops main()'s status).
+RERUN_CLI = [sys.executable, "-c", "import sys; from rerun_cli.__main__ import main; sys.exit(main())"]
 
-def viewer_command(paths, web: bool = False, web_port: int = 9090,
-                   grpc_port: int = 9876) -> tuple[list[str], str | None]:
+
+class NoDisplayError(RuntimeError):
+    """The desktop viewer needs a display and there is none."""
+
+
+class PortInUseError(ValueError):
+    """A port the web viewer needs cannot be listened on."""
+
+
+def _url_host(bind: str) -> str:
+    ip = ipaddress.ip_address(bind)
+    if ip.is_unspecified:  # listening on every interface: the loopback address reaches it from here
+        return "127.0.0.1" if ip.version == 4 else "[::1]"
+    return f"[{ip}]" if ip.version == 6 else str(ip)
+
+
+def viewer_command(paths, web: bool = False, web_port: int = 9090, grpc_port: int = 9876,
+                   bind: str = DEFAULT_BIND) -> tuple[list[str], str | None]:
     """The command line of the Rerun viewer shipped in the ``rerun-sdk`` wheel, and the URL with ``web``.
 
     Every file is read first, so a missing or corrupt one is refused before a viewer starts.
+    ``bind`` is the address the viewer's servers listen on: the web and data ports with
+    ``web``, the desktop viewer's own data port without.
 
     Raises
     ------
     FileNotFoundError, ValueError
-        As :func:`read_recording`.
+        As :func:`read_recording`; ValueError also for a ``bind`` that is not an IP address.
     """
+    try:
+        host = _url_host(bind)
+    except ValueError:
+        raise ValueError(f"--bind {bind!r} must be an IPv4 or IPv6 address, e.g. 127.0.0.1, 0.0.0.0 or ::") from None
     for p in paths:
         read_recording(p)
-    argv = [sys.executable, "-m", "rerun_cli", *(str(p) for p in paths)]
+    argv = [*RERUN_CLI, *(str(p) for p in paths), "--bind", bind]
     if not web:
         return argv, None
-    argv += ["--serve-web", "--bind", "127.0.0.1", "--web-viewer-port", str(web_port), "--port", str(grpc_port)]
-    proxy = quote(f"rerun+http://127.0.0.1:{grpc_port}/proxy", safe="")
-    return argv, f"http://127.0.0.1:{web_port}/?url={proxy}"
+    argv += ["--serve-web", "--web-viewer-port", str(web_port), "--port", str(grpc_port)]
+    proxy = quote(f"rerun+http://{host}:{grpc_port}/proxy", safe="")
+    return argv, f"http://{host}:{web_port}/?url={proxy}"
+
+
+def display_missing(environ=None, platform: str = sys.platform) -> bool:
+    """Whether a desktop viewer would find no display: a Unix other than macOS without X11 or Wayland."""
+    environ = os.environ if environ is None else environ
+    if platform.startswith(("win", "darwin")):
+        return False
+    return not any(environ.get(v) for v in ("DISPLAY", "WAYLAND_DISPLAY", "WAYLAND_SOCKET"))
+
+
+def check_ports_free(bind: str, ports: dict[str, int]) -> None:
+    """Refuse ports that cannot be listened on at ``bind``; ``ports`` maps each one's flag to it.
+
+    Raises
+    ------
+    PortInUseError
+        Naming the first such port and the flag that sets it, or two flags given one port.
+    """
+    family = socket.AF_INET6 if ipaddress.ip_address(bind).version == 6 else socket.AF_INET
+    seen = {}
+    for flag, port in ports.items():
+        if port in seen:
+            raise PortInUseError(f"{seen[port]} and {flag} are both {port}: the web viewer needs two ports")
+        seen[port] = flag
+        with socket.socket(family, socket.SOCK_STREAM) as s:
+            # As the server does, so that a port left in TIME_WAIT by a stopped server counts as free.
+            s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            try:
+                s.bind((bind, port))
+            except OSError as exc:
+                if exc.errno == errno.EADDRINUSE:
+                    raise PortInUseError(f"port {port} ({flag}) is in use on {bind}: "
+                                         f"pass a free one with {flag} PORT") from None
+                raise PortInUseError(f"cannot listen on {bind} port {port} ({flag}): {exc.strerror}") from None
+
+
+def _raise_interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
+def _stop_group(proc: subprocess.Popen, timeout_s: float) -> None:
+    """SIGTERM the process group that ``proc`` leads; SIGKILL it if a member is left after ``timeout_s`` [s]."""
+    if os.name != "posix":
+        proc.terminate()
+        proc.wait()
+        return
+    with contextlib.suppress(ProcessLookupError):
+        os.killpg(proc.pid, signal.SIGTERM)
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        proc.poll()  # reap the leader, or it still counts as a member
+        try:
+            os.killpg(proc.pid, 0)
+        except ProcessLookupError:
+            break
+        time.sleep(0.05)
+    else:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+
+
+def run_viewer(argv: list[str], stop_timeout_s: float = 5.0) -> int:
+    """Run a viewer command in its own process group until it exits or this process is stopped.
+
+    Ctrl-C, SIGTERM and SIGHUP stop it and return 0 (the usual way to end a server); when it
+    exits by itself its status is returned (128 + N after signal N). Either way every process
+    of its group (the wheel's launcher and the rerun binary) is stopped before this returns.
+    """
+    stop_signals = [signal.SIGTERM] + ([signal.SIGHUP] if hasattr(signal, "SIGHUP") else [])
+    # Its own session keeps the terminal's Ctrl-C and hang-up from reaching it directly: they
+    # reach this process, which stops the whole group, so none of it outlives the command.
+    previous = {sig: signal.signal(sig, _raise_interrupt) for sig in stop_signals}
+    proc = None
+    try:
+        proc = subprocess.Popen(argv, start_new_session=True)
+        code = proc.wait()
+        return code if code >= 0 else 128 - code
+    except KeyboardInterrupt:
+        return 0
+    finally:
+        if proc is not None:
+            interrupt = signal.signal(signal.SIGINT, signal.SIG_IGN)  # a second Ctrl-C must not cut the stop short
+            try:
+                _stop_group(proc, stop_timeout_s)
+            finally:
+                signal.signal(signal.SIGINT, interrupt)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)

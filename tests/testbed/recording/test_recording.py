@@ -11,10 +11,12 @@ from testbed import cli
 from testbed.run.crosscheck import run_crosscheck
 from testbed.physics.mujoco_plant import PlantInstability
 from testbed.outputs import check_output_path
-from testbed.recording import (read_recording, viewer_command, write_compare_recording, write_crosscheck_recording,
-                               write_run_recording)
+from testbed.recording import (read_recording, viewer, viewer_command, write_compare_recording,
+                               write_crosscheck_recording, write_run_recording)
 from testbed.recording.provenance import PACKAGES
 from testbed.recording.streams import APP_COMPARE, APP_RUN, MOMENTUM_DISPLAY_M_PER_NMS
+from testbed.recording.viewer import RERUN_CLI
+from testbed.recording.viewer_browser import free_port
 from testbed.run import run
 from testbed.config import get_scenario
 
@@ -237,18 +239,20 @@ def test_view_refuses_a_bad_file_before_any_viewer_starts(monkeypatch, capsys, b
     def no_viewer(*a, **k):
         raise AssertionError("a viewer was started")
 
-    monkeypatch.setattr(subprocess, "run", no_viewer)
+    monkeypatch.setattr(subprocess, "Popen", no_viewer)
     assert cli.main(["view", str(bad_files[kind])]) == 2
     assert "testbed: error:" in capsys.readouterr().err
 
 
 def test_view_spawns_the_wheels_viewer_and_prints_the_web_url(monkeypatch, capsys, case3):
     started = []
-    monkeypatch.setattr(subprocess, "run", lambda argv: started.append(argv) or subprocess.CompletedProcess(argv, 0))
-    assert cli.main(["view", str(case3[0]), "--web", "--port", "9191", "--grpc-port", "9877"]) == 0
+    monkeypatch.setattr(viewer, "run_viewer", lambda argv: started.append(argv) or 0)
+    web_port, grpc_port = free_port(), free_port()
+    assert cli.main(["view", str(case3[0]), "--web", "--port", str(web_port), "--grpc-port", str(grpc_port)]) == 0
     (argv,) = started
-    assert argv[:3] == [sys.executable, "-m", "rerun_cli"] and str(case3[0]) in argv and "--serve-web" in argv
-    assert "http://127.0.0.1:9191/?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A9877%2Fproxy" in capsys.readouterr().out
+    assert argv[:len(RERUN_CLI)] == RERUN_CLI and str(case3[0]) in argv and "--serve-web" in argv
+    assert (f"http://127.0.0.1:{web_port}/?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A{grpc_port}%2Fproxy"
+            in capsys.readouterr().out)
     assert viewer_command([case3[0]])[1] is None
 
 
