@@ -17,7 +17,6 @@ import signal
 import socket
 import subprocess
 import sys
-import time
 from urllib.parse import quote
 
 from testbed.recording.read import read_recording
@@ -108,25 +107,21 @@ def _raise_interrupt(signum, frame):
 
 
 def _stop_group(proc: subprocess.Popen, timeout_s: float) -> None:
-    """SIGTERM the process group that ``proc`` leads; SIGKILL it if a member is left after ``timeout_s`` [s]."""
+    """SIGTERM the process group that ``proc`` leads, then SIGKILL what is left of it.
+
+    The SIGKILL follows once the leader has exited (or after ``timeout_s`` [s]): the wheel's
+    launcher dies at once on SIGTERM, and waiting for the group to empty would wait for init
+    to reap the rerun binary it orphaned, seconds on some systems.
+    """
     if os.name != "posix":
         proc.terminate()
         proc.wait()
         return
-    with contextlib.suppress(ProcessLookupError):
-        os.killpg(proc.pid, signal.SIGTERM)
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        proc.poll()  # reap the leader, or it still counts as a member
-        try:
-            os.killpg(proc.pid, 0)
-        except ProcessLookupError:
-            break
-        time.sleep(0.05)
-    else:
+    for sig in (signal.SIGTERM, signal.SIGKILL):
         with contextlib.suppress(ProcessLookupError):
-            os.killpg(proc.pid, signal.SIGKILL)
-    proc.wait()
+            os.killpg(proc.pid, sig)
+        with contextlib.suppress(subprocess.TimeoutExpired):
+            proc.wait(timeout=timeout_s)
 
 
 def run_viewer(argv: list[str], stop_timeout_s: float = 5.0) -> int:

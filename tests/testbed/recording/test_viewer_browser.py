@@ -152,7 +152,7 @@ def test_web_viewer_renders_the_recording(run_rrd):
     with BackgroundServer(argv, [web_port, grpc_port]) as server:
         url = re.search(r"serving the web viewer at (\S+)", server.output()).group(1)
         assert f"127.0.0.1:{web_port}" in url and f"127.0.0.1%3A{grpc_port}" in url
-        capture = capture_viewer(url, executable=CHROMIUM, timeout_s=45)
+        capture = capture_viewer(url, executable=CHROMIUM, timeout_s=60)  # about 15 s idle, 25 s on a loaded machine
 
     assert capture.problems == (), capture.problems
     # The page: the app runs and its canvas fills the viewport.
