@@ -11,6 +11,7 @@ path of the command line is in one place.
 from __future__ import annotations
 
 import argparse
+import ipaddress
 import json
 import os
 import signal
@@ -264,6 +265,13 @@ def _port(text: str) -> int:
     return v
 
 
+def _address(text: str) -> str:
+    try:
+        return str(ipaddress.ip_address(text))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an IPv4 or IPv6 address (127.0.0.1, 0.0.0.0, ::), got {text!r}") from None
+
+
 def _seed(text: str) -> int:
     try:
         v = int(text)
@@ -307,7 +315,7 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--web", action="store_true", help="serve the web viewer and print its URL")
     v.add_argument("--port", type=_port, default=9090, help="web viewer HTTP port with --web (default 9090)")
     v.add_argument("--grpc-port", type=_port, default=9876, help="data port with --web (default 9876)")
-    v.add_argument("--bind", metavar="ADDRESS", default="127.0.0.1",
+    v.add_argument("--bind", metavar="ADDRESS", type=_address, default="127.0.0.1",
                    help="address the viewer listens on (default 127.0.0.1; 0.0.0.0 for every interface)")
     v.set_defaults(func=_cmd_view)
 

@@ -57,7 +57,7 @@ def viewer_command(paths, web: bool = False, web_port: int = 9090, grpc_port: in
     try:
         host = _url_host(bind)
     except ValueError:
-        raise ValueError(f"--bind {bind!r} must be an IPv4 or IPv6 address, e.g. 127.0.0.1, 0.0.0.0 or ::") from None
+        raise ValueError(f"bind {bind!r} must be an IPv4 or IPv6 address, e.g. 127.0.0.1, 0.0.0.0 or ::") from None
     for p in paths:
         read_recording(p)
     argv = [*RERUN_CLI, *(str(p) for p in paths), "--bind", bind]
@@ -77,19 +77,20 @@ def display_missing(environ=None, platform: str = sys.platform) -> bool:
 
 
 def check_ports_free(bind: str, ports: dict[str, int]) -> None:
-    """Refuse ports that cannot be listened on at ``bind``; ``ports`` maps each one's flag to it.
+    """Refuse ports that cannot be listened on at ``bind``; ``ports`` maps the caller's name for each to it.
 
     Raises
     ------
     PortInUseError
-        Naming the first such port and the flag that sets it, or two flags given one port.
+        Naming the first such port and its name (the setting that changes it), or two names
+        given one port.
     """
     family = socket.AF_INET6 if ipaddress.ip_address(bind).version == 6 else socket.AF_INET
     seen = {}
-    for flag, port in ports.items():
+    for name, port in ports.items():
         if port in seen:
-            raise PortInUseError(f"{seen[port]} and {flag} are both {port}: the web viewer needs two ports")
-        seen[port] = flag
+            raise PortInUseError(f"{seen[port]} and {name} are both {port}: the web viewer needs two ports")
+        seen[port] = name
         with socket.socket(family, socket.SOCK_STREAM) as s:
             # As the server does, so that a port left in TIME_WAIT by a stopped server counts as free.
             s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
@@ -97,9 +98,8 @@ def check_ports_free(bind: str, ports: dict[str, int]) -> None:
                 s.bind((bind, port))
             except OSError as exc:
                 if exc.errno == errno.EADDRINUSE:
-                    raise PortInUseError(f"port {port} ({flag}) is in use on {bind}: "
-                                         f"pass a free one with {flag} PORT") from None
-                raise PortInUseError(f"cannot listen on {bind} port {port} ({flag}): {exc.strerror}") from None
+                    raise PortInUseError(f"{name} {port} is in use on {bind}: pass a free port as {name}") from None
+                raise PortInUseError(f"{name} {port}: cannot listen on {bind}: {exc.strerror}") from None
 
 
 def _raise_interrupt(signum, frame):

@@ -78,7 +78,7 @@ def test_busy_port_is_one_line_naming_the_port_and_its_flag(capsys, rrd, no_view
     assert code == 2
     assert out == ""  # no URL printed for a server that cannot start
     assert len(err.strip().splitlines()) == 1
-    assert f"port {ports[busy_flag]} ({busy_flag}) is in use" in err and f"{busy_flag} PORT" in err
+    assert f"{busy_flag} {ports[busy_flag]} is in use on 127.0.0.1: pass a free port as {busy_flag}" in err
 
 
 def test_ports_checked_on_the_bind_address():
@@ -86,11 +86,11 @@ def test_ports_checked_on_the_bind_address():
     with socket.socket() as taken:
         taken.bind(("127.0.0.1", port))
         taken.listen()
-        with pytest.raises(viewer.PortInUseError, match=f"port {port}"):
-            check_ports_free("0.0.0.0", {"--port": port})  # every interface includes the loopback one
-    check_ports_free("127.0.0.1", {"--port": port})  # free again once closed
-    with pytest.raises(viewer.PortInUseError, match="--port and --grpc-port are both"):
-        check_ports_free("127.0.0.1", {"--port": port, "--grpc-port": port})
+        with pytest.raises(viewer.PortInUseError, match=f"web_port {port} is in use on 0.0.0.0"):
+            check_ports_free("0.0.0.0", {"web_port": port})  # every interface includes the loopback one
+    check_ports_free("127.0.0.1", {"web_port": port})  # free again once closed
+    with pytest.raises(viewer.PortInUseError, match="web_port and grpc_port are both"):
+        check_ports_free("127.0.0.1", {"web_port": port, "grpc_port": port})
 
 
 def test_viewer_binds_loopback_unless_told(rrd):
@@ -103,8 +103,15 @@ def test_viewer_binds_loopback_unless_told(rrd):
     everywhere, url = viewer_command([rrd], web=True, bind="0.0.0.0")
     assert everywhere[everywhere.index("--bind") + 1] == "0.0.0.0" and url.startswith("http://127.0.0.1:9090/")
     assert viewer_command([rrd], web=True, bind="::1")[1].startswith("http://[::1]:9090/?url=rerun%2Bhttp%3A%2F%2F%5B")
-    with pytest.raises(ValueError, match="--bind 'localhost' must be an IPv4 or IPv6 address"):
+    with pytest.raises(ValueError, match="bind 'localhost' must be an IPv4 or IPv6 address"):
         viewer_command([rrd], bind="localhost")
+
+
+def test_bind_flag_takes_an_ip_address(capsys, rrd, no_viewer):
+    with pytest.raises(SystemExit) as exit_:
+        cli.main(["view", str(rrd), "--web", "--bind", "localhost"])
+    assert exit_.value.code == 2
+    assert "--bind: must be an IPv4 or IPv6 address" in capsys.readouterr().err
 
 
 def test_run_viewer_returns_the_status_and_stops_what_the_viewer_left(tmp_path):
