@@ -72,6 +72,7 @@ class BiasCompensatedLeastSquares:
     """
 
     estimates_momentum = False
+    nu_hat_ = None  # uses the rates it is given
 
     def __init__(self, theta0: np.ndarray, p0: float, R: np.ndarray, I_w: float, sigma_wheel: float,
                  n_spreads: float = EXCITED_NOISE_SPREADS):

@@ -47,6 +47,7 @@ class GradientAdaptation:
 
     P_ = None
     estimates_momentum = False
+    nu_hat_ = None  # uses the rates it is given
 
     def __init__(self, theta0: np.ndarray, I_w: float, gamma: float = 10.0):
         self.theta_ = as_theta(theta0, name="theta0").copy()

@@ -40,6 +40,7 @@ class RecursiveLeastSquares:
     """
 
     estimates_momentum = False
+    nu_hat_ = None  # uses the rates it is given
 
     def __init__(self, theta0: np.ndarray, P0: np.ndarray, R: np.ndarray, I_w: float):
         theta0 = as_theta(theta0, name="theta0")

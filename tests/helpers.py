@@ -31,6 +31,8 @@ class StoppingPlant:
 class FlakyPlanner:
     """Every ``every``-th call fails: returns NaN or raises ``LinAlgError``; otherwise delegates."""
 
+    in_null_space = True
+
     def __init__(self, planner, failure: str, every: int = 3):
         self._planner, self.failure, self.every, self.calls = planner, failure, every, 0
 

@@ -46,6 +46,19 @@ SCENARIOS.update({s.name: s for s in (
                                    ("eopt", "E-optimal lambda_max(P)", "maxeig"))
 )})
 
+# The testbed's recommendation for the paper's Case 3 problem (same spacecraft, sensors, nominal
+# command, initial estimate and duration): wheel rates estimated from the commands (no errors in
+# variables, an honest P), RH-NME planning on that information, and a bus-rate-budgeted sinusoid
+# along the one wheel direction null motion cannot reach, so that every combination is learned.
+SCENARIOS["case3-best"] = SCENARIOS["paper-case3"].replace(
+    name="case3-best",
+    description="Case 3 problem, testbed's recommendation: rate-filtered RLS + RH-NME + complement dither "
+                "(2 mrad/s bus-rate budget)",
+    estimator=dataclasses.replace(SCENARIOS["paper-case3"].estimator, kind="rls-rate-filter"),
+    planner=dataclasses.replace(SCENARIOS["paper-case3"].planner, information="rates", dither_bus_rate=0.002,
+                                dither_period=2000.0, dither_start=500.0),
+    paper_figures={})
+
 
 def get_scenario(name: str) -> Scenario:
     if name not in SCENARIOS:

@@ -11,7 +11,7 @@ from estimators.covariance import CRITERIA
 from testbed.config.validation import require_choice, require_integer, require_nonnegative, require_number
 from testbed.config.spacecraft import PAPER, PAPER_AXES_ESTIMATE_0, SpacecraftConfig
 
-ESTIMATORS = ("rls", "gradient", "rls-bc", "rls-unknown-H")
+ESTIMATORS = ("rls", "gradient", "rls-bc", "rls-unknown-H", "rls-rate-filter")
 REGRESSOR_RATES = ("measured", "true")
 PLANNERS = ("none", "local-gradient", "receding-horizon")
 PLANTS = ("mujoco", "analytic")
@@ -45,7 +45,9 @@ class EstimatorConfig:
 
     kind : 'rls' (eqs. 9-10), 'gradient' (eq. 12), 'rls-bc' (bias-compensated least squares,
         estimators.bias_compensated) or 'rls-unknown-H' (RLS over theta and the total momentum
-        H_N, which the filter is not told; estimators.augmented_momentum)
+        H_N, which the filter is not told; estimators.augmented_momentum) or 'rls-rate-filter'
+        (RLS on wheel rates estimated from the commanded accelerations and the tachometers, each
+        sample with its own R; estimators.rate_filtered_rls)
     gamma : gradient-law gain (gamma I_12), the paper's 10
     p0 : initial covariance P(0) = p0 I (RLS), the paper's 1/3
     theta0 : initial estimate of the axes, (n, 3) rows
@@ -54,6 +56,8 @@ class EstimatorConfig:
     regressor_rates : 'measured' (the paper: the wheel-rate sensor, noise and all) or 'true'
         (the plant's rates, the errors-in-variables reference; R is left as it is)
     pH0 : 'rls-unknown-H' prior variance of each component of H_N [(N m s)^2], prior mean 0
+    sigma_drive : 'rls-rate-filter' drive error per wheel and command [rad/s^2], the rate
+        filter's process noise (0: the commands are delivered exactly)
     """
 
     kind: str = "rls"
@@ -63,11 +67,13 @@ class EstimatorConfig:
     R_wheel_model: str = "paper"
     regressor_rates: str = "measured"
     pH0: float = 1.0
+    sigma_drive: float = 0.0
 
     def __post_init__(self) -> None:
         require_choice(self.kind, "estimator.kind", ESTIMATORS)
         require_choice(self.regressor_rates, "estimator.regressor_rates", REGRESSOR_RATES)
         require_number(self.pH0, "estimator.pH0")
+        require_nonnegative(self.sigma_drive, "estimator.sigma_drive")
         require_number(self.gamma, "estimator.gamma")
         require_number(self.p0, "estimator.p0")
         require_choice(self.R_wheel_model, "estimator.R_wheel_model", ("paper", "axes"))
@@ -88,6 +94,13 @@ class PlannerConfig:
         rho_t_floor [s], constant after
     criterion : RH design criterion phi(P) in (7): 'trace' (A-optimal, the paper's), 'logdet'
         (D-optimal) or 'maxeig' (E-optimal, largest eigenvalue); the same rho for all
+    information : where RH-NME's fast path takes the information of theta from: 'filter' (the
+        filter's P, the paper's) or 'rates' (kept up to date from the planned-from rates where
+        P has no exact Kronecker form; testbed.planning.receding_horizon)
+    dither_bus_rate : > 0 adds a sinusoid of the wheel rates along the wheel direction null motion
+        cannot reach, causing at most this bus rate [rad/s] (testbed.planning.complement_dither;
+        0: off, the paper's); dither_period [s], dither_max_accel [rad/s^2] and dither_start [s]
+        shape it
     """
 
     kind: str = "none"
@@ -98,9 +111,19 @@ class PlannerConfig:
     rho_floor: float = 0.1
     rho_t_floor: float = 1000.0
     criterion: str = "trace"
+    information: str = "filter"
+    dither_bus_rate: float = 0.0
+    dither_period: float = 1000.0
+    dither_max_accel: float = 0.2
+    dither_start: float = 500.0
 
     def __post_init__(self) -> None:
         require_choice(self.kind, "planner.kind", PLANNERS)
+        require_nonnegative(self.dither_bus_rate, "planner.dither_bus_rate")
+        require_number(self.dither_period, "planner.dither_period")
+        require_number(self.dither_max_accel, "planner.dither_max_accel")
+        require_nonnegative(self.dither_start, "planner.dither_start")
+        require_choice(self.information, "planner.information", ("filter", "rates"))
         require_number(self.gain, "planner.gain")
         require_integer(self.window, "planner.window", 1)
         require_integer(self.horizon, "planner.horizon", 1)

@@ -8,10 +8,11 @@ solver and the Joseph-form cost the tests and benchmark compare against) and
 :mod:`~testbed.planning.limits` (the wheel-speed limit as a constraint on the excitation).
 """
 
+from testbed.planning.complement_dither import ComplementDither
 from testbed.planning.limits import limit_excitation
 from testbed.planning.local_gradient import LocalGradient
 from testbed.planning.no_excitation import NoExcitation
 from testbed.planning.protocol import Planner
 from testbed.planning.receding_horizon import RecedingHorizon, RhoSchedule
 
-__all__ = ["LocalGradient", "NoExcitation", "Planner", "RecedingHorizon", "RhoSchedule", "limit_excitation"]
+__all__ = ["ComplementDither", "LocalGradient", "NoExcitation", "Planner", "RecedingHorizon", "RhoSchedule", "limit_excitation"]

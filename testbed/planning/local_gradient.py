@@ -62,6 +62,8 @@ class LocalGradient:
         ``Nb``, the number of samples in ``Q`` (eq. 14), >= 1.
     """
 
+    in_null_space = True
+
     def __init__(self, I_w: float, gain: float = 1.0, window: int = 10):
         self.I_w = require_positive("I_w", I_w)
         self.gain = require_positive("gain", gain)

@@ -6,7 +6,9 @@ that the loop applies as ``nu_dot = D - Gamma(theta_hat) n`` (eq. 5), with ``t``
 estimator without one), ``nu`` (n,) the measured wheel rates [rad/s] and ``D`` (n,) the nominal
 command at ``t`` [rad/s^2]. ``reset()`` forgets what a planner kept between calls, and
 ``excitation_weight(t)`` is the weight rho(t) of the excitation in its cost (None for a planner
-without one), recorded beside ``n``. The planners never see the true axes.
+without one), recorded beside ``n``. A planner with ``in_null_space = False`` returns the whole
+wheel acceleration to subtract from D instead (``nu_dot = D - n``), for an excitation that is
+allowed to move the bus. The planners never see the true axes.
 """
 
 from __future__ import annotations
@@ -18,6 +20,8 @@ import numpy as np
 
 class Planner(Protocol):
     """What the loop calls: see the module docstring."""
+
+    in_null_space: bool
 
     def plan(self, t: float, theta_hat: np.ndarray, P: np.ndarray | None, nu: np.ndarray, D: np.ndarray) -> np.ndarray: ...
 
@@ -42,6 +46,7 @@ class RecordingPlanner:
 
     def __init__(self, planner: Planner):
         self.planner = planner
+        self.in_null_space = planner.in_null_space
         self.states: list[tuple] = []
 
     def plan(self, t: float, theta_hat: np.ndarray, P: np.ndarray | None, nu: np.ndarray, D: np.ndarray) -> np.ndarray:

@@ -176,11 +176,21 @@ class RecedingHorizon:
         6.0e-7), and 4930 calls took one Hessian evaluation.
     criterion : {"trace", "logdet", "maxeig"}
         ``phi`` in (7); the paper's ``"trace"`` by default.
+    information : {"filter", "rates"}
+        Where the Newton path takes the information ``P^-1 = c I + I_w^2 G kron R^-1`` from:
+        ``"filter"`` (the paper's: fitted to the filter's ``P`` every call, L-BFGS-B where it
+        does not fit) or ``"rates"``: fitted once, then kept up to date from the rates the
+        planner is given (``G += nu nu^T`` per call) where the filter's ``P`` no longer has
+        that exact form, as with an estimator whose samples each carry their own ``R``
+        (:class:`estimators.rate_filtered_rls.RateFilteredRLS`, where the per-sample part of
+        ``R`` falls as 1/k).
 
     Attributes
     ----------
     last_result_ : PlanResult or None
     """
+
+    in_null_space = True
 
     def __init__(
         self,
@@ -195,6 +205,7 @@ class RecedingHorizon:
         solver: str = "newton",
         newton_tol: float = 1e-3,
         criterion: str = "trace",
+        information: str = "filter",
     ):
         self.I_w = require_positive("I_w", I_w)
         self.R = as_covariance(R, 3, "R")
@@ -217,6 +228,9 @@ class RecedingHorizon:
         self.newton_tol = require_positive("newton_tol", newton_tol)
         as_criterion(criterion)
         self.criterion = criterion
+        if information not in ("filter", "rates"):
+            raise ValueError(f"information must be 'filter' or 'rates', got {information!r}")
+        self.information = information
         self._steps = np.arange(1, self.horizon + 1)[:, None] * self.dT
         self.info_weights = self.I_w**2 * self.kron.R_inv_eigvals
         self.reset()
@@ -307,6 +321,8 @@ class RecedingHorizon:
             basis, is_line = rh_line.null_line_basis(theta_hat)
             guess = None if self._fit is None else (self._fit[0], self._fit[1] + np.outer(nu, nu))
             fit = self.kron.fit(P, guess) if is_line else None
+            if fit is None and is_line and guess is not None and self.information == "rates":
+                fit = guess
         self._fit = fit
         if fit is None:
             return None

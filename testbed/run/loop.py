@@ -23,6 +23,7 @@ from typing import Callable
 
 import numpy as np
 
+from estimators.consistency import nees
 from estimators.identifiability import cumulative_gram, weakest_information
 from estimators.measurement import measurement
 from estimators.protocol import Estimator, UpdateContext
@@ -106,6 +107,9 @@ def run(scenario: Scenario, *, plant: Plant | None = None, estimator: Estimator 
         "covariance_repaired": np.zeros(N + 1, dtype=bool),
         "nu_regressor": np.full((N + 1, n_w), np.nan), "H_N_hat": np.full((N + 1, 3), np.nan),
     }
+    # The commanded change of the wheel rates since the last absorbed sample (what the flight
+    # computer knows it asked for), for estimators that estimate the rates themselves.
+    nu_cmd_change, elapsed_s = np.zeros(n_w), 0.0
     status, k_done = "completed", 0
     faults = {"planner_fallbacks": 0, "covariance_repairs": 0, "dropouts": 0, "excitation_limited": 0}
     last_valid = None
@@ -118,8 +122,10 @@ def run(scenario: Scenario, *, plant: Plant | None = None, estimator: Estimator 
                 C_BN = quat_to_dcm(meas.q_BN)
                 y = measurement(C_BN.T @ H_N_known, J, meas.omega_BN_B)
                 nu_reg = state.nu if true_rates else meas.nu
-                estimator.update(nu_reg, y, dt, UpdateContext(C_BN=C_BN))
-                S["nu_regressor"][k] = nu_reg
+                estimator.update(nu_reg, y, dt, UpdateContext(C_BN=C_BN, nu_cmd_change=nu_cmd_change,
+                                                              elapsed_s=elapsed_s))
+                nu_cmd_change, elapsed_s = np.zeros(n_w), 0.0
+                S["nu_regressor"][k] = nu_reg if estimator.nu_hat_ is None else estimator.nu_hat_
                 if estimator.repair_covariance():
                     faults["covariance_repairs"] += 1
                     S["covariance_repaired"][k] = True
@@ -138,8 +144,11 @@ def run(scenario: Scenario, *, plant: Plant | None = None, estimator: Estimator 
                 break
             t = k * dt
             D = paper_nominal(t)
-            # Plan from the last sample that arrived (the nominal rates before any did).
+            # Plan from the estimator's own rates where it has them, else from the last sample that
+            # arrived (the nominal rates before any did).
             nu_meas = last_valid.nu if last_valid is not None else np.zeros(n_w)
+            if estimator.nu_hat_ is not None:
+                nu_meas = estimator.nu_hat_
             n, reason = _plan_or_reason(planner, t, theta_hat, P, nu_meas, D)
             if n is None:
                 if not faults["planner_fallbacks"]:
@@ -148,7 +157,8 @@ def run(scenario: Scenario, *, plant: Plant | None = None, estimator: Estimator 
                 faults["planner_fallbacks"] += 1
                 S["planner_fallback"][k] = True
                 n = np.zeros(n_w)
-            Gamma = nullspace_projector(axes_from_theta(theta_hat))
+            # n acts through the null-space projector, or as it is for a planner that may move the bus.
+            Gamma = nullspace_projector(axes_from_theta(theta_hat)) if planner.in_null_space else np.eye(n_w)
             if np.isfinite(sc.max_wheel_speed):  # the speed limit as a constraint on the excitation
                 n, limited = limit_excitation(n, Gamma, nu_meas, D, dt, sc.max_wheel_speed)
                 faults["excitation_limited"] += limited
@@ -156,7 +166,9 @@ def run(scenario: Scenario, *, plant: Plant | None = None, estimator: Estimator 
             weight = planner.excitation_weight(t)
             if weight is not None:
                 S["rho"][k] = weight
-            state = plant.step(D - Gamma @ n, dt)
+            nu_dot_cmd = D - Gamma @ n
+            state = plant.step(nu_dot_cmd, dt)
+            nu_cmd_change, elapsed_s = nu_cmd_change + nu_dot_cmd * dt, elapsed_s + dt
             S["drive_error"][k] = plant.last_drive_error_
             if progress is not None:
                 progress(k + 1, N)
@@ -216,9 +228,12 @@ def _summarise(scn: Scenario, plant: Plant, estimator: Estimator, S: RunSeries, 
         momentum_error_norm=float(np.linalg.norm(S.h_error[-1])),
         trace_P=_optional(S.trace_P[-1]),
         max_sigma=_optional(S.max_sigma[-1]),
+        theta_nees=None if P_end is None else nees(S.theta_hat[-1], S.theta_true, P_end),
         max_wheel_rate=float(np.abs(S.nu).max()),
         max_drive_accel_err=float(S.drive_error.max(initial=0.0)),
         clipped_commands=int(plant.clipped_commands_),
         **faults,
+        theta_hat=[float(x) for x in S.theta_hat[-1]],
+        theta_true=[float(x) for x in S.theta_true],
         wall_s=time.perf_counter() - wall0,
     )

@@ -13,6 +13,7 @@ from estimators.bias_compensated import BiasCompensatedLeastSquares
 from estimators.gradient_law import GradientAdaptation
 from estimators.measurement import measurement_covariance
 from estimators.protocol import Estimator
+from estimators.rate_filtered_rls import RateFilteredRLS
 from estimators.rls import RecursiveLeastSquares
 from testbed.config import Scenario
 from testbed.geometry import axes_from_rows, theta_from_axes, unit_axes
@@ -20,7 +21,7 @@ from testbed.physics.analytic_plant import AnalyticPlant
 from testbed.physics.mujoco_plant import MujocoPlant
 from testbed.physics.plant import Plant
 from testbed.physics.sensors import Sensors
-from testbed.planning import LocalGradient, NoExcitation, Planner, RecedingHorizon, RhoSchedule
+from testbed.planning import ComplementDither, LocalGradient, NoExcitation, Planner, RecedingHorizon, RhoSchedule
 
 PLANTS = {"mujoco": MujocoPlant, "analytic": AnalyticPlant}
 
@@ -39,7 +40,10 @@ def noise_covariance(scn: Scenario) -> np.ndarray:
     """R of eq. (8) from the noise levels and J (see estimators.measurement)."""
     sc, se = scn.spacecraft, scn.sensors
     G = None if scn.estimator.R_wheel_model == "paper" else unit_axes(axes_from_rows(scn.estimator.theta0))
-    return measurement_covariance(sc.J_B_array, se.sigma_gyro, se.sigma_wheel, sc.I_w, G_B=G)
+    # Estimated rates: what remains of the tachometer noise falls as 1/k and is left out here
+    # (the estimator itself adds it to every sample's R).
+    sigma_wheel = 0.0 if scn.estimator.kind == "rls-rate-filter" else se.sigma_wheel
+    return measurement_covariance(sc.J_B_array, se.sigma_gyro, sigma_wheel, sc.I_w, G_B=G)
 
 
 def make_estimator(scn: Scenario, R: np.ndarray) -> Estimator:
@@ -51,6 +55,9 @@ def make_estimator(scn: Scenario, R: np.ndarray) -> Estimator:
         # The true rates carry no noise to compensate.
         sigma = scn.sensors.sigma_wheel if e.regressor_rates == "measured" else 0.0
         return BiasCompensatedLeastSquares(theta0, e.p0, R, I_w, sigma)
+    if e.kind == "rls-rate-filter":
+        return RateFilteredRLS(theta0, e.p0 * np.eye(theta0.size), scn.spacecraft.J_B_array, scn.sensors.sigma_gyro,
+                               scn.sensors.sigma_wheel, e.sigma_drive, I_w)
     if e.kind == "rls-unknown-H":
         return AugmentedMomentumRLS(theta0, e.p0 * np.eye(theta0.size), R, I_w, pH0=e.pH0)
     return GradientAdaptation(theta0, I_w, gamma=e.gamma)
@@ -62,5 +69,10 @@ def make_planner(scn: Scenario, R: np.ndarray) -> Planner:
         return NoExcitation()
     if p.kind == "local-gradient":
         return LocalGradient(I_w, gain=p.gain, window=p.window)
-    return RecedingHorizon(I_w, R, horizon=p.horizon, dT=scn.control_dt,
-                           rho=RhoSchedule(p.rho_start, p.rho_floor, p.rho_t_floor), criterion=p.criterion)
+    planner = RecedingHorizon(I_w, R, horizon=p.horizon, dT=scn.control_dt,
+                              rho=RhoSchedule(p.rho_start, p.rho_floor, p.rho_t_floor), criterion=p.criterion,
+                              information=p.information)
+    if p.dither_bus_rate > 0:
+        return ComplementDither(planner, scn.spacecraft.J_B_array, I_w, p.dither_bus_rate, p.dither_period,
+                                p.dither_max_accel, p.dither_start)
+    return planner

@@ -32,6 +32,10 @@ class RunSummary:
     max_bus_rate : max |omega_BN_B| [rad/s]
     momentum_error_norm : final |h_hat - h| = |Y_1(nu) (theta_hat - theta)| [N m s]
     trace_P, max_sigma : final trace and largest 1-sigma of P (None without a covariance)
+    theta_nees : final normalized estimation error squared (theta_hat - theta)^T P^-1
+        (theta_hat - theta), chi-square with 3n degrees of freedom for a consistent estimator
+        (None without a covariance)
+    theta_hat, theta_true : (3n,) final estimate and the truth's axes, stacked [a_1; ...; a_n]
     max_wheel_rate : max |nu_i| [rad/s]
     max_drive_accel_err : largest |achieved - commanded| mean wheel acceleration of a command [rad/s^2]
     clipped_commands : commands the drive clipped (torque or speed limit)
@@ -59,6 +63,7 @@ class RunSummary:
     momentum_error_norm: float
     trace_P: float | None
     max_sigma: float | None
+    theta_nees: float | None
     max_wheel_rate: float
     max_drive_accel_err: float
     clipped_commands: int
@@ -66,6 +71,8 @@ class RunSummary:
     covariance_repairs: int
     dropouts: int
     excitation_limited: int
+    theta_hat: list
+    theta_true: list
     wall_s: float
 
     def to_dict(self) -> dict:
@@ -146,4 +153,6 @@ def summary_lines(s: dict) -> list[str]:
               f"  max |omega| [rad/s]           {s['max_bus_rate']:.3g}"]
     if s.get("trace_P") is not None:
         lines.append(f"  final trace P, max 1-sigma    {s['trace_P']:.3g}, {s['max_sigma']:.3g}")
+    if s.get("theta_nees") is not None:
+        lines.append(f"  final NEES of theta           {s['theta_nees']:.3g} ({len(s['theta_hat'])} parameters)")
     return lines
