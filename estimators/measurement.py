@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from estimators.regressor import SYMMETRY_RTOL, as_spin_inertia, require_positive
+from estimators.regressor import SYMMETRY_RTOL, as_spin_inertia
 
 
 def as_inertia(J_B: np.ndarray) -> np.ndarray:
@@ -110,7 +110,7 @@ def _gyro_covariance(J_B: np.ndarray, sigma_gyro: float | np.ndarray) -> np.ndar
 def rate_aware_covariance(
     J_B: np.ndarray,
     sigma_gyro: float | np.ndarray,
-    I_w: float,
+    I_w: float | np.ndarray,
     G_hat_B: np.ndarray,
     P_nu: np.ndarray,
 ) -> np.ndarray:
@@ -133,8 +133,8 @@ def rate_aware_covariance(
         Locked inertia [kg m^2].
     sigma_gyro : float or (3,) array
         Gyro noise standard deviation per bus axis [rad/s], >= 0.
-    I_w : float
-        Wheel spin inertia [kg m^2].
+    I_w : float or (n,) array
+        Wheel spin inertia [kg m^2], common or per wheel (then ``I_w^2 G`` is ``G diag(I_w)``).
     G_hat_B : (3, n) array
         Spin axes (columns, bus frame), e.g. the current estimate ``theta_hat.reshape(n, 3).T``.
     P_nu : (n, n) array
@@ -158,4 +158,8 @@ def rate_aware_covariance(
     smallest = np.linalg.eigvalsh(P_nu)[0]
     if smallest < -SYMMETRY_RTOL * scale:
         raise ValueError(f"P_nu must be positive semi-definite; smallest eigenvalue {smallest:.3g}")
-    return _gyro_covariance(J_B, sigma_gyro) + require_positive("I_w", I_w) ** 2 * (G_hat_B @ P_nu @ G_hat_B.T)
+    I_w = as_spin_inertia(I_w, n)
+    if np.ndim(I_w) == 0:
+        return _gyro_covariance(J_B, sigma_gyro) + I_w**2 * (G_hat_B @ P_nu @ G_hat_B.T)
+    A = G_hat_B * I_w  # columns I_wi a_i
+    return _gyro_covariance(J_B, sigma_gyro) + A @ P_nu @ A.T

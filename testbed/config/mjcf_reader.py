@@ -153,11 +153,8 @@ def wheel_layout(model: mujoco.MjModel, where: str | Path = "model") -> WheelLay
             raise MjcfError(f"{where}: hinge {name} is not on a body fixed to the bus {_name(model, 'body', bus)}")
         if model.body_jntnum[body] != 1:
             raise MjcfError(f"{where}: the body of hinge {name} has {model.body_jntnum[body]} joints; a wheel has one")
-        if np.any(model.body_parentid == body):
+        if np.any(model.body_parentid == body):  # so no wheel sits on another
             raise MjcfError(f"{where}: the wheel body of hinge {name} has child bodies; put them beside it on the bus")
-        for a in _ancestors(model, body):
-            if a != bus and a in rotors:
-                raise MjcfError(f"{where}: hinge {name} sits on another wheel")
         rotors.append(body)
     actuators, gains = [], []
     for j in hinges:

@@ -63,6 +63,8 @@ class LocalGradient:
         ``Nb``, the number of samples in ``Q`` (eq. 14), >= 1.
     """
 
+    in_null_space = True
+
     def __init__(self, I_w: float | np.ndarray, gain: float = 1.0, window: int = 10):
         self.I_w, self.inertia_scale = spin_inertia_scale(I_w)
         self.gain = require_positive("gain", gain)
