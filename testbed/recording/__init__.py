@@ -1,6 +1,6 @@
 """Rerun recordings: writing runs, cross-checks and comparisons, reading them back, the viewer.
 
-Modules: :mod:`~testbed.recording.streams` (timeline, property, colours, scalar columns),
+Modules: :mod:`~testbed.recording.streams` (timelines, property, colours, scalar columns),
 :mod:`~testbed.recording.blueprints` (view layouts), :mod:`~testbed.recording.documents`
 (markdown documents), :mod:`~testbed.recording.provenance` (versions, git revision, command),
 :mod:`~testbed.recording.write` (the three writers), :mod:`~testbed.recording.read` (reader and
@@ -10,7 +10,8 @@ Modules: :mod:`~testbed.recording.streams` (timeline, property, colours, scalar 
 from testbed.recording.provenance import shell_command
 from testbed.recording.read import Recording, describe, read_recording
 from testbed.recording.viewer import viewer_command
-from testbed.recording.write import write_compare_recording, write_crosscheck_recording, write_run_recording
+from testbed.recording.write import (compare_name, run_labels, write_compare_recording, write_crosscheck_recording,
+                                     write_run_recording)
 
-__all__ = ["Recording", "describe", "read_recording", "shell_command", "viewer_command", "write_compare_recording",
-           "write_crosscheck_recording", "write_run_recording"]
+__all__ = ["Recording", "compare_name", "describe", "read_recording", "run_labels", "shell_command", "viewer_command",
+           "write_compare_recording", "write_crosscheck_recording", "write_run_recording"]

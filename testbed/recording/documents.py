@@ -27,7 +27,9 @@ def run_document(result, scn, command: str) -> str:
         "the estimate θ̂ (they move as it converges); blue is the wheel momentum h, purple the bus momentum J ω, "
         f"white the total H_N, drawn at {MOMENTUM_DISPLAY_M_PER_NMS:g} m per N m s.",
         "- Plots: parameter error, axis errors and covariance on top; wheel rates, bus rate and excitation "
-        "below; error components and momentum at the bottom. Time is `sim_time`, seconds of simulated time.", "",
+        "below; error components and momentum at the bottom. Every plot opens on the whole run. Time is "
+        "`sim_seconds`, whole seconds of simulated time; `sim_time` (in the time panel's menu) holds the same "
+        "instants as an exact duration.", "",
         "## Scenario configuration", "",
         table(["field", "value"], [[k, fmt(v, exact=True)] for k, v in top.items()]), "",
         *sections,

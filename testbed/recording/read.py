@@ -40,7 +40,12 @@ class Recording:
     static : dict
         ``{(entity, component): list}`` of static components (e.g. the document text).
     views : list of dict
-        The blueprint's views: ``class`` (e.g. "3D", "TimeSeries"), ``origin``, ``name``.
+        The blueprint's views: ``class`` (e.g. "3D", "TimeSeries"), ``origin``, ``name``, and
+        ``view_range``, the time axis range ``{"start": b, "end": b}`` with boundaries ``b``
+        ``("Infinite", None)``, ``("Absolute", t)`` or ``("CursorRelative", dt)`` (``t``, ``dt``
+        in the timeline's units, ns for ``sim_time``), or None where the blueprint sets none.
+    timeline : str or None
+        The timeline the blueprint's time panel opens on (None: the viewer's choice).
     """
 
     path: Path
@@ -54,6 +59,7 @@ class Recording:
     temporal: dict
     static: dict
     views: list
+    timeline: str | None = None
 
     @property
     def entities(self) -> set[str]:
@@ -124,19 +130,39 @@ def read_recording(path) -> Recording:
         temporal[key] = (t_s[order], np.concatenate([p[1] for p in parts])[order])
     scalars = {e: v for (e, c), v in temporal.items() if c == "Scalars:scalars"}
 
-    views = []
+    views, ranges, timeline = {}, {}, None
     for rb in bp_chunks:
         entity = rb.schema.metadata[b"rerun:entity_path"].decode()
         if entity.startswith("/view/") and "ViewBlueprint:class_identifier" in rb.schema.names:
             get = {n: rb.column(n).to_pylist()[-1] for n in rb.schema.names if n.startswith("ViewBlueprint:")}
-            views.append({"class": get["ViewBlueprint:class_identifier"][0],
-                          "origin": (get.get("ViewBlueprint:space_origin") or ["/"])[0].lstrip("/"),
-                          "name": (get.get("ViewBlueprint:display_name") or [None])[0]})
+            views[entity] = {"class": get["ViewBlueprint:class_identifier"][0],
+                             "origin": (get.get("ViewBlueprint:space_origin") or ["/"])[0].lstrip("/"),
+                             "name": (get.get("ViewBlueprint:display_name") or [None])[0]}
+        elif entity.startswith("/view/") and "TimeAxis:view_range" in rb.schema.names:
+            ranges[entity.removesuffix("/TimeAxis")] = _time_range(rb.column("TimeAxis:view_range"))
+        elif entity == "/time_panel" and "TimePanelBlueprint:timeline" in rb.schema.names:
+            timeline = rb.column("TimePanelBlueprint:timeline").to_pylist()[-1][0]
+    for entity, view in views.items():
+        view["view_range"] = ranges.get(entity)
 
     decoded = {k.removesuffix("_json"): json.loads(v) if k.endswith("_json") else v for k, v in props.items()}
     return Recording(path=path, application_id=store.application_id, recording_id=store.recording_id,
                      kind=decoded.get("kind"), summary=decoded.get("summary"), command=decoded.get("command"),
-                     properties=decoded, scalars=scalars, temporal=temporal, static=static, views=views)
+                     properties=decoded, scalars=scalars, temporal=temporal, static=static,
+                     views=list(views.values()), timeline=timeline)
+
+
+def _time_range(column: pa.ListArray) -> dict:
+    """The last ``TimeRange`` of a ``TimeAxis:view_range`` column, boundaries as (kind, value)."""
+    struct = column.flatten()[-1:]  # the latest value of the list column
+
+    def boundary(union: pa.UnionArray) -> tuple:
+        code = union.type_codes[0].as_py()
+        child = union.type.type_codes.index(code)
+        value = union.field(child)[union.offsets[0].as_py()].as_py() if union.type[child].type != pa.null() else None
+        return union.type[child].name, value
+
+    return {"start": boundary(struct.field("start")), "end": boundary(struct.field("end"))}
 
 
 def describe(rec: Recording) -> str:

@@ -1,5 +1,13 @@
-"""Rerun recording streams as the testbed writes them: the timeline, the ``testbed``
-property that ``testbed info`` reads, colours, and scalar columns with their legend."""
+"""Rerun recording streams as the testbed writes them: the timelines, the ``testbed``
+property that ``testbed info`` reads, colours, and scalar columns with their legend.
+
+Every sample sits on two timelines: ``sim_time`` (a duration, exact, what the readers use)
+and ``sim_seconds`` (a sequence of whole seconds, the nearest second). The viewer writes
+durations as "+1h 23m 20s" and sequences as plain numbers ("#5 000"); the blueprints open
+on ``sim_seconds`` because users read a run's time in seconds. With the default control
+step of 1 s the two carry the same instants; with a shorter step several samples share
+a second on ``sim_seconds``, and ``sim_time`` resolves them.
+"""
 
 from __future__ import annotations
 
@@ -10,11 +18,13 @@ from pathlib import Path
 import numpy as np
 import rerun as rr
 
-TIMELINE = "sim_time"
+TIMELINE = "sim_time"  # duration [ns in the file, s in the API]
+SECONDS_TIMELINE = "sim_seconds"  # sequence: the nearest whole second
 APP_RUN, APP_CROSSCHECK, APP_COMPARE = "testbed-run", "testbed-crosscheck", "testbed-compare"
 PROPERTY = "testbed"  # the recording property that holds kind, summary and command
 MOMENTUM_DISPLAY_M_PER_NMS = 5.0  # 0.2 N m s (a wheel at 200 rad/s) draws 1 m long
 BUS_HALF_SIZE_M = 0.4
+TIP_RADIUS_M = 0.02  # the points at arrow tips that carry the arrows' labels
 
 GREEN, ORANGE, BLUE, PURPLE, WHITE, GREY = ((80, 200, 120), (255, 150, 40), (80, 160, 255),
                                             (200, 120, 255), (235, 235, 235), (160, 160, 160))
@@ -22,6 +32,29 @@ XYZ_COLORS = ((230, 80, 80), (80, 190, 80), (80, 130, 240))
 PALETTE = ((31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189),
            (140, 86, 75), (227, 119, 194), (127, 127, 127), (188, 189, 34), (23, 190, 207))
 
+
+COMPONENT_SHADES = (1.0, 0.72, 0.48)  # x, y, z of one wheel's axis: the wheel's hue, darker per component
+
+
+def wheel_colors(n: int) -> list[tuple]:
+    """One colour per wheel i = 1..n, the same in every plot of the viewer and of the figures."""
+    return [PALETTE[i % len(PALETTE)] for i in range(n)]
+
+
+def index_colors(n: int) -> list[tuple]:
+    """Colours for ordered eigenvalues 1..n, apart from the wheel colours (they are not wheels)."""
+    return [PALETTE[(4 + i) % len(PALETTE)] for i in range(n)]
+
+
+def axis_component_colors(n: int) -> list[tuple]:
+    """(3n,) colours of a1x, a1y, a1z, a2x, ...: wheel i's colour, darker for y and z."""
+    return [tuple(round(c * f) for c in color) for color in wheel_colors(n) for f in COMPONENT_SHADES]
+
+
+def time_columns(t_s) -> list:
+    """The index columns of samples at ``t_s`` (T,) [s]: ``sim_time`` and ``sim_seconds``."""
+    t_s = np.asarray(t_s, dtype=float)
+    return [rr.TimeColumn(TIMELINE, duration=t_s), rr.TimeColumn(SECONDS_TIMELINE, sequence=np.rint(t_s).astype(np.int64))]
 
 
 def open_stream(path, application_id: str, name: str, blueprint, *, kind: str, summary, command: str, extra=None):
@@ -44,9 +77,9 @@ def close_stream(rec, path) -> Path:
 
 def send_scalars(rec, entity: str, t_s: np.ndarray, values: np.ndarray, names: list[str], *,
                   colors=None, widths=None, step: bool = False) -> None:
-    """One column batch of scalars (T, k) on ``sim_time`` plus its static legend and style."""
+    """One column batch of scalars (T, k) at ``t_s`` (T,) [s] plus its static legend and style."""
     values = np.asarray(values, dtype=float).reshape(len(t_s), -1)
-    rec.send_columns(entity, indexes=[rr.TimeColumn(TIMELINE, duration=t_s)],
+    rec.send_columns(entity, indexes=time_columns(t_s),
                      columns=rr.Scalars.columns(scalars=values))
     rec.log(entity, rr.SeriesLines(names=names, colors=colors, widths=widths,
                                    interpolation_mode="StepAfter" if step else None), static=True)

@@ -1,7 +1,8 @@
 """Rerun recordings of runs, cross-checks and comparisons.
 
-Every recording lives on the timeline ``sim_time`` (a duration, seconds of simulated time)
-and carries a recording property ``testbed`` (``kind``, the summary as JSON, the command
+Every recording lives on the timelines ``sim_time`` (a duration, seconds of simulated time)
+and ``sim_seconds`` (the same instants as whole seconds, which the viewer writes as plain
+numbers; :mod:`testbed.recording.streams`) and carries a recording property ``testbed`` (``kind``, the summary as JSON, the command
 that reproduces it) that ``testbed info`` reads without a viewer, a static markdown
 document, and a default blueprint stored in the same file. Data are sent in columns
 (``send_columns``), one call per entity, so recording costs milliseconds per run.
@@ -38,7 +39,10 @@ Run recording (application ``testbed-run``)
                                 git revision, reproducing command, final summary
 
 Momentum arrows are drawn at :data:`MOMENTUM_DISPLAY_M_PER_NMS` metres per N m s (the spin
-axes are unit arrows). The blueprint puts the 3D view and the document on the left,
+axes are unit arrows). Every arrow entity also holds a ``Points3D`` at the arrow tips that
+carries the labels: the arrows all start at the bus centre, where their own labels would
+pile up. Per-wheel series share one colour per wheel (:func:`~testbed.recording.streams.wheel_colors`),
+the components of a wheel's axis in darker shades of it. The blueprint puts the 3D view and the document on the left,
 parameter error, axis errors and covariance top right, wheel rates, bus rate and
 excitation below them, the error components and the momentum at the bottom.
 
@@ -59,7 +63,8 @@ per run with the same colour in every plot: ``compare/param_error_norm/<label>``
 written against), ``compare/excitation_norm/<label>``, ``compare/trace_P/<label>`` (runs
 with a covariance) and ``compare/h_error_norm/<label>``, plus the document
 ``compare/metadata`` with a table of the runs. Labels are ``<scenario>-seed<N>``, with the
-plant and then a counter appended where that is not unique. A combined file was chosen
+duration, then the plant, then a counter appended where that is not unique
+(:func:`run_labels`). A combined file was chosen
 over runs that share an application id because it overlays the curves in one plot (the
 question a GNC engineer asks: does case 3 converge faster than case 2?), is one file to
 hand on, and keeps each run's own layout intact. Opening several run recordings at once
@@ -81,8 +86,9 @@ from testbed.recording.blueprints import compare_blueprint, crosscheck_blueprint
 from testbed.recording.documents import compare_document, crosscheck_document, plain, run_document
 from testbed.recording.read import read_recording
 from testbed.recording.streams import (APP_COMPARE, APP_CROSSCHECK, APP_RUN, BLUE, BUS_HALF_SIZE_M, GREEN, GREY,
-                                       MOMENTUM_DISPLAY_M_PER_NMS, ORANGE, PALETTE, PURPLE, TIMELINE, WHITE,
-                                       XYZ_COLORS, close_stream, open_stream, send_scalars)
+                                       MOMENTUM_DISPLAY_M_PER_NMS, ORANGE, PALETTE, PURPLE, TIP_RADIUS_M, WHITE,
+                                       XYZ_COLORS, axis_component_colors, close_stream, index_colors, open_stream,
+                                       send_scalars, time_columns, wheel_colors)
 
 
 def write_run_recording(result, scn, path, command: str) -> Path:
@@ -119,19 +125,20 @@ def write_run_recording(result, scn, path, command: str) -> Path:
 
     plots = [  # (entity, times, values, legend names, colours, step interpolation)
         ("telemetry/omega_BN_B", t_s, S.omega_BN_B, ["ω_x", "ω_y", "ω_z"], XYZ_COLORS, False),
-        ("telemetry/nu", t_s, S.nu, [f"ν_{w}" for w in wheels], None, False),
+        ("telemetry/nu", t_s, S.nu, [f"ν_{w}" for w in wheels], wheel_colors(n_w), False),
         ("telemetry/H_N", t_s, H_N, ["H_x", "H_y", "H_z"], XYZ_COLORS, False),
-        ("excitation/n", t_cmd_s, n_cmd, [f"n_{w}" for w in wheels], None, True),
+        ("excitation/n", t_cmd_s, n_cmd, [f"n_{w}" for w in wheels], wheel_colors(n_w), True),
         ("excitation/n_norm", t_cmd_s, np.linalg.norm(n_cmd, axis=1), ["|n|"], None, True),
         ("excitation/rho", t_cmd_s, S.rho, ["ρ"], None, True),
-        ("estimate/theta_error", t_s, S.theta_error, [f"a{w}{c}" for w in wheels for c in "xyz"], None, False),
+        ("estimate/theta_error", t_s, S.theta_error, [f"a{w}{c}" for w in wheels for c in "xyz"],
+         axis_component_colors(n_w), False),
         ("estimate/theta_error_norm", t_s, np.linalg.norm(S.theta_error, axis=1), ["|θ̂ − θ|"], None, False),
-        ("estimate/axis_error_deg", t_s, S.axis_error_deg, [f"a{w}" for w in wheels], None, False),
+        ("estimate/axis_error_deg", t_s, S.axis_error_deg, [f"a{w}" for w in wheels], wheel_colors(n_w), False),
         ("estimate/trace_P", t_s, S.trace_P, ["trace P"], None, False),
         ("estimate/max_sigma", t_s, S.max_sigma, ["max 1σ"], None, False),
         ("estimate/h_error", t_s, S.h_error, ["x", "y", "z"], XYZ_COLORS, False),
-        ("estimate/gram_eig", t_s, S.gram_eig, [f"g{i + 1}" for i in range(n_w)], None, False),
-        ("estimate/info_min_eig", t_s, S.info_min_eig, [f"λ{i + 1}" for i in range(n_w)], None, False),
+        ("estimate/gram_eig", t_s, S.gram_eig, [f"g{i + 1}" for i in range(n_w)], index_colors(n_w), False),
+        ("estimate/info_min_eig", t_s, S.info_min_eig, [f"λ{i + 1}" for i in range(n_w)], index_colors(n_w), False),
         ("health/drive_accel_error", t_cmd_s, S.drive_error, ["|ν̇ achieved − commanded|"], None, True),
         ("health/planner_fallback", t_cmd_s, S.planner_fallback.astype(float), ["n = 0 fallback"], None, True),
         ("health/covariance_repaired", t_s, S.covariance_repaired.astype(float), ["P repaired"], None, True),
@@ -144,29 +151,38 @@ def write_run_recording(result, scn, path, command: str) -> Path:
                 kind="run", summary=s.to_dict(), command=command, extra={"scenario": plain(dataclasses.asdict(scn))})
     rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
     rec.log("world/bus", rr.TransformAxes3D(axis_length=0.6), static=True)
-    rec.log("world/bus/box", rr.Boxes3D(half_sizes=[BUS_HALF_SIZE_M] * 3, colors=[GREY],
-                                        fill_mode="MajorWireframe", labels=["bus"]), static=True)
-    rec.log("world/bus/axes_true", rr.Arrows3D(vectors=A_true, colors=[GREEN],
-                                               labels=[f"a{w}" for w in wheels]), static=True)
-    time_cols = [rr.TimeColumn(TIMELINE, duration=t_s)]
+    rec.log("world/bus/box", rr.Boxes3D(half_sizes=[BUS_HALF_SIZE_M] * 3, colors=[GREY], fill_mode="MajorWireframe"),
+            static=True)
+    # Labels sit on points at the arrow tips: the arrows all start at the bus centre, where their own
+    # labels would pile up.
+    rec.log("world/bus/axes_true", rr.Arrows3D(vectors=A_true, colors=[GREEN]),
+            rr.Points3D(A_true, colors=[GREEN], radii=[TIP_RADIUS_M], labels=[f"a{w}" for w in wheels]), static=True)
+    time_cols = time_columns(t_s)
     rec.send_columns("world/bus", indexes=time_cols,
                      columns=rr.Transform3D.columns(quaternion=S.q_BN[:, [1, 2, 3, 0]]))  # wxyz -> xyzw
-    rec.send_columns("world/bus/axes_estimated", indexes=time_cols,
-                     columns=rr.Arrows3D.columns(vectors=S.theta_hat.reshape(-1, 3)).partition([n_w] * len(t_s)))
-    rec.log("world/bus/axes_estimated", rr.Arrows3D.from_fields(colors=[ORANGE], labels=[f"â{w}" for w in wheels]),
-            static=True)
+    _send_labelled_arrows(rec, "world/bus/axes_estimated", time_cols, S.theta_hat.reshape(len(t_s), n_w, 3), ORANGE,
+                          [f"â{w}" for w in wheels])
     scale = MOMENTUM_DISPLAY_M_PER_NMS
     for entity, vectors, color, label in (("world/bus/h_B", h_B, BLUE, "h wheels"),
                                           ("world/bus/J_omega_B", J_omega_B, PURPLE, "J ω bus"),
                                           ("world/H_N", H_N, WHITE, "H total")):
-        rec.send_columns(entity, indexes=time_cols, columns=rr.Arrows3D.columns(vectors=scale * vectors))
-        rec.log(entity, rr.Arrows3D.from_fields(colors=[color], labels=[f"{label} (1 m = {1 / scale:g} N m s)"]),
-                static=True)
+        _send_labelled_arrows(rec, entity, time_cols, scale * vectors[:, None, :], color,
+                              [f"{label} (1 m = {1 / scale:g} N m s)"])
     for entity, times, values, names, colors, step in plots:
         send_scalars(rec, entity, times, values, names, colors=colors, step=step)
     rec.log("run/metadata", rr.TextDocument(run_document(result, scn, command), media_type=rr.MediaType.MARKDOWN),
             static=True)
     return close_stream(rec, path)
+
+
+def _send_labelled_arrows(rec, entity: str, time_cols: list, vectors: np.ndarray, color, labels: list[str]) -> None:
+    """Arrows from the origin, ``vectors`` (T, m, 3) [m], and their labels on points at the tips."""
+    T, m, _ = vectors.shape
+    flat = vectors.reshape(-1, 3)
+    rec.send_columns(entity, indexes=time_cols, columns=[*rr.Arrows3D.columns(vectors=flat).partition([m] * T),
+                                                         *rr.Points3D.columns(positions=flat).partition([m] * T)])
+    rec.log(entity, rr.Arrows3D.from_fields(colors=[color]),
+            rr.Points3D.from_fields(colors=[color], radii=[TIP_RADIUS_M], labels=labels), static=True)
 
 
 def write_crosscheck_recording(summaries: dict, traces: dict, path, command: str) -> Path:
@@ -192,10 +208,10 @@ def write_crosscheck_recording(summaries: dict, traces: dict, path, command: str
                 kind="crosscheck", summary=summaries, command=command)
     for start, tr in traces.items():
         wheels = [f"{i + 1}" for i in range(tr.nu_mj.shape[1])]
-        wheel_colors = [PALETTE[i % len(PALETTE)] for i in range(len(wheels))]
         for quantity, mj, an, names, colors in (("omega_BN_B", tr.omega_mj, tr.omega_an, ["ω_x", "ω_y", "ω_z"],
                                                  XYZ_COLORS),
-                                                ("nu", tr.nu_mj, tr.nu_an, [f"ν_{w}" for w in wheels], wheel_colors)):
+                                                ("nu", tr.nu_mj, tr.nu_an, [f"ν_{w}" for w in wheels],
+                                                 wheel_colors(len(wheels)))):
             for plant, values, width in (("mujoco", mj, 3.0), ("analytic", an, 1.0)):
                 send_scalars(rec, f"{start}/{quantity}/{plant}", tr.t, values, [f"{n} {plant}" for n in names],
                               colors=colors, widths=[width] * len(names))
@@ -245,7 +261,7 @@ def write_compare_recording(paths, out, command: str) -> Path:
     for p, r in zip(paths, runs):
         if r.kind != "run":
             raise ValueError(f"{p} is a {r.kind or 'non-testbed'} recording; compare takes `testbed run` recordings")
-    labels = _unique_labels([r.summary for r in runs])
+    labels = run_labels([r.summary for r in runs])
     present = [q for q, (src, _) in COMPARED.items() if any(src in r.scalars for r in runs)]
     rec = open_stream(out, APP_COMPARE, "compare " + " ".join(labels), compare_blueprint(present),
                 kind="compare", summary={label: r.summary for label, r in zip(labels, runs)}, command=command)
@@ -260,14 +276,23 @@ def write_compare_recording(paths, out, command: str) -> Path:
     return close_stream(rec, out)
 
 
-def _unique_labels(summaries: list[dict]) -> list[str]:
-    """``<scenario>-seed<N>``; add the plant, then a counter, where needed to be unique."""
+def run_labels(summaries: list[dict]) -> list[str]:
+    """``<scenario>-seed<N>``; add the duration, then the plant, then a counter, where needed to be unique."""
     labels = [f"{s['scenario']}-seed{s['seed']}" for s in summaries]
-    if len(set(labels)) < len(labels):
-        labels = [f"{lab}-{s['plant']}" for lab, s in zip(labels, summaries)]
+    for suffix in (lambda s: f"{s['duration_s']:g}s", lambda s: s["plant"]):
+        if len(set(labels)) < len(labels):
+            labels = [f"{lab}-{suffix(s)}" for lab, s in zip(labels, summaries)]
     seen: dict[str, int] = {}
     out = []
     for lab in labels:
         seen[lab] = seen.get(lab, 0) + 1
         out.append(lab if labels.count(lab) == 1 else f"{lab}-{seen[lab]}")
     return out
+
+
+def compare_name(paths) -> str:
+    """The name of a comparison of the recordings ``paths``: their file names joined by ``_vs_``
+    (the first two and a count of the others where that would be long), no folder, no suffix."""
+    stems = [Path(p).stem for p in paths]
+    name = "_vs_".join(stems)
+    return name if len(name) <= 150 or len(stems) <= 2 else "_vs_".join(stems[:2]) + f"_and_{len(stems) - 2}_more"

@@ -159,7 +159,7 @@ def test_compare_overlays_runs_with_unique_labels(tmp_path, case3):
     assert "compare/trace_P/paper-case3-seed0" in rec.scalars
     assert "compare/trace_P/paper-case2-seed0" not in rec.scalars  # the gradient law has no covariance
     twice = read_recording(write_compare_recording([path3, path3], tmp_path / "twice.rrd", "cmd"))
-    assert set(twice.summary) == {"paper-case3-seed0-mujoco-1", "paper-case3-seed0-mujoco-2"}
+    assert set(twice.summary) == {"paper-case3-seed0-20s-mujoco-1", "paper-case3-seed0-20s-mujoco-2"}
 
 
 def test_compare_refuses_a_recording_that_is_not_a_run(tmp_path, case3):
@@ -288,3 +288,72 @@ def test_health_series_are_recorded(tmp_path):
     for entity in ("health/drive_accel_error", "health/planner_fallback", "health/covariance_repaired",
                    "estimate/gram_eig", "estimate/info_min_eig"):
         assert entity in rec.entities, entity
+
+
+WHOLE_RUN = {"start": ("Infinite", None), "end": ("Infinite", None)}
+
+
+def test_every_time_series_view_opens_on_the_whole_run_on_the_seconds_timeline(tmp_path, case3):
+    # Without an x range the viewer opens a plot on a few tens of seconds around the cursor, at the end.
+    summaries, traces = run_crosscheck(3.0)
+    cc = read_recording(write_crosscheck_recording(summaries, traces, tmp_path / "cc.rrd", "cmd"))
+    cmp = read_recording(write_compare_recording([case3[0]], tmp_path / "cmp.rrd", "cmd"))
+    for rec in (case3[2], cc, cmp):
+        series = [v for v in rec.views if v["class"] == "TimeSeries"]
+        assert len(series) >= 5
+        assert all(v["view_range"] == WHOLE_RUN for v in series), [v for v in series if v["view_range"] != WHOLE_RUN]
+        assert all(v["view_range"] is None for v in rec.views if v["class"] != "TimeSeries")
+        assert rec.timeline == "sim_seconds"
+
+
+def test_seconds_timeline_holds_each_sample_at_its_nearest_whole_second(tmp_path):
+    summaries, traces = run_crosscheck(2.5)  # the last command is half a step: t = 0, 1, 2, 2.5
+    path = write_crosscheck_recording(summaries, traces, tmp_path / "cc.rrd", "cmd")
+    reader = RrdReader(path)
+    checked = 0
+    for chunk in reader.stream(store=reader.recordings()[0]):
+        rb = chunk.to_record_batch()
+        if "sim_time" not in rb.schema.names:
+            continue
+        t_s = rb.column("sim_time").cast("int64").to_numpy() * 1e-9
+        seconds = rb.column("sim_seconds").to_numpy()
+        np.testing.assert_array_equal(seconds, np.rint(t_s).astype(np.int64))
+        checked += len(t_s)
+    assert checked > 0
+    np.testing.assert_allclose(read_recording(path).scalars["rest/nu/mujoco"][0], [0, 1, 2, 2.5], atol=1e-9)
+
+
+def test_3d_labels_sit_at_the_arrow_tips(case3):
+    _, result, rec = case3
+    true_tips = np.array(rec.static[("world/bus/axes_true", "Points3D:positions")][0])
+    np.testing.assert_allclose(true_tips.ravel(), result.series.theta_true, **F32)
+    assert rec.static[("world/bus/axes_true", "Points3D:labels")][0] == ["a1", "a2", "a3", "a4"]
+    assert ("world/bus/axes_true", "Arrows3D:labels") not in rec.static  # no labels piled up at the origin
+    for entity, labels in (("world/bus/axes_estimated", ["â1", "â2", "â3", "â4"]), ("world/bus/h_B", None),
+                           ("world/H_N", None)):
+        _, arrows = rec.temporal[(entity, "Arrows3D:vectors")]
+        _, tips = rec.temporal[(entity, "Points3D:positions")]
+        np.testing.assert_array_equal(tips, arrows)
+        assert ((entity, "Points3D:labels") in rec.static) and ((entity, "Arrows3D:labels") not in rec.static)
+        if labels:
+            assert rec.static[(entity, "Points3D:labels")][0] == labels
+
+
+def test_run_labels_add_duration_then_plant_then_a_counter():
+    from testbed.recording import run_labels
+
+    def s(duration, plant="mujoco", scenario="paper-case3"):
+        return {"scenario": scenario, "seed": 0, "duration_s": duration, "plant": plant}
+
+    assert run_labels([s(300.0, scenario="paper-case2"), s(300.0)]) == ["paper-case2-seed0", "paper-case3-seed0"]
+    assert run_labels([s(300.0), s(5000.0)]) == ["paper-case3-seed0-300s", "paper-case3-seed0-5000s"]
+    assert run_labels([s(300.0), s(300.0, "analytic")]) == ["paper-case3-seed0-300s-mujoco",
+                                                            "paper-case3-seed0-300s-analytic"]
+
+
+def test_compare_name_joins_the_inputs_and_stays_short():
+    from testbed.recording import compare_name
+
+    assert compare_name(["runs/a-300s.rrd", "x/b.rrd"]) == "a-300s_vs_b"
+    many = [f"runs/paper-case3-seed{i}-5000s.rrd" for i in range(8)]
+    assert compare_name(many) == "paper-case3-seed0-5000s_vs_paper-case3-seed1-5000s_and_6_more"
