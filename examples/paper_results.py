@@ -95,7 +95,7 @@ class Runner:
                 return s
         if name in SCENARIO_FILES:
             (self.out_dir / f"{name}.toml").write_text(SCENARIO_FILES[name])
-        argv = self.command(name, duration, default_duration)
+        argv = [*self.command(name, duration, default_duration), "--force"]  # a fresh run replaces the old one
         print(f"testbed {' '.join(argv)}", file=sys.stderr, flush=True)
         t0 = time.perf_counter()
         proc = subprocess.run([sys.executable, "-m", "testbed", *argv], capture_output=True, text=True)

@@ -1,22 +1,28 @@
 """Command line: ``testbed SUBCOMMAND ...`` (also ``python -m testbed``).
 
 Errors print one line on stderr and exit 2 (bad usage or input) or 1 (failure at run
-time); ``--debug`` shows the traceback instead.
+time); ``--debug`` shows the traceback instead. An existing output file is never
+overwritten unless ``--force`` is given. Progress bars (tqdm) go to stderr when it is a
+terminal, and not with ``--quiet``.
 
-Longer than the other modules (about 390 lines) for a reason: one short function per
-subcommand and the parser that names them, kept together so that every exit code and error
-path of the command line is in one place.
+Longer than the other modules (about 600 lines) for a reason: one short function per
+subcommand, the parser that names them and the help text with examples, kept together so
+that every exit code, output path and error path of the command line is in one place.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import signal
 import sys
+from pathlib import Path
 
 import numpy as np
+
+FIGURE_FORMATS = ("png", "svg", "pdf")  # testbed.analysis.figures.FORMATS, without importing matplotlib
 
 
 class UsageError(ValueError):
@@ -33,29 +39,92 @@ def _positive_seconds(text: str) -> float:
     return v
 
 
+def _refuse_existing(paths, force: bool) -> None:
+    """Bad usage (exit 2) where an output is already there, unless ``--force``: a second run
+    must not silently replace the first one's results."""
+    existing = [str(p) for p in paths if Path(p).exists()]
+    if existing and not force:
+        more = f" (and {len(existing) - 1} more)" if len(existing) > 1 else ""
+        raise UsageError(f"output {existing[0]}{more} exists; pass --force to overwrite, or write elsewhere")
+
+
+def _seconds_tag(duration_s: float) -> str:
+    """``5000s``, ``150.5s``: a duration in a file name."""
+    return f"{duration_s:.0f}s" if duration_s == int(duration_s) else f"{duration_s:g}s"
+
+
+def _default_run_path(scn) -> Path:
+    """``runs/<scenario>-seed<N>-<duration>s.rrd`` (plus ``-<plant>`` off the MuJoCo truth)."""
+    plant = "" if scn.plant == "mujoco" else f"-{scn.plant}"
+    return Path("runs") / f"{scn.name}-seed{scn.seed}-{_seconds_tag(scn.duration)}{plant}.rrd"
+
+
+@contextlib.contextmanager
+def _progress(label: str, quiet: bool, unit: str = "step"):
+    """A ``progress(done, total)`` callback drawing a tqdm bar on stderr, or None when stderr is
+    not a terminal (a log file or a pipe stays clean) or with ``--quiet``."""
+    if quiet or not sys.stderr.isatty():
+        yield None
+        return
+    from tqdm import tqdm
+
+    bar = None
+
+    def update(done: int, total: int) -> None:
+        nonlocal bar
+        if bar is None:
+            bar = tqdm(total=total, desc=label, unit=unit, file=sys.stderr, dynamic_ncols=True)
+        bar.update(done - bar.n)
+
+    try:
+        yield update
+    finally:
+        if bar is not None:
+            bar.close()
+
+
+#: (summary key, row label, unit) of the cross-check table
+CROSSCHECK_ROWS = (
+    ("max_omega_err", "max |omega_mj - omega_an|", "rad/s"), ("max_omega", "max |omega|", "rad/s"),
+    ("max_nu_err", "max |nu_mj - nu_an|", "rad/s"), ("max_attitude_err", "max attitude error", "rad"),
+    ("momentum_drift_rel", "max |H_N - H_N(0)|, relative", "-"),
+    ("max_drive_accel_err", "max drive error", "rad/s^2"), ("mujoco_wall_s", "MuJoCo wall time", "s"),
+    ("analytic_wall_s", "analytic wall time", "s"), ("passes", "passes every target", ""),
+)
+
+
+def crosscheck_table(summaries: dict, duration_s: float) -> str:
+    """The cross-check's summaries as a text table: a row per quantity with its unit and target."""
+    from testbed.run.crosscheck import TARGETS
+
+    targets = {"max_omega_err": f"<= {TARGETS['max_omega_err_rel']:g} x max |omega|",
+               "max_nu_err": f"<= {TARGETS['max_nu_err']:g}", "max_attitude_err": f"<= {TARGETS['max_attitude_err']:g}",
+               "momentum_drift_rel": f"<= {TARGETS['momentum_drift_rel_tumble']:g} (tumble)"}
+    lines = [f"MuJoCo truth vs analytic twin over {duration_s:g} s",
+             f"{'quantity':<30}{'unit':<9}" + "".join(f"{s:>12}" for s in summaries) + "  target"]
+    for key, label, unit in CROSSCHECK_ROWS:
+        lines.append(f"{label:<30}{unit:<9}" + "".join(f"{_fmt(s[key]):>12}" for s in summaries.values())
+                     + (f"  {targets[key]}" if key in targets else ""))
+    return "\n".join(lines)
+
+
 def _cmd_crosscheck(args: argparse.Namespace) -> int:
-    from testbed.run.crosscheck import TARGETS, run_crosscheck
+    from testbed.run.crosscheck import run_crosscheck
 
     out = None
     if args.out is not None:
         from testbed.outputs import check_output_path
 
         out = check_output_path(args.out)
-    summaries, traces = run_crosscheck(args.duration)
+        _refuse_existing([out], args.force)
+    with _progress("crosscheck", args.quiet) as progress:
+        summaries, traces = run_crosscheck(args.duration, progress=progress)
     if out is not None:
         from testbed.recording import shell_command, write_crosscheck_recording
 
         command = shell_command(["crosscheck", "--duration", repr(args.duration), "--out", str(out)])
         print(f"wrote {write_crosscheck_recording(summaries, traces, out, command)}", file=sys.stderr)
-    if args.json:
-        print(json.dumps(summaries, indent=2))
-    else:
-        keys = ["max_omega_err", "max_omega", "max_nu_err", "max_attitude_err", "momentum_drift_rel",
-                "max_drive_accel_err", "mujoco_wall_s", "analytic_wall_s", "passes"]
-        print(f"MuJoCo truth vs analytic twin over {args.duration:g} s (targets: {TARGETS})")
-        print(f"{'quantity':<22}" + "".join(f"{s:>14}" for s in summaries))
-        for k in keys:
-            print(f"{k:<22}" + "".join(f"{_fmt(summaries[s][k]):>14}" for s in summaries))
+    print(json.dumps(summaries, indent=2) if args.json else crosscheck_table(summaries, args.duration))
     return 0 if all(s["passes"] for s in summaries.values()) else 1
 
 
@@ -77,26 +146,6 @@ def _cmd_list(args: argparse.Namespace) -> int:
     for name, scn in SCENARIOS.items():
         print(f"{name:<{width}}  {scn.description}")
     return 0
-
-
-class _Progress:
-    """A one-line progress bar on stderr, drawn only when stderr is a terminal."""
-
-    def __init__(self, label: str):
-        self.label = label
-        self.enabled = sys.stderr.isatty()
-        self._last = -1
-
-    def __call__(self, k: int, n: int) -> None:
-        pct = 100 * k // n
-        if not self.enabled or pct == self._last:
-            return
-        self._last = pct
-        bar = "#" * (pct // 4)
-        sys.stderr.write(f"\r{self.label} [{bar:<25}] {pct:3d}%  step {k}/{n}")
-        if k == n:
-            sys.stderr.write("\n")
-        sys.stderr.flush()
 
 
 def _resolve_scenario(ref: str):
@@ -124,19 +173,26 @@ def _cmd_run(args: argparse.Namespace) -> int:
     changes = {k: v for k, v in (("seed", args.seed), ("duration", args.duration), ("plant", args.plant))
                if v is not None}
     scn = scn.replace(**changes)
-    out = check_output_path(args.out or f"runs/{scn.name}-seed{scn.seed}.rrd")
-    result = run(scn, progress=_Progress(scn.name))
+    out = check_output_path(args.out or _default_run_path(scn))
+    summary_path = out.with_suffix(".json")
+    # Figure names depend on what the run logs: any figure of this recording counts.
+    figures = sorted(Path(args.figures).glob(f"{out.stem}_*.png")) if args.figures else []
+    _refuse_existing([out, summary_path, *figures], args.force)
+    with _progress(scn.name, args.quiet) as progress:
+        result = run(scn, progress=progress)
     # A stopped run is recorded too: what it completed is worth inspecting.
     command = shell_command(["run", args.scenario, "--seed", str(scn.seed), "--duration", repr(scn.duration),
                              "--plant", scn.plant, "--out", str(out)])
     print(f"wrote {write_run_recording(result, scn, out, command)}", file=sys.stderr)
     s = result.summary.to_dict()
     # The summary beside the recording: complete, or marked with why the run stopped early.
-    out.with_suffix(".json").write_text(json.dumps(s, indent=2) + "\n")
+    summary_path.write_text(json.dumps(s, indent=2) + "\n")
+    print(f"wrote {summary_path}", file=sys.stderr)
     if args.figures:
         from testbed.analysis.figures import write_figures
+        from testbed.recording import read_recording
 
-        paths = write_figures(result.summary, result.series, args.figures, scn.paper_figures)
+        paths = write_figures([read_recording(out)], args.figures)  # from the recording, as `testbed figures`
         print(f"wrote {len(paths)} figures to {args.figures}", file=sys.stderr)
     code = 0 if s["status"] == "completed" else 130 if s["status"] == "interrupted" else 1
     if args.json:
@@ -174,19 +230,39 @@ def _cmd_info(args: argparse.Namespace) -> int:
 
 def _cmd_compare(args: argparse.Namespace) -> int:
     from testbed.outputs import check_output_path
-    from testbed.recording import shell_command, write_compare_recording
+    from testbed.recording import compare_name, shell_command, write_compare_recording
 
-    out = check_output_path(args.out)
+    out = check_output_path(args.out or Path(args.paths[0]).parent / f"compare_{compare_name(args.paths)}.rrd")
+    _refuse_existing([out], args.force)
     command = shell_command(["compare", *args.paths, "--out", str(out)])
     print(f"wrote {write_compare_recording(args.paths, out, command)}")
     return 0
 
 
-def _campaign_progress(done: int, total: int, row: dict) -> None:
-    """One line per finished run on stderr: a progress display that is also a log."""
-    detail = f"{row['wall_s']:.1f} s" if row["status"] == "completed" else row["error"]
-    print(f"[{done:>{len(str(total))}}/{total}] {row['scenario']} run {row['run']}: {row['status']} ({detail})",
-          file=sys.stderr, flush=True)
+def _cmd_figures(args: argparse.Namespace) -> int:
+    from testbed.analysis.figures import build_figures, save_figures
+    from testbed.recording import read_recording
+
+    figures = build_figures([read_recording(p) for p in args.paths])
+    _refuse_existing([Path(args.out) / f"{stem}.{args.format}" for stem in figures], args.force)
+    for path in save_figures(figures, args.out, args.format):
+        print(f"wrote {path}")
+    return 0
+
+
+def _campaign_progress(bar):
+    """The campaign's ``progress(done, total, row)``: advances ``bar`` (a :func:`_progress`
+    callback or None) and always reports a failed run, which is news rather than progress."""
+
+    def progress(done: int, total: int, row: dict) -> None:
+        if row["status"] != "completed":
+            from tqdm import tqdm
+
+            tqdm.write(f"{row['scenario']} run {row['run']}: {row['status']} ({row['error']})", file=sys.stderr)
+        if bar is not None:
+            bar(done, total)
+
+    return progress
 
 
 def _cmd_campaign(args: argparse.Namespace) -> int:
@@ -199,7 +275,8 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
     with dask_client(args.scheduler, args.workers) as client:
         if client.dashboard_link:
             print(f"dask dashboard: {client.dashboard_link}", file=sys.stderr)
-        result = run_campaign(campaign, out, client, progress=_campaign_progress)
+        with _progress(campaign.name, args.quiet, unit="run") as bar:
+            result = run_campaign(campaign, out, client, progress=_campaign_progress(bar))
     print(f"{campaign.name}: {result.completed} completed, {result.failed} failed, {result.skipped} completed "
           f"before; results in {out} (summarise with `testbed report {out}`)")
     # Failed runs are results; a campaign with nothing completed is a failure.
@@ -231,7 +308,8 @@ def _cmd_identifiability(args: argparse.Namespace) -> int:
         scn = _resolve_scenario(source)
         scn = scn.replace(**{k: v for k, v in (("seed", args.seed), ("duration", args.duration), ("plant", args.plant))
                              if v is not None})
-        analyses.append(analyse_run(run(scn, progress=_Progress(scn.name)), scn))
+        with _progress(scn.name, args.quiet) as progress:
+            analyses.append(analyse_run(run(scn, progress=progress), scn))
     if args.json:
         print(json.dumps(analyses))
         return 0
@@ -277,83 +355,176 @@ def _fmt(v) -> str:
     return str(v) if isinstance(v, bool) else f"{v:.3e}"
 
 
-def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="testbed", description=__doc__.splitlines()[0])
-    p.add_argument("--debug", action="store_true", help="show tracebacks on errors")
-    sub = p.add_subparsers(dest="command", required=True)
+DESCRIPTION = """\
+Reaction-wheel spin-axis identification by null motion excitation (Weiss, Leve,
+Kolmanovsky, Jah 2015): a MuJoCo spacecraft as the truth, an analytic twin, RLS and the
+gradient law, and the paper's planners.
 
-    c = sub.add_parser("crosscheck", help="MuJoCo truth vs the analytic twin, from rest and from a tumble")
-    c.add_argument("--duration", type=_positive_seconds, default=5000.0, help="seconds to simulate (default 5000)")
+Errors print one line on stderr and exit 2 (bad usage or input) or 1 (failure at run
+time); 130 when interrupted. An existing output is never overwritten without --force.
+Progress bars go to stderr when it is a terminal (not with --quiet)."""
+
+EXAMPLES = {
+    "testbed": """\
+typical workflow:
+  testbed list                                   the registered scenarios
+  testbed run paper-case3 --duration 1000        runs/paper-case3-seed0-1000s.rrd and .json
+  testbed view runs/paper-case3-seed0-1000s.rrd --web
+  testbed run paper-case2 --duration 1000
+  testbed compare runs/paper-case2-seed0-1000s.rrd runs/paper-case3-seed0-1000s.rrd
+  testbed figures runs/paper-case2-seed0-1000s.rrd runs/paper-case3-seed0-1000s.rrd --out figures
+
+`testbed SUBCOMMAND --help` shows the options and examples of one subcommand.""",
+    "list": "example:\n  testbed list",
+    "run": """\
+Writes the recording (default runs/<scenario>-seed<N>-<duration>s.rrd, -<plant> appended off
+the MuJoCo truth) and the summary JSON beside it (same name, .json); both paths are printed
+on stderr. With --figures DIR the figures of `testbed figures` (PNG) go into DIR.
+
+examples:
+  testbed run paper-case3                        5000 s: runs/paper-case3-seed0-5000s.rrd
+  testbed run paper-case3 --duration 300 --seed 2 --figures figures/case3
+  testbed run examples/case3_long_horizon.toml --plant analytic
+  testbed run paper-case1 --duration 100 --json --quiet > case1.json""",
+    "view": """\
+examples:
+  testbed view runs/paper-case3-seed0-5000s.rrd
+  testbed view runs/paper-case3-seed0-5000s.rrd --web --port 9090""",
+    "info": "example:\n  testbed info runs/paper-case3-seed0-5000s.rrd",
+    "compare": """\
+The default output is compare_<A>_vs_<B>.rrd beside the first recording, A and B their
+file names.
+
+examples:
+  testbed compare runs/paper-case2-seed0-5000s.rrd runs/paper-case3-seed0-5000s.rrd
+      writes runs/compare_paper-case2-seed0-5000s_vs_paper-case3-seed0-5000s.rrd
+  testbed compare runs/a.rrd runs/b.rrd runs/c.rrd --out runs/abc.rrd""",
+    "figures": """\
+One run recording: a figure per quantity (bus and wheel rates, parameter error and its
+components, axis errors [deg], true and estimated axes, momentum error, excitation, rho,
+trace P, max 1-sigma, Gram eigenvalues). Several run recordings: the same figures
+overlaid, a colour per run, plus the side-by-side comparison. A compare recording: the
+comparison. A cross-check recording: MuJoCo minus analytic per start, with the targets.
+Files: DIR/<recording name>_<figure>.<format> (several runs: the names joined by _vs_).
+
+examples:
+  testbed figures runs/paper-case3-seed0-5000s.rrd
+  testbed figures runs/paper-case2-seed0-5000s.rrd runs/paper-case3-seed0-5000s.rrd --out figures/cmp
+  testbed figures runs/crosscheck.rrd --format pdf""",
+    "validate": "example:\n  testbed validate examples/case3_long_horizon.toml",
+    "crosscheck": """\
+The text output is a table, a row per quantity with its unit and target; exit 1 when a
+target is missed.
+
+examples:
+  testbed crosscheck --duration 1000
+  testbed crosscheck --duration 1000 --out runs/crosscheck.rrd
+  testbed crosscheck --json --quiet > crosscheck.json""",
+    "campaign": """\
+examples:
+  testbed campaign examples/campaign_paper_methods.toml --workers 2
+  testbed campaign examples/campaign_paper_methods.toml --scheduler tcp://host:8786
+  testbed report runs/campaigns/paper-methods""",
+    "report": "example:\n  testbed report runs/campaigns/paper-methods --out reports/paper-methods",
+    "identifiability": """\
+examples:
+  testbed identifiability runs/paper-case3-seed0-5000s.rrd
+  testbed identifiability paper-fig18 paper-case3 --duration 1000""",
+    "bench": "examples:\n  testbed bench --quick\n  testbed bench --repeat 3 --json",
+    "export-model": "example:\n  testbed export-model paper models/paper.xml",
+}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="testbed", description=DESCRIPTION, epilog=EXAMPLES["testbed"],
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--debug", action="store_true", help="show tracebacks on errors")
+    sub = p.add_subparsers(dest="command", required=True, metavar="SUBCOMMAND")
+
+    def command(name: str, help: str, func):
+        c = sub.add_parser(name, help=help, description=help[0].upper() + help[1:] + ".", epilog=EXAMPLES[name],
+                           formatter_class=argparse.RawDescriptionHelpFormatter)
+        c.set_defaults(func=func)
+        return c
+
+    def outputs(c, progress: bool = True):
+        c.add_argument("--force", action="store_true", help="overwrite existing output files")
+        if progress:
+            c.add_argument("--quiet", action="store_true", help="no progress bar")
+
+    c = command("crosscheck", "MuJoCo truth vs the analytic twin, from rest and from a tumble", _cmd_crosscheck)
+    c.add_argument("--duration", type=_positive_seconds, default=5000.0, metavar="S", help="seconds to simulate (default 5000)")
     c.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     c.add_argument("--out", metavar="PATH.rrd", help="also write a Rerun recording of both plants' traces "
                    "(default: none; the cross-check is an acceptance test first)")
-    c.set_defaults(func=_cmd_crosscheck)
+    outputs(c)
 
-    sub.add_parser("list", help="show the registered scenarios").set_defaults(func=_cmd_list)
+    command("list", "show the registered scenarios", _cmd_list)
 
-    r = sub.add_parser("run", help="run an identification scenario")
+    r = command("run", "run an identification scenario", _cmd_run)
     r.add_argument("scenario", help="a registered scenario (see `testbed list`) or a scenario file FILE.toml")
-    r.add_argument("--duration", type=_positive_seconds, default=None, help="seconds (default: the scenario's, 5000)")
-    r.add_argument("--seed", type=_seed, default=None, help="noise seed (default: the scenario's, 0)")
+    r.add_argument("--duration", type=_positive_seconds, default=None, metavar="S", help="seconds (default: the scenario's, 5000)")
+    r.add_argument("--seed", type=_seed, default=None, metavar="N", help="noise seed (default: the scenario's, 0)")
     r.add_argument("--plant", choices=["mujoco", "analytic"], help="truth plant (default: the scenario's, mujoco)")
-    r.add_argument("--figures", metavar="DIR", help="write PNG figures into DIR")
+    r.add_argument("--figures", metavar="DIR", help="also write the run's figures (PNG) into DIR")
     r.add_argument("--json", action="store_true", help="print one JSON summary object on stdout")
-    r.add_argument("--out", metavar="PATH.rrd", help="Rerun recording (default runs/<scenario>-seed<N>.rrd)")
-    r.set_defaults(func=_cmd_run)
+    r.add_argument("--out", metavar="PATH.rrd", help="Rerun recording (default runs/<scenario>-seed<N>-<duration>s.rrd); "
+                   "the summary goes beside it as PATH.json")
+    outputs(r)
 
-    v = sub.add_parser("view", help="open recordings in the Rerun viewer")
+    v = command("view", "open recordings in the Rerun viewer", _cmd_view)
     v.add_argument("paths", nargs="+", metavar="PATH.rrd", help="recordings (several run recordings share a layout)")
     v.add_argument("--web", action="store_true", help="serve the web viewer on localhost and print its URL")
     v.add_argument("--port", type=_port, default=9090, help="web viewer HTTP port with --web (default 9090)")
     v.add_argument("--grpc-port", type=_port, default=9876, help="data port with --web (default 9876)")
-    v.set_defaults(func=_cmd_view)
 
-    i = sub.add_parser("info", help="summarise a recording without a viewer")
+    i = command("info", "summarise a recording without a viewer", _cmd_info)
     i.add_argument("path", metavar="PATH.rrd")
-    i.set_defaults(func=_cmd_info)
 
-    m = sub.add_parser("compare", help="overlay run recordings in one recording")
+    m = command("compare", "overlay run recordings in one recording", _cmd_compare)
     m.add_argument("paths", nargs="+", metavar="RUN.rrd", help="recordings written by `testbed run`")
-    m.add_argument("--out", metavar="PATH.rrd", default="runs/compare.rrd", help="default runs/compare.rrd")
-    m.set_defaults(func=_cmd_compare)
+    m.add_argument("--out", metavar="PATH.rrd", help="default compare_<A>_vs_<B>.rrd beside the first recording")
+    outputs(m, progress=False)
 
-    v = sub.add_parser("validate", help="check a scenario file (or name) without running it")
+    f = command("figures", "figures of run, compare and cross-check recordings", _cmd_figures)
+    f.add_argument("paths", nargs="+", metavar="RECORDING.rrd", help="recordings; several runs are overlaid")
+    f.add_argument("--out", metavar="DIR", default="figures", help="folder for the figures (default figures)")
+    f.add_argument("--format", choices=FIGURE_FORMATS, default="png", help="file format (default png)")
+    outputs(f, progress=False)
+
+    v = command("validate", "check a scenario file (or name) without running it", _cmd_validate)
     v.add_argument("scenario", help="FILE.toml or a registered scenario name")
-    v.set_defaults(func=_cmd_validate)
 
-    g = sub.add_parser("campaign", help="Monte Carlo campaign of dispersed runs on Dask (resumes when re-run)")
+    g = command("campaign", "Monte Carlo campaign of dispersed runs on Dask (resumes when re-run)", _cmd_campaign)
     g.add_argument("path", metavar="FILE.toml", help="campaign file (format: docs/campaigns.md)")
     g.add_argument("--scheduler", metavar="ADDRESS", help="submit to an existing Dask scheduler, e.g. tcp://host:8786 "
                    "(default: a local cluster on 127.0.0.1)")
     g.add_argument("--workers", type=int, default=None, help="local worker processes (default: one per core)")
     g.add_argument("--out", metavar="DIR", help="campaign directory (default runs/campaigns/<name>)")
-    g.set_defaults(func=_cmd_campaign)
+    g.add_argument("--quiet", action="store_true", help="no progress bar (failed runs are still reported)")
 
-    t = sub.add_parser("report", help="percentile table and fan chart of a campaign's results")
+    t = command("report", "percentile table and fan chart of a campaign's results", _cmd_report)
     t.add_argument("campaign_dir", metavar="CAMPAIGN_DIR", help="directory written by `testbed campaign`")
     t.add_argument("--out", metavar="DIR", help="where report.md and param_error_fan.png go (default CAMPAIGN_DIR)")
-    t.set_defaults(func=_cmd_report)
 
-    d = sub.add_parser("identifiability", help="what a run's wheel rates can teach about the axes: "
-                       "information eigen-structure, wheel directions x bus axes")
+    d = command("identifiability", "what a run's wheel rates can teach about the axes: information "
+                "eigen-structure, wheel directions x bus axes", _cmd_identifiability)
     d.add_argument("sources", nargs="+", metavar="SCENARIO|FILE.toml|RUN.rrd",
                    help="scenarios to run (several: compared side by side) or run recordings to read")
-    d.add_argument("--duration", type=_positive_seconds, default=None, help="seconds (default: the scenario's)")
-    d.add_argument("--seed", type=_seed, default=None, help="noise seed (default: the scenario's)")
+    d.add_argument("--duration", type=_positive_seconds, default=None, metavar="S", help="seconds (default: the scenario's)")
+    d.add_argument("--seed", type=_seed, default=None, metavar="N", help="noise seed (default: the scenario's)")
     d.add_argument("--plant", choices=["mujoco", "analytic"], help="truth plant (default: the scenario's, mujoco)")
     d.add_argument("--json", action="store_true", help="print a JSON list, one object per source")
-    d.set_defaults(func=_cmd_identifiability)
+    d.add_argument("--quiet", action="store_true", help="no progress bar")
 
-    b = sub.add_parser("bench", help="performance benchmark: RH-NME planner, case-3 run vs the physics floor, scaling")
+    b = command("bench", "performance benchmark: RH-NME planner, case-3 run vs the physics floor, scaling", _cmd_bench)
     b.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     b.add_argument("--repeat", type=int, default=1, help="end-to-end case-3 runs (median), default 1")
     b.add_argument("--quick", action="store_true", help="short durations: checks the benchmark runs, numbers not quotable")
-    b.set_defaults(func=_cmd_bench)
 
-    e = sub.add_parser("export-model", help="write a spacecraft preset as MJCF")
+    e = command("export-model", "write a spacecraft preset as MJCF", _cmd_export_model)
     e.add_argument("preset", help="spacecraft preset name (paper, realizable)")
     e.add_argument("path", help="output .xml path")
-    e.set_defaults(func=_cmd_export_model)
     return p
 
 

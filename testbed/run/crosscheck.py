@@ -10,6 +10,7 @@ tumble with spinning wheels (H != 0).
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -47,9 +48,10 @@ class CrosscheckTrace:
     H_N_mj: np.ndarray  # (N+1, 3) [N m s]
 
 
-def run_start(start: str, duration: float, cfg: SpacecraftConfig = PAPER,
-              command_dt: float = 1.0) -> tuple[dict, CrosscheckTrace]:
-    """Drive both plants from ``start`` for ``duration`` seconds; return summary and traces."""
+def run_start(start: str, duration: float, cfg: SpacecraftConfig = PAPER, command_dt: float = 1.0,
+              progress: Callable[[int, int], None] | None = None) -> tuple[dict, CrosscheckTrace]:
+    """Drive both plants from ``start`` for ``duration`` seconds; return summary and traces.
+    ``progress(k, N)`` is called after each of the N commands."""
     if start not in STARTS:
         raise ValueError(f"unknown start {start!r}; choose from {sorted(STARTS)}")
     if not np.isfinite(duration) or duration <= 0:
@@ -70,6 +72,8 @@ def run_start(start: str, duration: float, cfg: SpacecraftConfig = PAPER,
         wall["mujoco"] += t1 - t0
         wall["analytic"] += time.perf_counter() - t1
         states.append((s_mj, s_an))
+        if progress is not None:
+            progress(k + 1, n_cmd)
 
     mj, an = zip(*states)
     tr = CrosscheckTrace(
@@ -109,7 +113,12 @@ def passes(start: str, s: dict) -> bool:
     return bool(ok)
 
 
-def run_crosscheck(duration: float, cfg: SpacecraftConfig = PAPER) -> tuple[dict, dict]:
-    """Both starts: ``({start: summary}, {start: trace})``."""
-    results = {s: run_start(s, duration, cfg) for s in STARTS}
+def run_crosscheck(duration: float, cfg: SpacecraftConfig = PAPER,
+                   progress: Callable[[int, int], None] | None = None) -> tuple[dict, dict]:
+    """Both starts: ``({start: summary}, {start: trace})``; ``progress(k, N)`` over both."""
+
+    def start_progress(i):
+        return None if progress is None else lambda k, n: progress(i * n + k, len(STARTS) * n)
+
+    results = {s: run_start(s, duration, cfg, progress=start_progress(i)) for i, s in enumerate(STARTS)}
     return {s: r[0] for s, r in results.items()}, {s: r[1] for s, r in results.items()}

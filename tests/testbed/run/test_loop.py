@@ -91,8 +91,9 @@ def test_cli_figures(tmp_path):
     r = run_cli("run", "paper-case3", "--duration", "8", "--figures", str(tmp_path), "--out", str(tmp_path / "r.rrd"))
     assert r.returncode == 0, r.stderr
     names = {p.name for p in tmp_path.glob("*.png")}
-    assert {f"paper-case3_{k}.png" for k in ("bus_rate", "wheel_rates", "param_error", "momentum_error",
-                                            "excitation", "rho", "max_sigma")} == names
+    assert {f"r_{k}.png" for k in ("bus_rate", "wheel_rates", "param_error", "param_error_norm", "axis_error", "axes",
+                                   "momentum_error", "excitation", "rho", "trace_P", "max_sigma", "gram_eig")} == names
+    assert f"wrote 12 figures to {tmp_path}" in r.stderr
 
 
 @pytest.mark.parametrize("args, needle", [
