@@ -113,7 +113,7 @@ def test_cli_campaign_on_an_existing_scheduler_then_report(tmp_path, client2, ca
     out = tmp_path / "out"
     assert main(["campaign", str(path), "--scheduler", client2.scheduler.address, "--out", str(out)]) == 0
     err = capsys.readouterr().err
-    assert "[3/3]" in err
+    assert err.startswith("dask dashboard: ") and err.count("\n") == 1  # no progress off a terminal, no failure
     assert main(["report", str(out)]) == 0
     table = capsys.readouterr().out
     assert "| runs completed | 1/1 | 1/1 | 1/1 |" in table
