@@ -14,6 +14,8 @@ import pyarrow.parquet as pq
 from matplotlib import colormaps
 from matplotlib.figure import Figure  # no pyplot: no backend to choose, nothing global to change
 
+from estimators.consistency import chi2_band
+
 # summary column -> label (no '|': the labels go into Markdown tables);
 # "axis_error_deg_max" is the worst of the axis_error_deg_i columns.
 METRICS = {
@@ -66,8 +68,22 @@ def scenario_statistics(summary: pa.Table) -> dict[str, dict]:
         entry = {"runs": int(np.sum(names == scenario)), "completed": int(rows.sum())}
         for metric in METRICS:
             entry[metric] = tuple(np.percentile(_column(summary, metric)[rows], PERCENTILES)) if rows.any() else None
+        entry["nees"] = _mean_nees(summary, rows)
         stats[scenario] = entry
     return stats
+
+
+def _mean_nees(summary: pa.Table, rows: np.ndarray) -> tuple[float, float, float] | None:
+    """Mean final NEES of theta over the completed runs and the two-sided 95 % band a consistent
+    estimator's mean falls in (chi-square with 3n degrees of freedom per run); None without a covariance."""
+    if "theta_nees" not in summary.column_names or not rows.any():
+        return None
+    values = _column(summary, "theta_nees")[rows]
+    if np.isnan(values).any():
+        return None
+    dof = sum(c.startswith("theta_hat_") for c in summary.column_names)
+    low, high = chi2_band(dof, int(rows.sum()))
+    return float(values.mean()), low, high
 
 
 def format_table(stats: dict[str, dict]) -> str:
@@ -80,6 +96,9 @@ def format_table(stats: dict[str, dict]) -> str:
         cells = ["-" if s[metric] is None else f"{s[metric][1]:.3g} [{s[metric][0]:.3g}, {s[metric][2]:.3g}]"
                  for s in stats.values()]
         lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    cells = ["-" if s["nees"] is None else f"{s['nees'][0]:.3g} [{s['nees'][1]:.3g}, {s['nees'][2]:.3g}]"
+             for s in stats.values()]
+    lines.append("| mean final NEES of θ [95 % band of a consistent filter] | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 

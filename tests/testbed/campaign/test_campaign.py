@@ -218,3 +218,18 @@ def test_malformed_campaign_file_names_the_field(tmp_path, case):
 def test_missing_campaign_file():
     with pytest.raises(ValueError, match="does not exist"):
         campaign_from_toml("no/such/campaign.toml")
+
+
+def test_report_gives_the_mean_nees_and_the_band_of_a_consistent_filter():
+    import pyarrow as pa
+    from scipy.stats import chi2
+
+    nees = np.random.default_rng(7).chisquare(12, size=40)
+    table = pa.table({"scenario": ["a"] * 40, "status": ["completed"] * 40, "theta_nees": nees,
+                      **{f"theta_hat_{i + 1}": np.zeros(40) for i in range(12)},
+                      **{name: np.zeros(40) for name in ("param_error_norm", "axis_error_deg_1", "max_excitation_norm",
+                                                         "max_bus_rate", "momentum_error_norm", "wall_s")}})
+    mean, low, high = scenario_statistics(table)["a"]["nees"]
+    assert mean == pytest.approx(nees.mean())
+    assert (low, high) == pytest.approx((chi2.ppf(0.025, 480) / 40, chi2.ppf(0.975, 480) / 40))
+    assert low < mean < high
