@@ -225,23 +225,31 @@ def basilisk_truth_seconds(duration: float = 5000.0, dt: float = 0.01) -> float 
     return truth_seconds(plant, duration)
 
 
-def replay_truth(scn: Scenario, result: RunResult) -> tuple[float, bool]:
-    """The truth alone under a finished run's commands: wall time [s] of building ``scn``'s plant,
-    resetting it and stepping it through the commands, and whether it ends in the run's final
-    state bit for bit.
+class CommandRecorder:
+    """A plant that keeps every command it is given (``commands``) and delegates the rest."""
 
-    The commands ``D(t_k) - Gamma(theta_hat_k) n_k`` are rebuilt from the series (as the loop
-    built them) before the clock starts.
-    """
-    S, dt = result.series, scn.control_dt
-    commands = [paper_nominal(k * dt) - nullspace_projector(axes_from_theta(S.theta_hat[k])) @ S.n[k]
-                for k in range(len(S.n))]
-    t0 = time.perf_counter()
+    def __init__(self, plant):
+        self._plant, self.commands = plant, []
+
+    def __getattr__(self, name):
+        return getattr(self._plant, name)
+
+    def step(self, nu_dot_cmd, duration):
+        self.commands.append((np.array(nu_dot_cmd, dtype=float), duration))
+        return self._plant.step(nu_dot_cmd, duration)
+
+
+def replay_truth(scn: Scenario, commands: list, final: RunResult) -> tuple[float, bool]:
+    """The truth alone under a run's ``commands`` (from :class:`CommandRecorder`): wall time [s] of
+    resetting a fresh plant of ``scn`` and stepping it through them, and whether it ends in the
+    run's final state bit for bit."""
     plant = make_plant(scn)
+    t0 = time.perf_counter()
     state = plant.reset(scn.omega0_BN_B, scn.nu0)
-    for u in commands:
-        state = plant.step(u, dt)
+    for u, duration in commands:
+        state = plant.step(u, duration)
     wall = time.perf_counter() - t0
+    S = final.series
     exact = bool(np.array_equal(state.omega_BN_B, S.omega_BN_B[-1]) and np.array_equal(state.nu, S.nu[-1])
                  and np.array_equal(state.q_BN, S.q_BN[-1]))
     return wall, exact
@@ -252,11 +260,12 @@ def loop_overhead(name: str = CASE3, duration: float = 5000.0) -> dict:
     minus the same run's truth alone (:func:`replay_truth`), over its ``N`` control steps.
 
     What remains is the sensors, the estimator, the planner, the series, the summary and the
-    Python around them.
+    Python around them (and the recorder's copy of each command, about a microsecond).
     """
     scn = get_scenario(name).replace(duration=duration)
-    result = run(scn)
-    truth_s, exact = replay_truth(scn, result)
+    plant = CommandRecorder(make_plant(scn))  # built outside the run: its build is not in the run's time
+    result = run(scn, plant=plant)
+    truth_s, exact = replay_truth(scn, plant.commands, result)
     wall = result.summary.wall_s
     return {"loop_scenario": name, "loop_wall_s": wall, "loop_truth_s": truth_s, "loop_replay_exact": exact,
             "loop_overhead_ms": 1e3 * (wall - truth_s) / control_steps(scn)}
@@ -265,7 +274,7 @@ def loop_overhead(name: str = CASE3, duration: float = 5000.0) -> dict:
 def end_to_end(name: str, duration: float, repeat: int, workdir: Path) -> dict:
     """Scenario ``name`` with recording, against the physics floor at its step, ``repeat`` times alternating."""
     walls, floors, rss = [], [], []
-    dt = get_scenario(name).physics_dt
+    dt = make_plant(get_scenario(name)).dt
     for i in range(repeat):
         summary, peak = run_cli_child(["run", name, "--duration", str(duration),
                                        "--out", str(workdir / f"{name}-{i}.rrd")])
@@ -306,7 +315,7 @@ def benchmark(duration: float = 5000.0, repeat: int = 1, crosscheck_duration: fl
     with tempfile.TemporaryDirectory() as tmp:
         e2e = end_to_end(CASE3, duration, repeat, Path(tmp))
         paper = end_to_end("paper-case3", duration, repeat, Path(tmp))
-    out.update(case3_scenario=CASE3, case3_physics_dt=get_scenario(CASE3).physics_dt, case3_wall_s=e2e["wall_s"],
+    out.update(case3_scenario=CASE3, case3_physics_dt=make_plant(get_scenario(CASE3)).dt, case3_wall_s=e2e["wall_s"],
                physics_floor_s=e2e["floor_s"], case3_over_floor=e2e["ratio"], case3_peak_rss_mb=e2e["peak_rss_mb"],
                case3_duration_s=duration, paper_case3_wall_s=paper["wall_s"], paper_case3_floor_s=paper["floor_s"],
                paper_case3_over_floor=paper["ratio"])

@@ -73,18 +73,21 @@ def check_wheel_set(G_B: np.ndarray) -> None:
         )
 
 
-def nullspace_projector(G_B: np.ndarray) -> np.ndarray:
-    """Gamma = I_n - J_a^+ J_a, the projector onto the null space of J_a = I_w G_B (eq. 5).
+def nullspace_projector(G_B: np.ndarray, inertia_scale: float | np.ndarray = 1.0) -> np.ndarray:
+    """Gamma = I_n - J_a^+ J_a, the projector onto the null space of J_a = G_B diag(I_w) (eq. 5).
 
-    The wheel inertia I_w cancels, so the projector depends on the axes only.
-    Returns an (n, n) symmetric idempotent matrix.
+    A common wheel inertia cancels, so the projector then depends on the axes only. With
+    per-wheel inertias ``I_w = I_ref s`` pass their ratios ``inertia_scale = s`` (n,) (see
+    ``estimators.regressor.spin_inertia_scale``): the null motions are those with
+    ``sum_i I_wi a_i nu_dot_i = 0``. Returns an (n, n) symmetric idempotent matrix.
     """
     G_B = np.asarray(G_B, dtype=float)
+    A = G_B if np.ndim(inertia_scale) == 0 else G_B * np.asarray(inertia_scale, dtype=float)
     # numpy.linalg.pinv's arithmetic (its default cutoff 1e-15 of the largest singular value),
     # without its general-purpose wrapping: this runs at every control step.
-    u, s, vt = np.linalg.svd(G_B, full_matrices=False)
+    u, s, vt = np.linalg.svd(A, full_matrices=False)
     s_inv = np.divide(1.0, s, out=np.zeros_like(s), where=s > PINV_RCOND * s.max())
-    return np.eye(G_B.shape[1]) - (vt.T @ (s_inv[:, None] * u.T)) @ G_B
+    return np.eye(A.shape[1]) - (vt.T @ (s_inv[:, None] * u.T)) @ A
 
 
 def principal_moments(J: np.ndarray) -> np.ndarray:

@@ -8,10 +8,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from estimators.covariance import CRITERIA
-from testbed.config.validation import require_choice, require_integer, require_nonnegative, require_number
+from testbed.config.validation import (require_choice, require_integer, require_matrix, require_nonnegative,
+                                       require_number, require_per_wheel)
 from testbed.config.spacecraft import PAPER, PAPER_AXES_ESTIMATE_0, SpacecraftConfig
+from testbed.geometry import inertia_problem
 
-ESTIMATORS = ("rls", "gradient", "rls-bc", "rls-unknown-H")
+ESTIMATORS = ("rls", "gradient", "rls-bc", "rls-unknown-H", "rls-rate-filter")
 REGRESSOR_RATES = ("measured", "true")
 PLANNERS = ("none", "local-gradient", "receding-horizon")
 PLANTS = ("mujoco", "analytic", "basilisk")
@@ -45,7 +47,9 @@ class EstimatorConfig:
 
     kind : 'rls' (eqs. 9-10), 'gradient' (eq. 12), 'rls-bc' (bias-compensated least squares,
         estimators.bias_compensated) or 'rls-unknown-H' (RLS over theta and the total momentum
-        H_N, which the filter is not told; estimators.augmented_momentum)
+        H_N, which the filter is not told; estimators.augmented_momentum) or 'rls-rate-filter'
+        (RLS on wheel rates estimated from the commanded accelerations and the tachometers, each
+        sample with its own R; estimators.rate_filtered_rls)
     gamma : gradient-law gain (gamma I_12), the paper's 10
     p0 : initial covariance P(0) = p0 I (RLS), the paper's 1/3
     theta0 : initial estimate of the axes, (n, 3) rows
@@ -54,6 +58,8 @@ class EstimatorConfig:
     regressor_rates : 'measured' (the paper: the wheel-rate sensor, noise and all) or 'true'
         (the plant's rates, the errors-in-variables reference; R is left as it is)
     pH0 : 'rls-unknown-H' prior variance of each component of H_N [(N m s)^2], prior mean 0
+    sigma_drive : 'rls-rate-filter' drive error per wheel and command [rad/s^2], the rate
+        filter's process noise (0: the commands are delivered exactly)
     """
 
     kind: str = "rls"
@@ -63,11 +69,13 @@ class EstimatorConfig:
     R_wheel_model: str = "paper"
     regressor_rates: str = "measured"
     pH0: float = 1.0
+    sigma_drive: float = 0.0
 
     def __post_init__(self) -> None:
         require_choice(self.kind, "estimator.kind", ESTIMATORS)
         require_choice(self.regressor_rates, "estimator.regressor_rates", REGRESSOR_RATES)
         require_number(self.pH0, "estimator.pH0")
+        require_nonnegative(self.sigma_drive, "estimator.sigma_drive")
         require_number(self.gamma, "estimator.gamma")
         require_number(self.p0, "estimator.p0")
         require_choice(self.R_wheel_model, "estimator.R_wheel_model", ("paper", "axes"))
@@ -88,6 +96,13 @@ class PlannerConfig:
         rho_t_floor [s], constant after
     criterion : RH design criterion phi(P) in (7): 'trace' (A-optimal, the paper's), 'logdet'
         (D-optimal) or 'maxeig' (E-optimal, largest eigenvalue); the same rho for all
+    information : where RH-NME's fast path takes the information of theta from: 'filter' (the
+        filter's P, the paper's) or 'rates' (kept up to date from the planned-from rates where
+        P has no exact Kronecker form; testbed.planning.receding_horizon)
+    dither_bus_rate : > 0 adds a sinusoid of the wheel rates along the wheel direction null motion
+        cannot reach, causing at most this bus rate [rad/s] (testbed.planning.complement_dither;
+        0: off, the paper's); dither_period [s], dither_max_accel [rad/s^2] and dither_start [s]
+        shape it
     """
 
     kind: str = "none"
@@ -98,9 +113,19 @@ class PlannerConfig:
     rho_floor: float = 0.1
     rho_t_floor: float = 1000.0
     criterion: str = "trace"
+    information: str = "filter"
+    dither_bus_rate: float = 0.0
+    dither_period: float = 1000.0
+    dither_max_accel: float = 0.2
+    dither_start: float = 500.0
 
     def __post_init__(self) -> None:
         require_choice(self.kind, "planner.kind", PLANNERS)
+        require_nonnegative(self.dither_bus_rate, "planner.dither_bus_rate")
+        require_number(self.dither_period, "planner.dither_period")
+        require_number(self.dither_max_accel, "planner.dither_max_accel")
+        require_nonnegative(self.dither_start, "planner.dither_start")
+        require_choice(self.information, "planner.information", ("filter", "rates"))
         require_number(self.gain, "planner.gain")
         require_integer(self.window, "planner.window", 1)
         require_integer(self.horizon, "planner.horizon", 1)
@@ -113,12 +138,45 @@ class PlannerConfig:
 
 
 @dataclass(frozen=True)
+class ModelConfig:
+    """The estimator's and the planners' model of the spacecraft, where it differs from the truth.
+
+    A field left None takes the truth's value (the spacecraft's J_B and I_w, the sensors' noise
+    levels): the filter knows the spacecraft, as the paper assumes. Set one for a mismatch study.
+
+    J_B : (3, 3) nested tuple [kg m^2], the locked inertia in the measurement (8) and in R
+    I_w : float or (n,) tuple [kg m^2], the spin inertia in the regressor (4), R and the planners
+    sigma_gyro [rad/s], sigma_wheel [rad/s] : the noise levels behind R (eq. 8); the sensors
+        keep their own
+    """
+
+    J_B: tuple | None = None
+    I_w: float | tuple | None = None
+    sigma_gyro: float | None = None
+    sigma_wheel: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.J_B is not None:
+            why = inertia_problem(require_matrix(self.J_B, (3, 3), "model.J_B"))
+            if why is not None:
+                raise ValueError(f"model.J_B: {why}")
+        if self.I_w is not None:
+            require_per_wheel(self.I_w, "model.I_w", 1 if np.ndim(self.I_w) == 0 else len(self.I_w))
+        for name in ("sigma_gyro", "sigma_wheel"):
+            if getattr(self, name) is not None:
+                require_nonnegative(getattr(self, name), f"model.{name}")
+
+
+@dataclass(frozen=True)
 class Scenario:
     """Everything one run needs. ``duration``, ``control_dt`` and ``physics_dt`` in seconds;
     ``plant`` is the truth engine ("mujoco", "basilisk", or "analytic" for the twin).
+    ``spacecraft`` and ``sensors`` are the truth; ``model`` is what the estimator and the
+    planner believe of them.
 
-    ``physics_dt`` is the truth's integration step (RK4; MuJoCo and Basilisk, the twin
-    chooses its own) and must divide ``control_dt``.
+    ``physics_dt`` is the truth's integration step (RK4, MuJoCo and Basilisk; the twin chooses
+    its own) and must divide ``control_dt``. None takes the truth model's own: 0.01 s for a
+    spacecraft built from the configuration, the file's time step for an MJCF spacecraft.
     """
 
     name: str
@@ -127,9 +185,10 @@ class Scenario:
     sensors: SensorConfig = SensorConfig()
     estimator: EstimatorConfig = EstimatorConfig()
     planner: PlannerConfig = PlannerConfig()
+    model: ModelConfig = ModelConfig()
     duration: float = 5000.0
     control_dt: float = 1.0
-    physics_dt: float = 0.01
+    physics_dt: float | None = None
     seed: int = 0
     omega0_BN_B: tuple = (0.0, 0.0, 0.0)
     nu0: tuple | None = None
@@ -139,11 +198,12 @@ class Scenario:
     def __post_init__(self) -> None:
         require_number(self.duration, "duration")
         require_number(self.control_dt, "control_dt")
-        require_number(self.physics_dt, "physics_dt")
-        steps = round(self.control_dt / self.physics_dt)
-        if steps < 1 or abs(steps * self.physics_dt - self.control_dt) > 1e-9 * self.control_dt:
-            raise ValueError(f"physics_dt = {self.physics_dt} s must divide control_dt = {self.control_dt} s "
-                             "into a whole number of steps")
+        if self.physics_dt is not None:
+            require_number(self.physics_dt, "physics_dt")
+            steps = round(self.control_dt / self.physics_dt)
+            if steps < 1 or abs(steps * self.physics_dt - self.control_dt) > 1e-9 * self.control_dt:
+                raise ValueError(f"physics_dt = {self.physics_dt} s must divide control_dt = {self.control_dt} s "
+                                 "into a whole number of steps")
         require_integer(self.seed, "seed", 0)
         require_choice(self.plant, "plant", PLANTS)
         n = self.spacecraft.n_wheels
@@ -154,6 +214,25 @@ class Scenario:
                              "(or 'rls-bc', 'rls-unknown-H')")
         if self.nu0 is not None and len(self.nu0) != n:
             raise ValueError(f"nu0 has {len(self.nu0)} rates for {n} wheels")
+        if self.model.I_w is not None and np.ndim(self.model.I_w) != 0 and len(self.model.I_w) != n:
+            raise ValueError(f"model.I_w has {len(self.model.I_w)} spin inertias for {n} wheels")
+
+    @property
+    def model_J_B(self) -> np.ndarray:
+        """The locked inertia (3, 3) [kg m^2] the estimator uses: ``model.J_B`` or the truth's."""
+        return self.spacecraft.J_B_array if self.model.J_B is None else np.array(self.model.J_B, dtype=float)
+
+    @property
+    def model_I_w(self) -> float | np.ndarray:
+        """The spin inertia the estimator and planner use [kg m^2]: a float, or (n,) per wheel."""
+        I_w = self.spacecraft.I_w if self.model.I_w is None else self.model.I_w
+        return float(I_w) if np.ndim(I_w) == 0 else np.array(I_w, dtype=float)
+
+    @property
+    def model_sensors(self) -> SensorConfig:
+        """The noise levels behind R: the sensors' own unless ``model`` sets them."""
+        changes = {k: getattr(self.model, k) for k in ("sigma_gyro", "sigma_wheel") if getattr(self.model, k) is not None}
+        return dataclasses.replace(self.sensors, **changes)
 
     def replace(self, **changes) -> "Scenario":
         return dataclasses.replace(self, **changes)

@@ -2,11 +2,14 @@
 
 Every engine receives, every ``command_dt`` seconds, the zero-order-hold command
 ``nu_dot = D(t_k) - Gamma(theta_hat_0) n(t_k)`` with the paper's nominal ``D``, a fixed
-excitation ``n`` and the paper's *initial estimate* of the axes in ``Gamma`` (so the
-excitation does move the bus). The commands do not depend on the state, so each engine is
-driven on its own and the traces are compared afterwards. Two starts: from rest (H = 0, the
-paper's case) and from a tumble with spinning wheels (H != 0); a scenario's own start
-(:func:`scenario_start`) can be given instead.
+excitation ``n`` and an *estimate* of the axes in ``Gamma`` (so the excitation does move the
+bus): the paper's initial estimate for the paper's four axes, otherwise every true axis
+tilted by about 3 degrees (:func:`crosscheck_estimate`). The commands do not depend on the
+state, so each engine is driven on its own and the traces are compared afterwards. Two
+starts: from rest (H = 0, the paper's case) and from a tumble with spinning wheels (H != 0);
+a scenario's own start (:func:`scenario_start`) can be given instead. Any spacecraft with
+n >= 4 wheels, an MJCF one included (``testbed crosscheck --model FILE.xml``), meets the same
+targets.
 
 * :func:`run_crosscheck`: the MuJoCo truth against the twin (``testbed crosscheck``);
 * :func:`run_three_way`: Basilisk, MuJoCo and the twin, pair by pair
@@ -19,19 +22,22 @@ paper's case) and from a tumble with spinning wheels (H != 0); a scenario's own 
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
+from estimators.regressor import spin_inertia_scale
 from testbed.config import Scenario
-from testbed.config.spacecraft import PAPER, PAPER_AXES_ESTIMATE_0, SpacecraftConfig
-from testbed.geometry import axes_from_rows, nullspace_projector, quat_angle
+from testbed.config.spacecraft import PAPER, PAPER_AXES, PAPER_AXES_ESTIMATE_0, SpacecraftConfig
+from testbed.geometry import axes_from_rows, nullspace_projector, quat_angle, unit_axes
 from testbed.physics.nominal import paper_nominal, test_excitation
 from testbed.physics.plant import Plant
 from testbed.run.parts import build_plant
 
 STARTS = {
     "rest": {"omega_BN_B": None, "nu": None},
+    # wheel rates repeat for more than four wheels
     "tumble": {"omega_BN_B": [0.01, -0.02, 0.015], "nu": [20.0, -30.0, 40.0, 10.0]},
 }
 
@@ -83,31 +89,61 @@ def scenario_start(scn: Scenario) -> dict:
     return {"omega_BN_B": list(scn.omega0_BN_B), "nu": None if scn.nu0 is None else list(scn.nu0)}
 
 
-def _start(start: str | dict) -> dict:
-    if isinstance(start, dict):
-        return start
-    if start not in STARTS:
-        raise ValueError(f"unknown start {start!r}; choose from {sorted(STARTS)}")
-    return STARTS[start]
+def _start(start: str | dict, n: int) -> tuple:
+    """``(omega0, nu0)`` of a start (a name of :data:`STARTS` or a dict like its values) for n wheels."""
+    if not isinstance(start, dict):
+        if start not in STARTS:
+            raise ValueError(f"unknown start {start!r}; choose from {sorted(STARTS)}")
+        start = STARTS[start]
+    nu0 = start["nu"]
+    return start["omega_BN_B"], None if nu0 is None else np.resize(np.asarray(nu0, dtype=float), n)
+
+
+def crosscheck_estimate(cfg: SpacecraftConfig) -> np.ndarray:
+    """The axes (3, n) in the cross-check's ``Gamma``: the paper's initial estimate for the paper's
+    axes, otherwise each true axis ``a_i`` moved by 0.05 towards the bus axis ``e_(i mod 3)`` (about 3 deg)."""
+    if cfg.n_wheels == 4 and np.array_equal(np.array(cfg.spin_axes_B, dtype=float), np.array(PAPER_AXES)):
+        return axes_from_rows(PAPER_AXES_ESTIMATE_0)
+    return unit_axes(cfg.G_B + 0.05 * np.eye(3)[:, np.arange(cfg.n_wheels) % 3])
+
+
+def drive_engines(plants: dict[str, Plant], start: str | dict, duration: float, command_dt: float = 1.0,
+                  progress: Callable[[int, int], None] | None = None) -> dict[str, EngineTrace]:
+    """Reset every plant (one spacecraft) to ``start`` and step them side by side with the
+    cross-check's commands for ``duration`` [s]: ``{name: trace}``, each engine's own time in its
+    ``wall_s``. ``progress(k, N)`` is called after each of the N commands."""
+    cfg = next(iter(plants.values())).cfg
+    n = cfg.n_wheels
+    omega0, nu0 = _start(start, n)
+    if not np.isfinite(duration) or duration <= 0:
+        raise ValueError(f"duration must be a positive number of seconds, got {duration}")
+    gamma = nullspace_projector(crosscheck_estimate(cfg), spin_inertia_scale(cfg.I_w)[1])
+    n_cmd = int(np.ceil(duration / command_dt - 1e-9))
+    wall = dict.fromkeys(plants, 0.0)
+    states = {}
+    for name, plant in plants.items():
+        t0 = time.perf_counter()
+        states[name] = [plant.reset(omega0, nu0)]
+        wall[name] += time.perf_counter() - t0
+    for k in range(n_cmd):
+        t = k * command_dt
+        u, h = paper_nominal(t, n) - gamma @ test_excitation(t, n), min(command_dt, duration - t)
+        for name, plant in plants.items():
+            t0 = time.perf_counter()
+            states[name].append(plant.step(u, h))
+            wall[name] += time.perf_counter() - t0
+        if progress is not None:
+            progress(k + 1, n_cmd)
+    return {name: EngineTrace(t=np.array([s.t for s in st]), omega_BN_B=np.array([s.omega_BN_B for s in st]),
+                              nu=np.array([s.nu for s in st]), q_BN=np.array([s.q_BN for s in st]),
+                              H_N=np.array([s.H_N for s in st]), wall_s=wall[name],
+                              drive_error_max=float(getattr(plants[name], "drive_error_max_", 0.0)))
+            for name, st in states.items()}
 
 
 def drive(plant: Plant, start: str | dict, duration: float, command_dt: float = 1.0) -> EngineTrace:
-    """Reset ``plant`` to ``start`` and drive it with the cross-check's commands for ``duration`` [s]."""
-    initial = _start(start)
-    if not np.isfinite(duration) or duration <= 0:
-        raise ValueError(f"duration must be a positive number of seconds, got {duration}")
-    gamma = nullspace_projector(axes_from_rows(PAPER_AXES_ESTIMATE_0))
-    n_cmd = int(np.ceil(duration / command_dt - 1e-9))
-    t0 = time.perf_counter()
-    states = [plant.reset(**initial)]
-    for k in range(n_cmd):
-        t = k * command_dt
-        states.append(plant.step(paper_nominal(t) - gamma @ test_excitation(t), min(command_dt, duration - t)))
-    wall = time.perf_counter() - t0
-    return EngineTrace(t=np.array([s.t for s in states]), omega_BN_B=np.array([s.omega_BN_B for s in states]),
-                       nu=np.array([s.nu for s in states]), q_BN=np.array([s.q_BN for s in states]),
-                       H_N=np.array([s.H_N for s in states]), wall_s=wall,
-                       drive_error_max=float(getattr(plant, "drive_error_max_", 0.0)))
+    """One plant driven as :func:`drive_engines` drives several."""
+    return drive_engines({"plant": plant}, start, duration, command_dt)["plant"]
 
 
 def compare(names: tuple[str, str], a: EngineTrace, b: EngineTrace, cfg: SpacecraftConfig) -> dict:
@@ -116,7 +152,7 @@ def compare(names: tuple[str, str], a: EngineTrace, b: EngineTrace, cfg: Spacecr
         raise ValueError("the two traces are not sampled at the same instants")
     H0 = a.H_N[0]
     drift = np.linalg.norm(a.H_N - H0, axis=1).max()
-    scale = np.linalg.norm(H0) if np.linalg.norm(H0) > 0 else cfg.I_w * np.abs(a.nu).max()
+    scale = np.linalg.norm(H0) if np.linalg.norm(H0) > 0 else cfg.I_w_array.max() * np.abs(a.nu).max()
     s = {
         "duration_s": float(a.t[-1] - a.t[0]),
         "max_omega_err": float(np.linalg.norm(a.omega_BN_B - b.omega_BN_B, axis=1).max()),
@@ -148,31 +184,39 @@ def passes(s: dict) -> bool:
 
 
 def run_start(start: str | dict, duration: float, cfg: SpacecraftConfig = PAPER, command_dt: float = 1.0,
-              dt: float = 0.01) -> tuple[dict, CrosscheckTrace]:
-    """MuJoCo at the physics step ``dt`` [s] against the twin from ``start``: summary and traces."""
-    mj = drive(build_plant("mujoco", cfg, dt), start, duration, command_dt)
-    an = drive(build_plant("analytic", cfg, dt), start, duration, command_dt)
+              dt: float | None = None, progress: Callable[[int, int], None] | None = None
+              ) -> tuple[dict, CrosscheckTrace]:
+    """MuJoCo at the physics step ``dt`` [s] (None: the model's own) against the twin from ``start``:
+    summary and traces. ``progress(k, N)`` is called after each of the N commands."""
+    tr = drive_engines({"mujoco": build_plant("mujoco", cfg, dt), "analytic": build_plant("analytic", cfg, dt)},
+                       start, duration, command_dt, progress)
+    mj, an = tr["mujoco"], tr["analytic"]
     trace = CrosscheckTrace(t=mj.t, omega_mj=mj.omega_BN_B, omega_an=an.omega_BN_B, nu_mj=mj.nu, nu_an=an.nu,
                             attitude_err=np.array([quat_angle(a, b) for a, b in zip(mj.q_BN, an.q_BN)]),
                             H_N_mj=mj.H_N)
     return compare(("mujoco", "analytic"), mj, an, cfg), trace
 
 
-def run_crosscheck(duration: float, cfg: SpacecraftConfig = PAPER, dt: float = 0.01) -> tuple[dict, dict]:
-    """MuJoCo against the twin from both starts: ``({start: summary}, {start: trace})``."""
-    results = {s: run_start(s, duration, cfg, dt=dt) for s in STARTS}
+def run_crosscheck(duration: float, cfg: SpacecraftConfig = PAPER, dt: float | None = None,
+                   progress: Callable[[int, int], None] | None = None) -> tuple[dict, dict]:
+    """MuJoCo against the twin from both starts: ``({start: summary}, {start: trace})``;
+    ``progress(k, N)`` over both."""
+
+    def start_progress(i):
+        return None if progress is None else lambda k, n: progress(i * n + k, len(STARTS) * n)
+
+    results = {s: run_start(s, duration, cfg, dt=dt, progress=start_progress(i)) for i, s in enumerate(STARTS)}
     return {s: r[0] for s, r in results.items()}, {s: r[1] for s, r in results.items()}
 
 
-def run_three_way(duration: float, cfg: SpacecraftConfig, dt: float = 0.01,
+def run_three_way(duration: float, cfg: SpacecraftConfig, dt: float | None = None,
                   starts: dict | None = None) -> dict:
-    """Basilisk, MuJoCo (both at ``dt`` [s]) and the twin: ``{"a_vs_b": {start: summary}}`` for
+    """Basilisk, MuJoCo (both at ``dt`` [s]; None: each model's own) and the twin: ``{"a_vs_b": {start: summary}}`` for
     each pair of :data:`THREE_WAY`, from each of ``starts`` (name: start; default :data:`STARTS`).
     ValueError when Basilisk refuses ``cfg`` or is not installed."""
     starts = STARTS if starts is None else starts
     plants = {engine: build_plant(engine, cfg, dt) for engine in ("basilisk", "mujoco", "analytic")}
-    traces = {name: {engine: drive(plant, spec, duration) for engine, plant in plants.items()}
-              for name, spec in starts.items()}
+    traces = {name: drive_engines(plants, spec, duration) for name, spec in starts.items()}
     return {f"{a}_vs_{b}": {start: compare((a, b), tr[a], tr[b], cfg) for start, tr in traces.items()}
             for a, b in THREE_WAY}
 
@@ -206,7 +250,7 @@ def sweep(duration: float, cfg: SpacecraftConfig = PAPER, engine: str = "mujoco"
     out = {"steps": list(steps), "duration_s": float(duration), "spacecraft": cfg.name, "pairs": {}}
     for start, spec in starts.items():
         twin = drive(build_plant("analytic", cfg, steps[0]), spec, duration)
-        runs = [{"analytic": twin, **{e: drive(build_plant(e, cfg, dt), spec, duration) for e in engines}}
+        runs = [{"analytic": twin, **drive_engines({e: build_plant(e, cfg, dt) for e in engines}, spec, duration)}
                 for dt in steps]
         for a, b in pairs:
             summaries = [compare((a, b), r[a], r[b], cfg) for r in runs]

@@ -2,6 +2,7 @@ import pytest
 
 from testbed.benchmark import CASE3, TARGETS, basilisk_truth_seconds, loop_overhead, meets, planner_benchmark
 from testbed.config import get_scenario
+from testbed.run.parts import make_plant
 from tests.helpers import has_basilisk
 
 
@@ -27,7 +28,7 @@ def test_loop_overhead_is_the_run_less_its_own_truth():
     assert out["loop_replay_exact"]  # the replayed truth ends where the run's did, bit for bit
     assert 0.0 < out["loop_truth_s"] < out["loop_wall_s"]
     assert out["loop_overhead_ms"] == pytest.approx(1e3 * (out["loop_wall_s"] - out["loop_truth_s"]) / 40)
-    assert get_scenario(CASE3).physics_dt > get_scenario("paper-case3").physics_dt
+    assert make_plant(get_scenario(CASE3)).dt > make_plant(get_scenario("paper-case3")).dt
 
 
 def test_basilisk_truth_is_none_without_basilisk():

@@ -96,9 +96,10 @@ def test_physics_step_from_a_file_reaches_the_plant(tmp_path):
     from testbed.run.parts import make_plant
 
     scn = scenario_from_toml(write(tmp_path, 'base = "paper-case1"\nphysics_dt = 0.05\ncontrol_dt = 0.5\n'))
-    assert scn.physics_dt == 0.05 and get_scenario("paper-case1").physics_dt == 0.01
+    assert scn.physics_dt == 0.05 and get_scenario("paper-case1").physics_dt is None  # None: the model's own
     plant = make_plant(scn)
     assert plant.dt == 0.05 and plant.model.opt.timestep == 0.05
+    assert make_plant(get_scenario("paper-case1")).dt == 0.01
 
 
 def test_missing_and_binary_files(tmp_path):

@@ -9,7 +9,7 @@ import pytest
 
 from estimators.identifiability import information_matrix
 from testbed.run import run
-from testbed.run.parts import noise_covariance
+from testbed.run.parts import make_plant, noise_covariance
 from testbed.config import EstimatorConfig, PlannerConfig, Scenario, get_scenario
 
 FIG18_S = 300.0
@@ -34,7 +34,7 @@ def test_regressor_gets_the_true_or_the_measured_rates(fig18_runs):
     # Same seed, same noise, same commands (no excitation): the true-rate run differs from the
     # paper's only in the regressor and in its physics step (0.1 s against 0.01 s), which moves
     # the truth by round-off (docs/truth-model.md#the-physics-step).
-    assert get_scenario("paper-fig18-true-rates").physics_dt > get_scenario("paper-fig18").physics_dt
+    assert make_plant(get_scenario("paper-fig18-true-rates")).dt > make_plant(get_scenario("paper-fig18")).dt
     np.testing.assert_allclose(fig18_runs["paper-fig18"].series.nu, fig18_runs["paper-fig18-true-rates"].series.nu,
                                rtol=0.0, atol=1e-11)
 

@@ -10,7 +10,7 @@ from testbed.config.spacecraft import PAPER, REALIZABLE
 from testbed.physics.mujoco_plant import MujocoPlant
 from testbed.run.crosscheck import (MARGIN, STARTS, TARGETS, compare, drive, margin, observed_order, run_crosscheck,
                                     run_start, run_three_way, scenario_start, sweep)
-from testbed.run.parts import build_plant
+from testbed.run.parts import build_plant, make_plant
 from tests.helpers import has_basilisk
 
 needs_basilisk = pytest.mark.skipif(not has_basilisk(), reason="Basilisk (the 'basilisk' extra) is not installed")
@@ -97,8 +97,10 @@ def test_registered_physics_steps_stay_100x_inside_the_targets(name):
     # One scenario per (step, start, spacecraft): its cross-check from its own start at its
     # own step, 300 s here (docs/truth-model.md has 5000 s).
     scn = SCENARIOS[name]
+    dt = make_plant(scn).dt
+    assert dt == (0.01 if scn.physics_dt is None else scn.physics_dt)
     starts = {"own": scenario_start(scn)}
-    s = sweep(300.0, scn.spacecraft, steps=(scn.physics_dt,), starts=starts)["pairs"]["mujoco_vs_analytic"]["own"]
+    s = sweep(300.0, scn.spacecraft, steps=(dt,), starts=starts)["pairs"]["mujoco_vs_analytic"]["own"]
     assert s["margin"][0] >= MARGIN, (name, s["summaries"][0])
 
 
