@@ -77,3 +77,14 @@ def test_case3_best_learns_all_twelve_combinations_within_the_bus_rate():
     # The paper's RLS on the same problem leaves combinations unlearned (the direction null motion misses).
     paper = get_scenario("paper-case3").replace(duration=1500.0)
     assert analyse_run(run(paper), paper)["counts"]["learned"] < 12
+
+
+def test_friction_and_limits_degrade_the_identification_by_less_than_ten_percent():
+    """With the drive faults and sigma_drive from the rule, case3-best's final error stays within
+    10 % (+ 0.005) of the exact drive's (measured, seed 0, 1500 s: 0.0935 against 0.0928)."""
+    scn = get_scenario("case3-best").replace(duration=1500.0)
+    exact = run(scn).summary
+    faulty = run(with_drive_faults(scn, (2 * 1e-4**2 * scn.sensors.sigma_wheel / scn.control_dt) ** (1 / 3))).summary
+    assert faulty.status == "completed"
+    assert faulty.param_error_norm <= 1.1 * exact.param_error_norm + 0.005
+    assert max(faulty.axis_error_deg) <= 1.1 * max(exact.axis_error_deg) + 0.5
