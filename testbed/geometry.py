@@ -18,6 +18,7 @@ import numpy as np
 AXIS_MIN_NORM = 1e-9  # an axis shorter than this has no direction
 SPAN_MIN_SINGULAR = 1e-6  # smallest singular value of G_B for the axes to span R^3
 INERTIA_TRIANGLE_TOL = 1e-12  # relative slack on A + B >= C
+PINV_RCOND = 1e-15  # numpy.linalg.pinv's default cutoff, relative to the largest singular value
 
 
 def theta_from_axes(G_B: np.ndarray) -> np.ndarray:
@@ -72,15 +73,21 @@ def check_wheel_set(G_B: np.ndarray) -> None:
         )
 
 
-def nullspace_projector(G_B: np.ndarray) -> np.ndarray:
-    """Gamma = I_n - J_a^+ J_a, the projector onto the null space of J_a = I_w G_B (eq. 5).
+def nullspace_projector(G_B: np.ndarray, inertia_scale: float | np.ndarray = 1.0) -> np.ndarray:
+    """Gamma = I_n - J_a^+ J_a, the projector onto the null space of J_a = G_B diag(I_w) (eq. 5).
 
-    The wheel inertia I_w cancels, so the projector depends on the axes only.
-    Returns an (n, n) symmetric idempotent matrix.
+    A common wheel inertia cancels, so the projector then depends on the axes only. With
+    per-wheel inertias ``I_w = I_ref s`` pass their ratios ``inertia_scale = s`` (n,) (see
+    ``estimators.regressor.spin_inertia_scale``): the null motions are those with
+    ``sum_i I_wi a_i nu_dot_i = 0``. Returns an (n, n) symmetric idempotent matrix.
     """
     G_B = np.asarray(G_B, dtype=float)
-    n = G_B.shape[1]
-    return np.eye(n) - np.linalg.pinv(G_B) @ G_B
+    A = G_B if np.ndim(inertia_scale) == 0 else G_B * np.asarray(inertia_scale, dtype=float)
+    # numpy.linalg.pinv's arithmetic (its default cutoff 1e-15 of the largest singular value),
+    # without its general-purpose wrapping: this runs at every control step.
+    u, s, vt = np.linalg.svd(A, full_matrices=False)
+    s_inv = np.divide(1.0, s, out=np.zeros_like(s), where=s > PINV_RCOND * s.max())
+    return np.eye(A.shape[1]) - (vt.T @ (s_inv[:, None] * u.T)) @ A
 
 
 def principal_moments(J: np.ndarray) -> np.ndarray:
@@ -150,9 +157,10 @@ def quat_angle(q1: np.ndarray, q2: np.ndarray) -> float:
 
 
 def axis_angles_deg(G_hat_B: np.ndarray, G_B: np.ndarray) -> np.ndarray:
-    """Angle [deg] between each estimated axis and the true one (columns of (3, n) arrays)."""
-    a = G_hat_B / np.linalg.norm(G_hat_B, axis=0)
-    b = G_B / np.linalg.norm(G_B, axis=0)
-    cross = np.linalg.norm(np.cross(a.T, b.T), axis=1)
-    dot = np.sum(a * b, axis=0)
+    """Angle [deg] between each estimated axis and the true one: columns of (..., 3, n) arrays
+    (stacks broadcast, e.g. a series of estimates against one truth), result (..., n)."""
+    a = G_hat_B / np.linalg.norm(G_hat_B, axis=-2, keepdims=True)
+    b = G_B / np.linalg.norm(G_B, axis=-2, keepdims=True)
+    cross = np.linalg.norm(np.cross(np.swapaxes(a, -1, -2), np.swapaxes(b, -1, -2)), axis=-1)
+    dot = np.sum(a * b, axis=-2)
     return np.degrees(np.arctan2(cross, dot))

@@ -31,6 +31,8 @@ class StoppingPlant:
 class FlakyPlanner:
     """Every ``every``-th call fails: returns NaN or raises ``LinAlgError``; otherwise delegates."""
 
+    in_null_space = True
+
     def __init__(self, planner, failure: str, every: int = 3):
         self._planner, self.failure, self.every, self.calls = planner, failure, every, 0
 
@@ -47,6 +49,15 @@ class FlakyPlanner:
 
     def excitation_weight(self, t):
         return self._planner.excitation_weight(t)
+
+
+def has_basilisk() -> bool:
+    """Whether the optional Basilisk engine imports (the 'basilisk' extra installed and working)."""
+    try:
+        import testbed.physics.basilisk_plant  # noqa: F401
+    except ImportError:
+        return False
+    return True
 
 
 def strict_json_loads(text: str):

@@ -8,15 +8,16 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from estimators.covariance import CRITERIA
-from testbed.config.validation import (MAX_CONTROL_STEPS, MAX_SEED, file_key, number_text, require_choice,
-                                       require_file_stem, require_in_range, require_integer, require_rows, require_text,
-                                       require_vector)
+from testbed.config.validation import (MAX_CONTROL_STEPS, MAX_SEED, RANGES, file_key, number_text, require_choice,
+                                       require_file_stem, require_in_range, require_integer, require_matrix,
+                                       require_per_wheel, require_rows, require_text, require_vector)
 from testbed.config.spacecraft import PAPER, PAPER_AXES_ESTIMATE_0, SpacecraftConfig
+from testbed.geometry import inertia_problem
 
-ESTIMATORS = ("rls", "gradient", "rls-bc", "rls-unknown-H")
+ESTIMATORS = ("rls", "gradient", "rls-bc", "rls-unknown-H", "rls-rate-filter")
 REGRESSOR_RATES = ("measured", "true")
 PLANNERS = ("none", "local-gradient", "receding-horizon")
-PLANTS = ("mujoco", "analytic")
+PLANTS = ("mujoco", "analytic", "basilisk")
 
 
 @dataclass(frozen=True)
@@ -48,7 +49,9 @@ class EstimatorConfig:
 
     kind : 'rls' (eqs. 9-10), 'gradient' (eq. 12), 'rls-bc' (bias-compensated least squares,
         estimators.bias_compensated) or 'rls-unknown-H' (RLS over theta and the total momentum
-        H_N, which the filter is not told; estimators.augmented_momentum)
+        H_N, which the filter is not told; estimators.augmented_momentum) or 'rls-rate-filter'
+        (RLS on wheel rates estimated from the commanded accelerations and the tachometers, each
+        sample with its own R; estimators.rate_filtered_rls)
     gamma : gradient-law gain (gamma I_12), the paper's 10
     p0 : initial covariance P(0) = p0 I (RLS), the paper's 1/3
     theta0 : initial estimate of the axes, (n, 3) rows
@@ -57,6 +60,8 @@ class EstimatorConfig:
     regressor_rates : 'measured' (the paper: the wheel-rate sensor, noise and all) or 'true'
         (the plant's rates, the errors-in-variables reference; R is left as it is)
     pH0 : 'rls-unknown-H' prior variance of each component of H_N [(N m s)^2], prior mean 0
+    sigma_drive : 'rls-rate-filter' drive error per wheel and command [rad/s^2], the rate
+        filter's process noise (0: the commands are delivered exactly)
     """
 
     kind: str = "rls"
@@ -66,11 +71,12 @@ class EstimatorConfig:
     R_wheel_model: str = "paper"
     regressor_rates: str = "measured"
     pH0: float = 1.0
+    sigma_drive: float = 0.0
 
     def __post_init__(self) -> None:
         require_choice(self.kind, "estimator.kind", ESTIMATORS)
         require_choice(self.regressor_rates, "estimator.regressor_rates", REGRESSOR_RATES)
-        for name in ("pH0", "gamma", "p0"):
+        for name in ("pH0", "gamma", "p0", "sigma_drive"):
             require_in_range(getattr(self, name), f"estimator.{name}")
         require_choice(self.R_wheel_model, "estimator.R_wheel_model", ("paper", "axes"))
         require_rows(self.theta0, "estimator.theta0")
@@ -88,6 +94,13 @@ class PlannerConfig:
         rho_t_floor [s], constant after
     criterion : RH design criterion phi(P) in (7): 'trace' (A-optimal, the paper's), 'logdet'
         (D-optimal) or 'maxeig' (E-optimal, largest eigenvalue); the same rho for all
+    information : where RH-NME's fast path takes the information of theta from: 'filter' (the
+        filter's P, the paper's) or 'rates' (kept up to date from the planned-from rates where
+        P has no exact Kronecker form; testbed.planning.receding_horizon)
+    dither_bus_rate : > 0 adds a sinusoid of the wheel rates along the wheel direction null motion
+        cannot reach, causing at most this bus rate [rad/s] (testbed.planning.complement_dither;
+        0: off, the paper's); dither_period [s], dither_max_accel [rad/s^2] and dither_start [s]
+        shape it
     """
 
     kind: str = "none"
@@ -98,11 +111,18 @@ class PlannerConfig:
     rho_floor: float = 0.1
     rho_t_floor: float = 1000.0
     criterion: str = "trace"
+    information: str = "filter"
+    dither_bus_rate: float = 0.0
+    dither_period: float = 1000.0
+    dither_max_accel: float = 0.2
+    dither_start: float = 500.0
 
     def __post_init__(self) -> None:
         require_choice(self.kind, "planner.kind", PLANNERS)
-        for name in ("gain", "rho_start", "rho_floor", "rho_t_floor"):
+        for name in ("gain", "rho_start", "rho_floor", "rho_t_floor", "dither_bus_rate", "dither_period",
+                     "dither_max_accel", "dither_start"):
             require_in_range(getattr(self, name), f"planner.{name}")
+        require_choice(self.information, "planner.information", ("filter", "rates"))
         require_integer(self.window, "planner.window", 1)
         require_integer(self.horizon, "planner.horizon", 1)
         require_choice(self.criterion, "planner.criterion", tuple(CRITERIA))
@@ -112,10 +132,51 @@ class PlannerConfig:
 
 
 @dataclass(frozen=True)
+class ModelConfig:
+    """The estimator's and the planners' model of the spacecraft, where it differs from the truth.
+
+    A field left None takes the truth's value (the spacecraft's J_B and I_w, the sensors' noise
+    levels): the filter knows the spacecraft, as the paper assumes. Set one for a mismatch study.
+
+    J_B : (3, 3) nested tuple [kg m^2], the locked inertia in the measurement (8) and in R
+    I_w : float or (n,) tuple [kg m^2], the spin inertia in the regressor (4), R and the planners
+    sigma_gyro [rad/s], sigma_wheel [rad/s] : the noise levels behind R (eq. 8); the sensors
+        keep their own
+    """
+
+    J_B: tuple | None = None
+    I_w: float | tuple | None = None
+    sigma_gyro: float | None = None
+    sigma_wheel: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.J_B is not None:
+            J = require_matrix(self.J_B, (3, 3), "model.J_B")
+            low, high, _ = RANGES["model.J_B"]
+            why = inertia_problem(J) if np.abs(J).max() <= high else f"entries beyond {number_text(high)} kg m^2"
+            if why is None and not low <= np.linalg.eigvalsh(J)[0]:
+                why = f"principal moments must be in [{number_text(low)}, {number_text(high)}] kg m^2"
+            if why is not None:
+                raise ValueError(f"{file_key('model.J_B')}: {why}")
+        if self.I_w is not None:
+            require_per_wheel(self.I_w, "model.I_w", 1 if np.ndim(self.I_w) == 0 else len(self.I_w))
+        for name in ("sigma_gyro", "sigma_wheel"):
+            if getattr(self, name) is not None:
+                require_in_range(getattr(self, name), f"model.{name}")
+
+
+@dataclass(frozen=True)
 class Scenario:
-    """Everything one run needs. ``duration`` and ``control_dt`` in seconds; ``plant`` is the
-    truth engine ("mujoco", or "analytic" for the twin). ``name`` is a safe file stem (it
-    names the outputs); every number has its range (:data:`testbed.config.validation.RANGES`)."""
+    """Everything one run needs. ``duration``, ``control_dt`` and ``physics_dt`` in seconds;
+    ``plant`` is the truth engine ("mujoco", "basilisk", or "analytic" for the twin).
+    ``spacecraft`` and ``sensors`` are the truth; ``model`` is what the estimator and the
+    planner believe of them. ``name`` is a safe file stem (it names the outputs); every
+    number has its range (:data:`testbed.config.validation.RANGES`).
+
+    ``physics_dt`` is the truth's integration step (RK4, MuJoCo and Basilisk; the twin chooses
+    its own) and must divide ``control_dt``. None takes the truth model's own: 0.01 s for a
+    spacecraft built from the configuration, the file's time step for an MJCF spacecraft.
+    """
 
     name: str
     description: str
@@ -123,8 +184,10 @@ class Scenario:
     sensors: SensorConfig = SensorConfig()
     estimator: EstimatorConfig = EstimatorConfig()
     planner: PlannerConfig = PlannerConfig()
+    model: ModelConfig = ModelConfig()
     duration: float = 5000.0
     control_dt: float = 1.0
+    physics_dt: float | None = None
     seed: int = 0
     omega0_BN_B: tuple = (0.0, 0.0, 0.0)
     nu0: tuple | None = None
@@ -135,19 +198,25 @@ class Scenario:
         require_file_stem(self.name, "name")
         require_text(self.description, "description")
         for part, cls in (("spacecraft", SpacecraftConfig), ("sensors", SensorConfig), ("estimator", EstimatorConfig),
-                          ("planner", PlannerConfig)):
+                          ("planner", PlannerConfig), ("model", ModelConfig)):
             if not isinstance(getattr(self, part), cls):
                 raise ValueError(f"{part} must be a {cls.__name__}, got {getattr(self, part)!r}")
         require_in_range(self.duration, "duration")
         require_in_range(self.control_dt, "control_dt")
         self.control_steps  # a whole number of control intervals, not too many
+        if self.physics_dt is not None:
+            require_in_range(self.physics_dt, "physics_dt")
+            steps = round(self.control_dt / self.physics_dt)
+            if steps < 1 or abs(steps * self.physics_dt - self.control_dt) > 1e-9 * self.control_dt:
+                raise ValueError(f"physics_dt = {number_text(self.physics_dt)} s must divide control_dt = "
+                                 f"{number_text(self.control_dt)} s into a whole number of steps")
         require_integer(self.seed, "seed", 0, MAX_SEED)
         require_choice(self.plant, "plant", PLANTS)
         n = self.spacecraft.n_wheels
         require_rows(self.estimator.theta0, "estimator.theta0", n)
         if self.planner.kind == "receding-horizon" and self.estimator.kind == "gradient":
             raise ValueError(f"{file_key('planner.kind')} = 'receding-horizon' predicts the covariance P: use "
-                             f"{file_key('estimator.kind')} = 'rls' (or 'rls-bc', 'rls-unknown-H')")
+                             f"{file_key('estimator.kind')} = 'rls' (or 'rls-bc', 'rls-unknown-H', 'rls-rate-filter')")
         require_vector(self.omega0_BN_B, "omega0_BN_B", 3, norm=True)
         if self.nu0 is not None:
             nu0 = require_vector(self.nu0, "nu0", n)
@@ -155,6 +224,8 @@ class Scenario:
             if np.abs(nu0).max() > limit:
                 raise ValueError(f"nu0 = {list(self.nu0)!r} exceeds {file_key('spacecraft.max_wheel_speed')} = "
                                  f"{number_text(limit)} rad/s")
+        if self.model.I_w is not None and np.ndim(self.model.I_w) != 0 and len(self.model.I_w) != n:
+            raise ValueError(f"{file_key('model.I_w')} has {len(self.model.I_w)} spin inertias for {n} wheels")
         if not isinstance(self.paper_figures, dict):
             raise ValueError(f"paper_figures must be a dict, got {self.paper_figures!r}")
 
@@ -171,6 +242,23 @@ class Scenario:
                              f"{number_text(self.control_dt)} s; a run holds at most {MAX_CONTROL_STEPS} (shorten "
                              "duration or lengthen control_dt)")
         return N
+
+    @property
+    def model_J_B(self) -> np.ndarray:
+        """The locked inertia (3, 3) [kg m^2] the estimator uses: ``model.J_B`` or the truth's."""
+        return self.spacecraft.J_B_array if self.model.J_B is None else np.array(self.model.J_B, dtype=float)
+
+    @property
+    def model_I_w(self) -> float | np.ndarray:
+        """The spin inertia the estimator and planner use [kg m^2]: a float, or (n,) per wheel."""
+        I_w = self.spacecraft.I_w if self.model.I_w is None else self.model.I_w
+        return float(I_w) if np.ndim(I_w) == 0 else np.array(I_w, dtype=float)
+
+    @property
+    def model_sensors(self) -> SensorConfig:
+        """The noise levels behind R: the sensors' own unless ``model`` sets them."""
+        changes = {k: getattr(self.model, k) for k in ("sigma_gyro", "sigma_wheel") if getattr(self.model, k) is not None}
+        return dataclasses.replace(self.sensors, **changes)
 
     def replace(self, **changes) -> "Scenario":
         return dataclasses.replace(self, **changes)

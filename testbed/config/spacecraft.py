@@ -1,8 +1,10 @@
 """Spacecraft configuration: locked inertia, wheel axes and wheel properties, and presets.
 
-All quantities are SI and resolved in the bus frame B, whose origin is the system centre
-of mass. ``J_B`` is the *locked* (composite) inertia of bus plus wheels about that point,
-the ``J`` of the paper's eq. (1).
+All quantities are SI and resolved in the bus frame B; positions are relative to the system
+centre of mass. ``J_B`` is the *locked* (composite) inertia of bus plus wheels about that
+point, the ``J`` of the paper's eq. (1). A spacecraft read from an MJCF file
+(:mod:`testbed.config.mjcf_reader`) carries the file's path in ``mjcf``: its MuJoCo truth is
+compiled from that file, and the numbers here are what was read from it.
 """
 
 from __future__ import annotations
@@ -12,8 +14,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from testbed.config.validation import (MAX_NAME_CHARS, MAX_WHEELS, MIN_WHEELS, RANGES, file_key, number_text,
-                                       require_bool, require_in_range, require_limit, require_matrix, require_rows,
-                                       require_text)
+                                       require_bool, require_in_range, require_limit, require_matrix,
+                                       require_per_wheel, require_rows, require_text)
 from testbed.geometry import (axes_from_rows, check_wheel_set, inertia_problem, principal_moments, triangle_problem,
                               unit_axes)
 
@@ -33,15 +35,16 @@ class SpacecraftConfig:
         Locked inertia of bus plus wheels about the system centre of mass (eq. 1).
     spin_axes_B : (n, 3) nested tuple
         True wheel spin axes (the paper's theta); normalised on use.
-    I_w : float [kg m^2]
-        Wheel inertia about its spin axis (the paper's I_w).
-    I_transverse : float [kg m^2]
+    I_w : float or (n,) tuple [kg m^2]
+        Wheel inertia about its spin axis (the paper's I_w), one for every wheel or one per wheel.
+    I_transverse : float or (n,) tuple [kg m^2]
         Wheel inertia about any axis through its centre normal to the spin axis; a rigid
         axisymmetric wheel has ``I_transverse >= I_w / 2``.
-    wheel_mass : float [kg]
+    wheel_mass : float or (n,) tuple [kg]
     wheel_positions_B : (n, 3) nested tuple [m] or None
         Wheel centres relative to the system centre of mass; None puts them all there.
     bus_mass : float [kg]
+        Everything but the wheels (bus and the appendages fixed to it).
     max_wheel_torque : float [N m]
         Motor torque limit per wheel (inf: none, the paper's assumption).
     max_wheel_speed : float [rad/s]
@@ -53,6 +56,9 @@ class SpacecraftConfig:
     allow_nonphysical_inertia : bool
         Accept a ``J_B`` (or a bus remainder) whose principal moments violate A + B >= C.
         No rigid body has such an inertia; the paper's does (see ``note``).
+    mjcf : str or None
+        Absolute path of the MJCF file the spacecraft was read from (the MuJoCo truth is
+        compiled from it), or None: the truth is built from these numbers.
     note : str
         Where the numbers come from and anything unusual about them.
     """
@@ -70,6 +76,7 @@ class SpacecraftConfig:
     wheel_coulomb_friction: float = 0.0
     wheel_viscous_friction: float = 0.0
     allow_nonphysical_inertia: bool = False
+    mjcf: str | None = None
     note: str = field(default="", compare=False)
 
     def __post_init__(self) -> None:
@@ -85,8 +92,9 @@ class SpacecraftConfig:
             check_wheel_set(unit_axes(axes_from_rows(axes)))
         except ValueError as e:
             raise ValueError(f"{file_key('spacecraft.spin_axes_B')}: {e}") from None
-        for name in ("I_w", "I_transverse", "wheel_mass", "bus_mass", "wheel_coulomb_friction",
-                     "wheel_viscous_friction"):
+        for name in ("I_w", "I_transverse", "wheel_mass"):
+            require_per_wheel(getattr(self, name), f"spacecraft.{name}", n)
+        for name in ("bus_mass", "wheel_coulomb_friction", "wheel_viscous_friction"):
             require_in_range(getattr(self, name), f"spacecraft.{name}")
         for name in ("max_wheel_torque", "max_wheel_speed"):
             require_limit(getattr(self, name), f"spacecraft.{name}")
@@ -94,13 +102,18 @@ class SpacecraftConfig:
             raise ValueError(f"{file_key('spacecraft.wheel_coulomb_friction')} = {self.wheel_coulomb_friction} N m "
                              f"must be below {file_key('spacecraft.max_wheel_torque')} = {self.max_wheel_torque} N m, "
                              "or the wheels can never turn")
-        if self.I_transverse < 0.5 * self.I_w:
+        thin = np.flatnonzero(self.I_transverse_array < 0.5 * self.I_w_array)
+        if thin.size:
+            i = int(thin[0])
             raise ValueError(
-                f"{file_key('spacecraft.I_transverse')} = {self.I_transverse} < {file_key('spacecraft.I_w')} / 2 = "
-                f"{0.5 * self.I_w}: no rigid axisymmetric wheel has that; raise I_transverse"
+                f"wheel {i + 1}: {file_key('spacecraft.I_transverse')} = {self.I_transverse_array[i]} < "
+                f"{file_key('spacecraft.I_w')} / 2 = {0.5 * self.I_w_array[i]}: no rigid axisymmetric wheel has that; "
+                "raise I_transverse"
             )
         if self.wheel_positions_B is not None:
             require_rows(self.wheel_positions_B, "spacecraft.wheel_positions_B", n)
+        if self.mjcf is not None and not isinstance(self.mjcf, str):
+            raise ValueError(f"{file_key('spacecraft.mjcf')} must be a path (a string) or None, got {self.mjcf!r}")
         require_bool(self.allow_nonphysical_inertia, "spacecraft.allow_nonphysical_inertia")
         J_key = file_key("spacecraft.J_B")
         low, high, _ = RANGES["spacecraft.J_B"]
@@ -142,6 +155,21 @@ class SpacecraftConfig:
         return unit_axes(axes_from_rows(self.spin_axes_B))
 
     @property
+    def I_w_array(self) -> np.ndarray:
+        """Spin inertia of each wheel (n,) [kg m^2]."""
+        return np.broadcast_to(np.array(self.I_w, dtype=float), (self.n_wheels,)).copy()
+
+    @property
+    def I_transverse_array(self) -> np.ndarray:
+        """Transverse inertia of each wheel (n,) [kg m^2]."""
+        return np.broadcast_to(np.array(self.I_transverse, dtype=float), (self.n_wheels,)).copy()
+
+    @property
+    def wheel_mass_array(self) -> np.ndarray:
+        """Mass of each wheel (n,) [kg]."""
+        return np.broadcast_to(np.array(self.wheel_mass, dtype=float), (self.n_wheels,)).copy()
+
+    @property
     def positions_B(self) -> np.ndarray:
         """Wheel centres (n, 3) [m]."""
         if self.wheel_positions_B is None:
@@ -156,11 +184,14 @@ class SpacecraftConfig:
     def wheel_inertia_B(self, i: int) -> np.ndarray:
         """Inertia (3, 3) of wheel i about its own centre, in the bus frame."""
         a = self.G_B[:, i]
-        return self.I_transverse * np.eye(3) + (self.I_w - self.I_transverse) * np.outer(a, a)
+        I_s, I_t = self.I_w_array[i], self.I_transverse_array[i]
+        return I_t * np.eye(3) + (I_s - I_t) * np.outer(a, a)
 
     def bus_com_B(self) -> np.ndarray:
         """Bus centre of mass (3,) that puts the system centre of mass at the origin."""
-        return -self.wheel_mass * self.positions_B.sum(axis=0) / self.bus_mass
+        if np.ndim(self.wheel_mass) == 0:
+            return -self.wheel_mass * self.positions_B.sum(axis=0) / self.bus_mass
+        return -(self.wheel_mass_array @ self.positions_B) / self.bus_mass
 
     def bus_inertia_B(self) -> np.ndarray:
         """Bus inertia (3, 3) about its own centre of mass such that the locked total is J_B."""
@@ -168,8 +199,8 @@ class SpacecraftConfig:
             return m * (r @ r * np.eye(3) - np.outer(r, r))
 
         J = self.J_B_array.copy()
-        for i, r in enumerate(self.positions_B):
-            J -= self.wheel_inertia_B(i) + shift(self.wheel_mass, r)
+        for i, (m, r) in enumerate(zip(self.wheel_mass_array, self.positions_B)):
+            J -= self.wheel_inertia_B(i) + shift(m, r)
         return J - shift(self.bus_mass, self.bus_com_B())
 
 

@@ -26,7 +26,7 @@ WHEEL_KEYS = {"axes": "spin_axes_B", "positions": "wheel_positions_B", "max_torq
 
 MAX_CONTROL_STEPS = 100_000  # duration / control_dt: the series of a run are held in memory
 MIN_WHEELS, MAX_WHEELS = 4, 8  # the unit-norm axes of a run summary cost 2^n Newton solves (n = 8: ~2 s)
-MAX_NAME_CHARS = 100  # a scenario or campaign name is a file stem
+MAX_NAME_CHARS = 150  # a scenario or campaign name is a file stem (with room for "-seed<N>-<duration>s.rrd")
 MAX_TEXT_CHARS = 2000  # descriptions and notes
 MAX_SEED = 2**63 - 1  # stored as a 64-bit integer (Parquet, JSON readers)
 
@@ -34,6 +34,7 @@ MAX_SEED = 2**63 - 1  # stored as a 64-bit integer (Parquet, JSON readers)
 RANGES = {
     "duration": (0.01, 1e7, "s"),
     "control_dt": (0.01, 100.0, "s"),
+    "physics_dt": (1e-4, 1.0, "s"),
     "seed": (0, MAX_SEED, ""),
     "omega0_BN_B": (0.0, 1.0, "rad/s (norm)"),
     "nu0": (0.0, 1e4, "rad/s (magnitude of each)"),
@@ -56,12 +57,21 @@ RANGES = {
     "estimator.p0": (1e-12, 1e6, ""),
     "estimator.theta0": (1e-3, 1e3, "(norm of each row)"),
     "estimator.pH0": (1e-12, 1e6, "(N m s)^2"),
+    "estimator.sigma_drive": (0.0, 10.0, "rad/s^2"),
     "planner.gain": (1e-9, 100.0, "rad/s^2"),
     "planner.window": (1, 1000, "samples"),
     "planner.horizon": (1, 1000, "steps of control_dt"),
     "planner.rho_start": (1e-9, 1e6, ""),
     "planner.rho_floor": (1e-9, 1e6, ""),
     "planner.rho_t_floor": (1e-3, 1e7, "s"),
+    "planner.dither_bus_rate": (0.0, 0.1, "rad/s"),
+    "planner.dither_period": (1.0, 1e7, "s"),
+    "planner.dither_max_accel": (1e-6, 100.0, "rad/s^2"),
+    "planner.dither_start": (0.0, 1e7, "s"),
+    "model.J_B": (1e-4, 1e7, "kg m^2 (principal moments)"),
+    "model.I_w": (1e-8, 10.0, "kg m^2"),
+    "model.sigma_gyro": (0.0, 1.0, "rad/s"),
+    "model.sigma_wheel": (0.0, 1e3, "rad/s"),
     # Campaign files.
     "runs": (1, 10_000, "runs per scenario"),
     "series_interval": (0.01, 1e7, "s"),
@@ -69,6 +79,7 @@ RANGES = {
     "dispersions.estimate_error_deg": (0.0, 90.0, "deg"),
     "dispersions.noise_scale_sigma": (0.0, 3.0, "(log-sigma)"),
     "dispersions.inertia_scale_sigma": (0.0, 3.0, "(log-sigma)"),
+    "dispersions.wheel_inertia_scale_sigma": (0.0, 3.0, "(log-sigma)"),
 }
 
 
@@ -187,17 +198,18 @@ def require_text(value, name: str, max_chars: int = MAX_TEXT_CHARS) -> str:
     return value
 
 
-_STEM = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.+-]*")
+_UNSAFE = re.compile(r'[/\\:*?"<>|\x00-\x1f\x7f]')  # separators, Windows' reserved characters, control characters
 
 
 def require_file_stem(value, name: str) -> str:
-    """A name that is safe as a file or folder name: letters, digits, ``_ . + -``, starting with a
-    letter or digit, no ``..``, at most :data:`MAX_NAME_CHARS` characters (outputs named after
-    it stay inside the folder they are written to)."""
+    """A name that is safe as a file or folder name on any system: at most
+    :data:`MAX_NAME_CHARS` characters, no path separators, no ``..``, none of ``: * ? " < > |``
+    or control characters, not starting with ``.``, ``-`` or a space, not ending with ``.`` or a
+    space (outputs named after it stay inside the folder they are written to)."""
     require_text(value, name, MAX_NAME_CHARS)
-    if not _STEM.fullmatch(value) or ".." in value:
-        raise ValueError(f"{file_key(name)} = {shown(value)} is not a safe file name: use letters, digits and _ . + - "
-                         "(starting with a letter or digit, no '..', no path separators)")
+    if (not value or _UNSAFE.search(value) or ".." in value or value[0] in ".- " or value[-1] in ". "):
+        raise ValueError(f"{file_key(name)} = {shown(value)} is not a safe file name: no path separators or '..', "
+                         "none of : * ? \" < > | or control characters, not starting with '.', '-' or a space")
     return value
 
 
@@ -274,4 +286,21 @@ def require_vector(value, name: str, size: int, norm: bool = False) -> np.ndarra
     if size_of > RANGES[name][1]:
         _, high, unit = _range_text(name)
         raise ValueError(f"{file_key(name)} = {shown(value)} is out of range: at most {high}{unit}")
+    return a
+
+
+def require_per_wheel(value, name: str, n: int) -> np.ndarray:
+    """One number for every wheel or a list of n numbers, each within ``RANGES[name]``; (n,) floats."""
+    if _is_real(value):
+        return np.full(n, require_in_range(value, name))
+    a = _real_array(value)
+    if a is None or a.ndim != 1:
+        raise ValueError(f"{file_key(name)} must be a number or a list of {n} numbers (one per wheel), "
+                         f"got {shown(value)}")
+    if a.size != n:
+        raise ValueError(f"{file_key(name)} has {a.size} values for {n} wheels")
+    for i, x in enumerate(value):
+        if not _in_range(x, name):
+            low, high, unit = _range_text(name)
+            raise ValueError(f"{file_key(name)} must be numbers in [{low}, {high}]{unit}; wheel {i + 1} has {shown(x)}")
     return a

@@ -1,7 +1,8 @@
 """Basilisk truth plant: a rigid hub with balanced reaction wheels in Basilisk's spacecraft dynamics.
 
 An optional second truth engine behind the :class:`testbed.physics.plant.Plant` protocol. It needs
-Basilisk (``pip install bsk``); the rest of the testbed imports this module only on use.
+Basilisk (``pip install -e ".[basilisk]"``, which installs ``bsk``); the rest of the testbed
+imports this module only on use (:func:`testbed.run.parts.build_plant`).
 
 Model
 -----
@@ -57,7 +58,8 @@ try:
     from Basilisk.simulation import reactionWheelStateEffector, spacecraft, svIntegrators
     from Basilisk.utilities import RigidBodyKinematics, SimulationBaseClass, simIncludeRW
 except ImportError as exc:  # an optional engine: say how to get it
-    raise ImportError("the Basilisk plant needs Basilisk: pip install bsk") from exc
+    raise ImportError("plant 'basilisk' needs Basilisk, an optional dependency: "
+                      'pip install -e ".[basilisk]" in the project root') from exc
 
 ZERO_MOMENTUM = 1e-12  # |H| [N m s] below which one held torque is exact over a command
 NANO = 1_000_000_000  # Basilisk's clock counts integer nanoseconds
@@ -68,7 +70,7 @@ def basilisk_problem(cfg: SpacecraftConfig) -> str | None:
     """Why Basilisk cannot simulate ``cfg`` faithfully, or None.
 
     Basilisk refuses a hub inertia that violates the triangle inequality, and this plant
-    models neither wheel friction nor torque or speed limits.
+    models neither wheel friction nor torque or speed limits nor unequal wheels.
     """
     why = triangle_problem(cfg.J_B_array)
     if why is not None:
@@ -82,6 +84,9 @@ def basilisk_problem(cfg: SpacecraftConfig) -> str | None:
     if np.isfinite(cfg.max_wheel_torque) or np.isfinite(cfg.max_wheel_speed):
         return (f"max_wheel_torque = {cfg.max_wheel_torque} and max_wheel_speed = "
                 f"{cfg.max_wheel_speed} must both be inf: the Basilisk plant does not model wheel limits")
+    if np.ndim(cfg.I_w) != 0 or np.ndim(cfg.wheel_mass) != 0:
+        return (f"I_w = {cfg.I_w!r} and wheel_mass = {cfg.wheel_mass!r} must be one number for every wheel: "
+                "the Basilisk plant models identical wheels")
     return None
 
 

@@ -17,8 +17,17 @@ correction of the wheel-rate error against the integral of the commands:
 
 When the total angular momentum is zero, ``omega x H_B = 0`` and the torque that gives a
 constant ``u`` is itself constant, so the plant holds it over the whole command with
-``mj_step(..., nstep)``. Otherwise (H != 0, or hinge friction) the torque is recomputed every
-physics step.
+``mj_step(..., nstep)``. Otherwise the torque changes with the state through the gyroscopic
+coupling, and holding it within a physics step would make the drive, and so the whole
+simulation, second order in ``dt``. Without friction or limits the plant therefore evaluates
+the law at every RK4 stage: a MuJoCo control callback (``mjcb_control``, installed only
+while this plant steps) computes, from the stage's state and MuJoCo's own factorised mass
+matrix, the hinge accelerations without motor torque, ``x_w = E_w M^-1 (qfrc_passive -
+qfrc_bias)``, and sets ``tau = W (a_des - x_w)``. RK4 then integrates the closed loop
+``nu_dot = a_des(state)``, fourth order, and ``nu_dot = u`` holds at every stage, so the
+wheel rates are integrated exactly up to round-off. With hinge friction (a constraint MuJoCo
+solves after the controls) or a limit the torque is instead recomputed once per physics step
+from the accelerations under the present torques.
 
 Limits (beyond the paper, off in its presets): the drive compensates hinge friction
 (MuJoCo ``frictionloss``/``damping``: it is inside ``qacc_w``) as a real wheel controller
@@ -33,32 +42,49 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from testbed.physics.mjcf import build_model, spin_axes_from_model, wheel_name
-from testbed.physics.plant import PlantInstability, PlantState, initial_state, steps_in
+from testbed.config.mjcf_reader import spin_axes, wheel_layout
 from testbed.config.spacecraft import SpacecraftConfig
+from testbed.physics.mjcf import build_model
+from testbed.physics.plant import PlantInstability, PlantState, initial_state, steps_in
 
 ZERO_MOMENTUM = 1e-12  # |H| [N m s] below which the hold-torque path is exact
 
 
 class MujocoPlant:
-    """Free bus plus hinge wheels in MuJoCo, driven by wheel-acceleration commands."""
+    """Free bus plus hinge wheels in MuJoCo, driven by wheel-acceleration commands.
+
+    The model is built from ``cfg``, or compiled from ``cfg.mjcf`` (a user's MJCF, with its own
+    time step and integrator unless ``dt`` or ``integrator`` is given). The bus is the body with
+    the free joint, the wheels its hinges, each driven by its motor (torque = gear x gain x ctrl);
+    see :mod:`testbed.config.mjcf_reader`.
+    """
 
     engine = "mujoco"
 
-    def __init__(self, cfg: SpacecraftConfig, dt: float = 0.01, integrator: str = "RK4"):
+    def __init__(self, cfg: SpacecraftConfig, dt: float | None = None, integrator: str | None = None):
         self.cfg = cfg
-        self.dt = dt
         self.model = build_model(cfg, dt, integrator)
+        self.dt = float(self.model.opt.timestep)
         self.data = mujoco.MjData(self.model)
-        n = cfg.n_wheels
-        self._dofs = np.array([self.model.jnt_dofadr[self.model.joint(f"{wheel_name(i)}_hinge").id]
-                               for i in range(n)])
-        self._qpos_w = np.array([self.model.jnt_qposadr[self.model.joint(f"{wheel_name(i)}_hinge").id]
-                                 for i in range(n)])
-        self._H_adr = self.model.sensor_adr[self.model.sensor("H_N").id]
-        self._passive = bool(np.any(self.model.dof_damping) or np.any(self.model.dof_frictionloss))
+        m = self.model
+        lay = wheel_layout(m)
+        self._bus = lay.bus
+        q, v = m.jnt_qposadr[lay.free], m.jnt_dofadr[lay.free]
+        self._q_BN, self._omega = slice(q + 3, q + 7), slice(v + 3, v + 6)
+        self._dofs = m.jnt_dofadr[list(lay.hinges)]
+        # The wheel dofs as a slice (views, no copies) where they are consecutive, as in a built model.
+        consecutive = np.array_equal(self._dofs, np.arange(self._dofs[0], self._dofs[0] + len(self._dofs)))
+        self._w = slice(int(self._dofs[0]), int(self._dofs[-1]) + 1) if consecutive else self._dofs
+        self._act = np.array(lay.actuators)
+        self._torque_per_ctrl = lay.torque_per_ctrl
+        self._passive = bool(np.any(m.dof_damping) or np.any(m.dof_frictionloss))
+        self._limited = bool(np.isfinite(cfg.max_wheel_torque) or np.isfinite(cfg.max_wheel_speed))
+        # The per-stage drive needs qacc affine in the controls before any constraint and no clipping.
+        self._smooth = not self._passive and not self._limited
+        self._f = np.zeros((1, m.nv))  # qfrc_passive - qfrc_bias at a stage [N m]
+        self._x = np.zeros((1, m.nv))  # M^-1 of it [rad/s^2]
         #: True spin axes (3, n) as MuJoCo compiled them; the truth for the estimators.
-        self.G_B = spin_axes_from_model(self.model)
+        self.G_B = spin_axes(m, lay)
         self.reset()
 
     # ------------------------------------------------------------------ state
@@ -66,8 +92,8 @@ class MujocoPlant:
         omega, nu, q = initial_state(self.cfg, omega_BN_B, nu, q_BN)
         m, d = self.model, self.data
         mujoco.mj_resetData(m, d)
-        d.qpos[3:7] = q
-        d.qvel[3:6] = omega
+        d.qpos[self._q_BN] = q
+        d.qvel[self._omega] = omega
         d.qvel[self._dofs] = nu
         mujoco.mj_forward(m, d)
         self._forwarded = True
@@ -93,14 +119,16 @@ class MujocoPlant:
             self._forwarded = True
 
     def _H_N(self) -> np.ndarray:
-        return self.data.sensordata[self._H_adr:self._H_adr + 3].copy()
+        """Total angular momentum about the centre of mass (the subtree of the bus) [N m s], in N."""
+        mujoco.mj_subtreeVel(self.model, self.data)  # a subtreeangmom sensor is not required
+        return self.data.subtree_angmom[self._bus].copy()
 
     @property
     def state(self) -> PlantState:
         self._forward()
         d = self.data
-        return PlantState(float(d.time), d.qvel[3:6].copy(), d.qvel[self._dofs].copy(),
-                          d.qpos[3:7].copy(), self._H_N())
+        return PlantState(float(d.time), d.qvel[self._omega].copy(), d.qvel[self._w].copy(),
+                          d.qpos[self._q_BN].copy(), self._H_N())
 
     # ------------------------------------------------------------------ drive
     def _set_torque(self, a_des: np.ndarray, h: float) -> bool:
@@ -110,12 +138,33 @@ class MujocoPlant:
         limit clipped the command.
         """
         self._forward()
-        cfg, d = self.cfg, self.data
-        nu = d.qvel[self._dofs]
+        cfg, d, w = self.cfg, self.data, self._w
+        if not self._limited:
+            tau = self._torque_per_ctrl * d.ctrl[self._act] + self._W @ (a_des - d.qacc[w])
+            d.ctrl[self._act] = tau / self._torque_per_ctrl
+            return False
+        nu = d.qvel[w]
         a = np.clip(a_des, (-cfg.max_wheel_speed - nu) / h, (cfg.max_wheel_speed - nu) / h)
-        tau = d.ctrl + self._W @ (a - d.qacc[self._dofs])
-        d.ctrl[:] = np.clip(tau, -cfg.max_wheel_torque, cfg.max_wheel_torque)
-        return bool(np.any(a != a_des) or np.any(d.ctrl != tau))
+        tau = self._torque_per_ctrl * d.ctrl[self._act] + self._W @ (a - d.qacc[w])
+        tau_applied = np.clip(tau, -cfg.max_wheel_torque, cfg.max_wheel_torque)
+        d.ctrl[self._act] = tau_applied / self._torque_per_ctrl
+        return bool(np.any(a != a_des) or np.any(tau_applied != tau))
+
+    def _stage_torque(self, m: mujoco.MjModel, d: mujoco.MjData) -> None:
+        """``mjcb_control``: the torque for ``a_des`` at an RK4 stage's state (time ``d.time``).
+
+        MuJoCo calls it after the position and velocity stages, so ``qfrc_bias``,
+        ``qfrc_passive`` and the factorised mass matrix belong to the stage, and before the
+        actuation stage, so the torque it sets drives that stage.
+        """
+        np.subtract(d.qfrc_passive, d.qfrc_bias, out=self._f[0])
+        mujoco.mj_solveM(m, d, self._x, self._f)
+        w = self._w
+        # Stages lie on the half-step grid; rounding to it drops the error d.time sums up.
+        half = 0.5 * self.dt
+        nu_ref = self._nu_ref + self._u * (half * round((d.time - self._t0) / half))
+        tau = self._W @ (self._u + (nu_ref - d.qvel[w]) / self.dt - self._x[0, w])
+        d.ctrl[self._act] = tau / self._torque_per_ctrl
 
     def step(self, nu_dot_cmd, duration: float) -> PlantState:
         u = np.asarray(nu_dot_cmd, dtype=float)
@@ -123,21 +172,30 @@ class MujocoPlant:
             raise ValueError(f"wheel command must be {self.cfg.n_wheels} finite numbers, got {u}")
         nsteps = steps_in(duration, self.dt)
         m, d = self.model, self.data
-        nu_start = d.qvel[self._dofs].copy()
+        nu_start = d.qvel[self._w].copy()
         if self._hold:
             clipped = self._set_torque(u + (self._nu_ref - nu_start) / duration, duration)
             mujoco.mj_step(m, d, nstep=nsteps)
+            self._forwarded = False
+        elif self._smooth:
+            clipped = False
+            self._u, self._t0 = u, d.time
+            mujoco.set_mjcb_control(self._stage_torque)
+            try:
+                mujoco.mj_step(m, d, nstep=nsteps)
+            finally:
+                mujoco.set_mjcb_control(None)  # the callback is global: other models must not see it
             self._forwarded = False
         else:
             clipped = False
             nu_ref = self._nu_ref.copy()
             for _ in range(nsteps):
-                clipped |= self._set_torque(u + (nu_ref - d.qvel[self._dofs]) / self.dt, self.dt)
+                clipped |= self._set_torque(u + (nu_ref - d.qvel[self._w]) / self.dt, self.dt)
                 mujoco.mj_step(m, d)
                 self._forwarded = False
                 nu_ref += u * self.dt
         self._check_warnings()
-        nu_end = d.qvel[self._dofs]
+        nu_end = d.qvel[self._w]
         # Anti-windup: after a clipped command, track from where the wheels really are.
         self._nu_ref = nu_end.copy() if clipped else self._nu_ref + u * duration
         self.clipped_commands_ += clipped

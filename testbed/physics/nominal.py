@@ -35,9 +35,12 @@ def paper_nominal(t: float, n_wheels: int = PAPER_WHEELS) -> np.ndarray:
     return D
 
 
-def test_excitation(t: float) -> np.ndarray:
-    """A fixed smooth excitation n(t) (4,) [rad/s^2] of order 0.5, for the cross-check.
+def test_excitation(t: float, n_wheels: int = 4) -> np.ndarray:
+    """A fixed smooth excitation n(t) (n,) [rad/s^2] of order 0.5, for the cross-check.
 
-    Incommensurate frequencies so the wheel rates visit all of wheel space.
+    Incommensurate frequencies so the wheel rates visit all of wheel space; wheels beyond
+    the fourth get sines of 0.017, 0.023, ... rad/s.
     """
-    return 0.5 * np.array([np.sin(0.02 * t), np.cos(0.013 * t), np.sin(0.007 * t + 1.0), np.cos(0.03 * t)])
+    first = [np.sin(0.02 * t), np.cos(0.013 * t), np.sin(0.007 * t + 1.0), np.cos(0.03 * t)]
+    more = [np.sin((0.017 + 0.006 * k) * t + 0.5 * k) for k in range(n_wheels - 4)]
+    return 0.5 * np.array(first + more)

@@ -8,10 +8,13 @@ At every control instant ``t_k = k control_dt`` (k = 0..N):
    ``y = C(q)^T H_N - J omega`` (eq. 8) with the measured wheel rates in the regressor
    (the true ones with ``estimator.regressor_rates = "true"``) and the total momentum H_N
    known from t = 0, the paper's assumption (an estimator that estimates H_N gets
-   ``-J omega`` and the measured attitude instead). A lost sample (dropout) is skipped; a
-   covariance that lost symmetry or definiteness is repaired;
+   ``-J omega`` and the measured attitude instead). ``J`` is the filter's model of the
+   locked inertia (``scn.model_J_B``), which a mismatch study sets apart from the truth's. A
+   lost sample (dropout) is skipped; a covariance that lost symmetry or definiteness is
+   repaired;
 2. for k < N the planner returns n_k (n = 0 for a step where it fails numerically) and the
-   plant holds ``nu_dot = D(t_k) - Gamma(theta_hat) n_k`` (eq. 5) until t_{k+1}.
+   plant holds ``nu_dot = D(t_k) - Gamma(theta_hat) n_k`` (eq. 5) until t_{k+1}; ``Gamma``
+   projects on the null space of the model's ``G diag(I_w)``.
 Every fault handled is counted in the summary and flagged in the series.
 """
 
@@ -23,10 +26,11 @@ from typing import Callable
 
 import numpy as np
 
+from estimators.consistency import nees
 from estimators.identifiability import cumulative_gram, weakest_information
 from estimators.measurement import measurement
 from estimators.protocol import Estimator, UpdateContext
-from estimators.regressor import regressor
+from estimators.regressor import regressor, spin_inertia_scale
 from estimators.unit_axes import project_unit_axes
 from testbed.config import Scenario
 from testbed.geometry import axes_from_theta, axis_angles_deg, nullspace_projector, quat_to_dcm, theta_from_axes
@@ -83,7 +87,9 @@ def run(scenario: Scenario, *, plant: Plant | None = None, estimator: Estimator 
         estimator = built.estimator if estimator is None else estimator
         planner = built.planner if planner is None else planner
         sensors = built.sensors if sensors is None else sensors
-    J = sc.J_B_array
+    J = scn.model_J_B
+    I_w = scn.model_I_w
+    I_ref, inertia_scale = spin_inertia_scale(I_w)
     G_true = plant.G_B
     theta_true = theta_from_axes(G_true)
 
@@ -96,12 +102,15 @@ def run(scenario: Scenario, *, plant: Plant | None = None, estimator: Estimator 
     S = {
         "t": np.empty(N + 1), "omega_BN_B": np.empty((N + 1, 3)), "nu": np.empty((N + 1, n_w)),
         "q_BN": np.empty((N + 1, 4)),
-        "theta_hat": np.empty((N + 1, 3 * n_w)), "trace_P": np.full(N + 1, np.nan),
-        "max_sigma": np.full(N + 1, np.nan), "n": np.zeros((N, n_w)), "rho": np.full(N, np.nan),
+        "theta_hat": np.empty((N + 1, 3 * n_w)), "n": np.zeros((N, n_w)), "rho": np.full(N, np.nan),
         "drive_error": np.zeros(N), "planner_fallback": np.zeros(N, dtype=bool),
         "covariance_repaired": np.zeros(N + 1, dtype=bool),
         "nu_regressor": np.full((N + 1, n_w), np.nan), "H_N_hat": np.full((N + 1, 3), np.nan),
     }
+    P_diag = None  # (N + 1, dim P) diagonals of P: trace_P and max_sigma come from them after the loop
+    # The commanded change of the wheel rates since the last absorbed sample (what the flight
+    # computer knows it asked for), for estimators that estimate the rates themselves.
+    nu_cmd_change, elapsed_s = np.zeros(n_w), 0.0
     status, k_done = "completed", 0
     faults = {"planner_fallbacks": 0, "covariance_repairs": 0, "dropouts": 0, "excitation_limited": 0}
     last_valid = None
@@ -114,8 +123,10 @@ def run(scenario: Scenario, *, plant: Plant | None = None, estimator: Estimator 
                 C_BN = quat_to_dcm(meas.q_BN)
                 y = measurement(C_BN.T @ H_N_known, J, meas.omega_BN_B)
                 nu_reg = state.nu if true_rates else meas.nu
-                estimator.update(nu_reg, y, dt, UpdateContext(C_BN=C_BN))
-                S["nu_regressor"][k] = nu_reg
+                estimator.update(nu_reg, y, dt, UpdateContext(C_BN=C_BN, nu_cmd_change=nu_cmd_change,
+                                                              elapsed_s=elapsed_s))
+                nu_cmd_change, elapsed_s = np.zeros(n_w), 0.0
+                S["nu_regressor"][k] = nu_reg if estimator.nu_hat_ is None else estimator.nu_hat_
                 if estimator.repair_covariance():
                     faults["covariance_repairs"] += 1
                     S["covariance_repaired"][k] = True
@@ -127,15 +138,19 @@ def run(scenario: Scenario, *, plant: Plant | None = None, estimator: Estimator 
             if estimates_H:
                 S["H_N_hat"][k] = estimator.H_N_
             if P is not None:
-                S["trace_P"][k] = np.trace(P)
-                S["max_sigma"][k] = np.sqrt(np.max(np.diag(P)))
+                if P_diag is None:
+                    P_diag = np.full((N + 1, P.shape[0]), np.nan)
+                P_diag[k] = P.diagonal()
             k_done = k + 1
             if k == N:
                 break
             t = k * dt
             D = paper_nominal(t, n_w)
-            # Plan from the last sample that arrived (the nominal rates before any did).
+            # Plan from the estimator's own rates where it has them, else from the last sample that
+            # arrived (the nominal rates before any did).
             nu_meas = last_valid.nu if last_valid is not None else np.zeros(n_w)
+            if estimator.nu_hat_ is not None:
+                nu_meas = estimator.nu_hat_
             n, reason = _plan_or_reason(planner, t, theta_hat, P, nu_meas, D)
             if n is None:
                 if not faults["planner_fallbacks"]:
@@ -144,7 +159,9 @@ def run(scenario: Scenario, *, plant: Plant | None = None, estimator: Estimator 
                 faults["planner_fallbacks"] += 1
                 S["planner_fallback"][k] = True
                 n = np.zeros(n_w)
-            Gamma = nullspace_projector(axes_from_theta(theta_hat))
+            # n acts through the null-space projector, or as it is for a planner that may move the bus.
+            Gamma = (nullspace_projector(axes_from_theta(theta_hat), inertia_scale) if planner.in_null_space
+                     else np.eye(n_w))
             if np.isfinite(sc.max_wheel_speed):  # the speed limit as a constraint on the excitation
                 n, limited = limit_excitation(n, Gamma, nu_meas, D, dt, sc.max_wheel_speed)
                 faults["excitation_limited"] += limited
@@ -152,7 +169,9 @@ def run(scenario: Scenario, *, plant: Plant | None = None, estimator: Estimator 
             weight = planner.excitation_weight(t)
             if weight is not None:
                 S["rho"][k] = weight
-            state = plant.step(D - Gamma @ n, dt)
+            nu_dot_cmd = D - Gamma @ n
+            state = plant.step(nu_dot_cmd, dt)
+            nu_cmd_change, elapsed_s = nu_cmd_change + nu_dot_cmd * dt, elapsed_s + dt
             S["drive_error"][k] = plant.last_drive_error_
             if progress is not None:
                 progress(k + 1, N)
@@ -162,19 +181,22 @@ def run(scenario: Scenario, *, plant: Plant | None = None, estimator: Estimator 
         status = f"failed: {e}"
     except NUMERICAL_FAILURES as e:  # an estimator or plant that broke down numerically: keep what came before
         status = f"failed: {type(e).__name__} at t = {(k_done - 1) * dt:g} s: {e}"
+    P_diag = np.full((N + 1, 1), np.nan) if P_diag is None else P_diag
+    S["trace_P"], S["max_sigma"] = P_diag.sum(axis=1), np.sqrt(P_diag.max(axis=1))
     # Keep what was completed: samples 0..k_done-1 and the commands between them.
     for key in list(S):
         S[key] = S[key][: max(k_done - 1, 0) if key in RunSeries.PER_COMMAND else k_done]
 
     theta_error = S["theta_hat"] - theta_true
     absorbed = ~np.isnan(S["nu_regressor"][:, 0])
-    gram = cumulative_gram(np.where(absorbed[:, None], S["nu"], 0.0))
+    # The information in scaled rates, one reference inertia (estimators.regressor).
+    gram = cumulative_gram(np.where(absorbed[:, None], S["nu"] * inertia_scale, 0.0))
     series = RunSeries(
         **S, theta_true=theta_true, theta_error=theta_error,
-        axis_error_deg=np.array([axis_angles_deg(axes_from_theta(th), G_true) for th in S["theta_hat"]]),
-        h_error=np.array([regressor(nu, sc.I_w) @ e for nu, e in zip(S["nu"], theta_error)]),
+        axis_error_deg=axis_angles_deg(np.swapaxes(S["theta_hat"].reshape(k_done, n_w, 3), 1, 2), G_true),
+        h_error=np.array([regressor(nu, I_w) @ e for nu, e in zip(S["nu"], theta_error)]),
         gram_eig=np.linalg.eigvalsh(gram),
-        info_min_eig=weakest_information(gram, R, sc.I_w, 1.0 / scn.estimator.p0))
+        info_min_eig=weakest_information(gram, R, I_ref, 1.0 / scn.estimator.p0))
     summary = _summarise(scn, plant, estimator, series, status, faults, H_N_true, wall0)
     result = RunResult(summary, series)
     if recorder is not None:
@@ -214,9 +236,12 @@ def _summarise(scn: Scenario, plant: Plant, estimator: Estimator, S: RunSeries, 
         momentum_error_norm=float(np.linalg.norm(S.h_error[-1])),
         trace_P=_optional(S.trace_P[-1]),
         max_sigma=_optional(S.max_sigma[-1]),
+        theta_nees=None if P_end is None else nees(S.theta_hat[-1], S.theta_true, P_end),
         max_wheel_rate=float(np.abs(S.nu).max()),
         max_drive_accel_err=float(S.drive_error.max(initial=0.0)),
         clipped_commands=int(plant.clipped_commands_),
         **faults,
+        theta_hat=[float(x) for x in S.theta_hat[-1]],
+        theta_true=[float(x) for x in S.theta_true],
         wall_s=time.perf_counter() - wall0,
     )

@@ -1,9 +1,12 @@
 """The parts of a run built from its scenario: truth, sensors, estimator and planner.
 
 :func:`testbed.run.loop.run` builds whatever it is not given from these, so a test or a
-benchmark injects its own part and lets the scenario build the rest. :func:`build_parts`
-builds them all and is the start of a run: everything a run can refuse before it simulates
-is refused there (``testbed validate`` and ``testbed run`` both call it).
+benchmark injects its own part and lets the scenario build the rest. The truth and the
+sensors come from ``scn.spacecraft`` and ``scn.sensors``; the estimator, its R and the
+planner from the filter's model of them (``scn.model_J_B``, ``scn.model_I_w``,
+``scn.model_sensors``: the truth's values unless ``[model]`` says otherwise).
+:func:`build_parts` builds them all and is the start of a run: everything a run can refuse
+before it simulates is refused there (``testbed validate`` and ``testbed run`` both call it).
 """
 
 from __future__ import annotations
@@ -17,22 +20,45 @@ from estimators.bias_compensated import BiasCompensatedLeastSquares
 from estimators.gradient_law import GradientAdaptation
 from estimators.measurement import measurement_covariance
 from estimators.protocol import Estimator
+from estimators.rate_filtered_rls import RateFilteredRLS
 from estimators.rls import RecursiveLeastSquares
 from testbed.config import Scenario
+from testbed.config.scenario import PLANTS
+from testbed.config.spacecraft import SpacecraftConfig
 from testbed.config.validation import file_key
 from testbed.geometry import axes_from_rows, theta_from_axes, unit_axes
 from testbed.physics.analytic_plant import AnalyticPlant
 from testbed.physics.mujoco_plant import MujocoPlant
-from testbed.physics.plant import Plant, steps_in
+from testbed.physics.plant import EngineUnavailable, Plant, steps_in
 from testbed.physics.sensors import Sensors
-from testbed.planning import LocalGradient, NoExcitation, Planner, RecedingHorizon, RhoSchedule
+from testbed.planning import ComplementDither, LocalGradient, NoExcitation, Planner, RecedingHorizon, RhoSchedule
 
-PLANTS = {"mujoco": MujocoPlant, "analytic": AnalyticPlant}
+
+def build_plant(kind: str, cfg: SpacecraftConfig, dt: float | None = None) -> Plant:
+    """The engine ``kind`` ("mujoco", "basilisk" or "analytic") for ``cfg`` at the physics step
+    ``dt`` [s] (None: the engine's default, 0.01 s, or an MJCF spacecraft's own time step in
+    MuJoCo; the analytic twin chooses its own steps).
+
+    Basilisk is an optional dependency, imported only here: without it this raises
+    :class:`testbed.physics.plant.EngineUnavailable`; for a spacecraft it cannot simulate,
+    ValueError saying why.
+    """
+    if kind == "mujoco":
+        return MujocoPlant(cfg, dt)
+    if kind == "analytic":
+        return AnalyticPlant(cfg)
+    if kind == "basilisk":
+        try:
+            from testbed.physics.basilisk_plant import BasiliskPlant
+        except ImportError as e:
+            raise EngineUnavailable(str(e)) from None
+        return BasiliskPlant(cfg) if dt is None else BasiliskPlant(cfg, dt)
+    raise ValueError(f"unknown plant {kind!r}; choose from {', '.join(PLANTS)}")
 
 
 def make_plant(scn: Scenario) -> Plant:
-    """The truth engine ``scn.plant`` for ``scn.spacecraft``."""
-    return PLANTS[scn.plant](scn.spacecraft)
+    """The truth engine ``scn.plant`` for ``scn.spacecraft`` at ``scn.physics_dt`` (None: its own)."""
+    return build_plant(scn.plant, scn.spacecraft, scn.physics_dt)
 
 
 def make_sensors(scn: Scenario) -> Sensors:
@@ -41,34 +67,49 @@ def make_sensors(scn: Scenario) -> Sensors:
 
 
 def noise_covariance(scn: Scenario) -> np.ndarray:
-    """R of eq. (8) from the noise levels and J (see estimators.measurement)."""
-    sc, se = scn.spacecraft, scn.sensors
+    """R of eq. (8) from the model's noise levels, J and I_w (see estimators.measurement)."""
+    se = scn.model_sensors
     G = None if scn.estimator.R_wheel_model == "paper" else unit_axes(axes_from_rows(scn.estimator.theta0))
-    return measurement_covariance(sc.J_B_array, se.sigma_gyro, se.sigma_wheel, sc.I_w, G_B=G)
+    # Estimated rates: what remains of the tachometer noise falls as 1/k and is left out here
+    # (the estimator itself adds it to every sample's R).
+    sigma_wheel = 0.0 if scn.estimator.kind == "rls-rate-filter" else se.sigma_wheel
+    return measurement_covariance(scn.model_J_B, se.sigma_gyro, sigma_wheel, scn.model_I_w, G_B=G)
 
 
 def make_estimator(scn: Scenario, R: np.ndarray) -> Estimator:
-    e, I_w = scn.estimator, scn.spacecraft.I_w
+    e, I_w = scn.estimator, scn.model_I_w
     theta0 = theta_from_axes(axes_from_rows(e.theta0))
     if e.kind == "rls":
         return RecursiveLeastSquares(theta0, e.p0 * np.eye(theta0.size), R, I_w)
     if e.kind == "rls-bc":
         # The true rates carry no noise to compensate.
-        sigma = scn.sensors.sigma_wheel if e.regressor_rates == "measured" else 0.0
+        sigma = scn.model_sensors.sigma_wheel if e.regressor_rates == "measured" else 0.0
         return BiasCompensatedLeastSquares(theta0, e.p0, R, I_w, sigma)
+    if e.kind == "rls-rate-filter":
+        se = scn.model_sensors
+        return RateFilteredRLS(theta0, e.p0 * np.eye(theta0.size), scn.model_J_B, se.sigma_gyro, se.sigma_wheel,
+                               e.sigma_drive, I_w)
     if e.kind == "rls-unknown-H":
         return AugmentedMomentumRLS(theta0, e.p0 * np.eye(theta0.size), R, I_w, pH0=e.pH0)
     return GradientAdaptation(theta0, I_w, gamma=e.gamma)
 
 
 def make_planner(scn: Scenario, R: np.ndarray) -> Planner:
-    p, I_w = scn.planner, scn.spacecraft.I_w
+    p, I_w = scn.planner, scn.model_I_w
     if p.kind == "none":
         return NoExcitation()
     if p.kind == "local-gradient":
         return LocalGradient(I_w, gain=p.gain, window=p.window)
-    return RecedingHorizon(I_w, R, horizon=p.horizon, dT=scn.control_dt,
-                           rho=RhoSchedule(p.rho_start, p.rho_floor, p.rho_t_floor), criterion=p.criterion)
+    planner = RecedingHorizon(I_w, R, horizon=p.horizon, dT=scn.control_dt,
+                              rho=RhoSchedule(p.rho_start, p.rho_floor, p.rho_t_floor), criterion=p.criterion,
+                              information=p.information)
+    if p.dither_bus_rate > 0:
+        return ComplementDither(planner, scn.model_J_B, I_w, p.dither_bus_rate, p.dither_period,
+                                p.dither_max_accel, p.dither_start)
+    return planner
+
+
+MAX_PHYSICS_STEPS = 10**8  # duration / physics step: about 20 min of MuJoCo at 11.5 us per RK4 step
 
 
 @dataclass(frozen=True)
@@ -81,26 +122,36 @@ class Parts:
     planner: Planner
 
 
+def _noise_keys(scn: Scenario) -> str:
+    """The keys whose values make R: the [model]'s where it sets them, else the sensors'."""
+    return " and ".join(
+        f"{file_key(f'model.{k}') if getattr(scn.model, k) is not None else file_key(f'sensors.{k}')} = "
+        f"{getattr(scn.model_sensors, k):g}" for k in ("sigma_gyro", "sigma_wheel"))
+
+
 def build_parts(scn: Scenario) -> Parts:
     """Build every part of ``scn``'s run: the start-of-run checks.
 
     Beyond what the configuration validates on its own, a run needs a positive-definite
-    measurement covariance R (every run reports its information eigenvalues through R) and a
-    control interval that is a whole number of the truth plant's physics steps.
+    measurement covariance R (every run reports its information eigenvalues through R), a
+    control interval that is a whole number of the truth plant's physics steps, at most
+    :data:`MAX_PHYSICS_STEPS` of those, and wheels whose viscous time constant is longer
+    than one physics step (an explicit step beyond it is unstable).
 
     Raises
     ------
     ValueError
-        Naming the scenario-file keys to change.
+        Naming the scenario-file keys to change (:class:`EngineUnavailable` for an engine
+        this installation lacks).
     """
     R = noise_covariance(scn)
     try:
         np.linalg.cholesky(R)
     except np.linalg.LinAlgError:
-        raise ValueError(f"{file_key('sensors.sigma_gyro')} = {scn.sensors.sigma_gyro:g} and "
-                         f"{file_key('sensors.sigma_wheel')} = {scn.sensors.sigma_wheel:g} give a measurement covariance "
-                         f"R (eq. 8) that is not positive definite (smallest eigenvalue "
-                         f"{np.linalg.eigvalsh(R)[0]:.3g} (N m s)^2); raise either") from None
+        raise ValueError(f"{_noise_keys(scn)} give a measurement covariance R (eq. 8"
+                         f"{', the gyro term only for rls-rate-filter' if scn.estimator.kind == 'rls-rate-filter' else ''}"
+                         f") that is not positive definite (smallest eigenvalue {np.linalg.eigvalsh(R)[0]:.3g} "
+                         "(N m s)^2); raise the noise level") from None
     plant = make_plant(scn)
     dt = getattr(plant, "dt", None)  # a fixed-step engine; the analytic twin integrates adaptively
     if dt is not None:
@@ -109,13 +160,15 @@ def build_parts(scn: Scenario) -> Parts:
         except ValueError:
             raise ValueError(f"control_dt = {scn.control_dt:g} s must be a whole number of the {plant.engine} "
                              f"plant's {dt:g} s physics step") from None
+        if scn.duration / dt > MAX_PHYSICS_STEPS:
+            raise ValueError(f"duration = {scn.duration:g} s is {scn.duration / dt:.3g} physics steps of {dt:g} s; "
+                             f"a run takes at most {MAX_PHYSICS_STEPS:.0e} (shorten duration or lengthen physics_dt)")
         sc = scn.spacecraft
-        # Viscous friction decays a wheel's rate with time constant I_w / b; an explicit step
-        # longer than that is unstable.
-        if sc.wheel_viscous_friction * dt > sc.I_w:
+        I_w = sc.I_w_array.min()
+        if sc.wheel_viscous_friction * dt > I_w:
             raise ValueError(f"{file_key('spacecraft.wheel_viscous_friction')} = {sc.wheel_viscous_friction:g} N m s/rad "
                              f"gives the wheels a time constant {file_key('spacecraft.I_w')} / viscous_friction = "
-                             f"{sc.I_w / sc.wheel_viscous_friction:.3g} s, shorter than the {plant.engine} plant's "
-                             f"{dt:g} s physics step: at most I_w / {dt:g} s = {sc.I_w / dt:.3g} N m s/rad")
+                             f"{I_w / sc.wheel_viscous_friction:.3g} s, shorter than the {plant.engine} plant's "
+                             f"{dt:g} s physics step: at most I_w / {dt:g} s = {I_w / dt:.3g} N m s/rad")
     return Parts(plant=plant, sensors=make_sensors(scn), estimator=make_estimator(scn, R),
                  planner=make_planner(scn, R))

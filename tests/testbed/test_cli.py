@@ -1,130 +1,139 @@
-"""Exit codes: what can be refused before any work is refused up front, exit 2, one line.
+"""The command line's outputs (names, no silent overwrite), progress, help text and tables."""
 
-Each command is run in-process with the simulation, the cluster and the writers replaced by
-traps, so a refusal that came late (after a run or a cluster start) fails the test.
-"""
-
-import pathlib
+import io
+import json
+import re
 
 import pytest
 
-import testbed.campaign.cluster
-import testbed.run
-from testbed.cli import main
+from testbed import cli
+from testbed.analysis.figures import FORMATS
+from testbed.recording import read_recording
 
 
-def trap(*args, **kwargs):
-    raise AssertionError("reached work that a refusal up front should have prevented")
+class Terminal(io.StringIO):
+    """A stderr that says it is a terminal."""
+
+    def isatty(self):
+        return True
 
 
-@pytest.fixture
-def traps(monkeypatch):
-    monkeypatch.setattr(testbed.run, "run", trap)
-    monkeypatch.setattr(testbed.campaign.cluster, "dask_client", trap)
-
-
-def refused(capsys, *argv):
-    code = main([*map(str, argv)])
-    err = capsys.readouterr().err
-    lines = err.strip().splitlines()
-    assert code == 2 and len(lines) == 1 and lines[0].startswith("testbed: error: "), err
-    return lines[0]
-
-
-def refused_by_the_parser(capsys, *argv):
-    """argparse's refusal: usage, then the error naming the option; exit 2."""
-    with pytest.raises(SystemExit) as e:
-        main([*map(str, argv)])
-    err = capsys.readouterr().err
-    assert e.value.code == 2 and "Traceback" not in err, err
-    return err.strip().splitlines()[-1]
-
-
-def test_unreadable_scenario_file(tmp_path, capsys, traps, monkeypatch):
-    path = tmp_path / "s.toml"
-    path.write_text('base = "paper-case1"\n')
-    real = pathlib.Path.read_bytes
-
-    def denied(self):
-        if self == path:
-            raise PermissionError(13, "Permission denied")
-        return real(self)
-
-    monkeypatch.setattr(pathlib.Path, "read_bytes", denied)
-    assert "cannot be read: Permission denied" in refused(capsys, "run", path)
-    (tmp_path / "d.toml").mkdir()
-    assert "is a directory" in refused(capsys, "validate", tmp_path / "d.toml")
-
-
-@pytest.mark.parametrize("name, needle", [("x" * 300, "name has 300 characters; at most 100 are allowed"),
-                                          ("../../x", "name = '../../x' is not a safe file name"),
-                                          ("a/b", "name = 'a/b' is not a safe file name")])
-def test_long_and_unsafe_names_are_refused_before_the_run(tmp_path, capsys, traps, name, needle):
-    path = tmp_path / "s.toml"
-    path.write_text(f'base = "paper-case1"\nname = "{name}"\n')
-    assert needle in refused(capsys, "run", path)
-
-
-def test_bad_figures_path_is_refused_before_the_run(tmp_path, capsys, traps):
-    (tmp_path / "file").write_text("x")
-    line = refused(capsys, "run", "paper-case1", "--figures", tmp_path / "file", "--out", tmp_path / "r.rrd")
-    assert "exists and is not a directory" in line
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["file"]
-
-
-def test_summary_path_beside_the_recording_is_checked_before_the_run(tmp_path, capsys, traps):
-    (tmp_path / "r.json").mkdir()
-    assert "r.json is a directory" in refused(capsys, "run", "paper-case1", "--out", tmp_path / "r.rrd")
-
-
-def test_export_model_paths(tmp_path, capsys):
-    (tmp_path / "file").write_text("x")
-    (tmp_path / "dir.xml").mkdir()
-    assert "must end in .xml" in refused(capsys, "export-model", "paper", tmp_path / "m.txt")
-    assert "is a directory" in refused(capsys, "export-model", "paper", tmp_path / "dir.xml")
-    assert "file is not a directory" in refused(capsys, "export-model", "paper", tmp_path / "file" / "m.xml")
-    assert "unknown spacecraft preset" in refused(capsys, "export-model", "iss", tmp_path / "m.xml")
-    assert main(["export-model", "paper", str(tmp_path / "m.xml")]) == 0
-    assert (tmp_path / "m.xml").read_text().startswith("<mujoco")
-
-
-def test_campaign_refusals_come_before_the_cluster(tmp_path, capsys, traps):
-    path = tmp_path / "c.toml"
-    path.write_text('scenarios = ["paper-case1"]\nruns = 1\nseed = 0\nduration = 20\n')
-    (tmp_path / "file").write_text("x")
-    assert "exists and is not a directory" in refused(capsys, "campaign", path, "--out", tmp_path / "file")
-    assert "argument --workers: must be an integer in [1, 1024]" in refused_by_the_parser(capsys, "campaign", path,
-                                                                                            "--workers", "0")
-    path.write_text('scenarios = ["paper-case1"]\nruns = 1\nseed = 0\nduration = 20.5\n')
-    assert "duration = 20.5 s must be a whole number of control_dt = 1 s" in refused(capsys, "campaign", path)
-    # A scenario file whose every run would fail at its start.
-    (tmp_path / "v.toml").write_text('base = "paper-case1"\n[wheels]\nviscous_friction = 10.0\n')
-    path.write_text('scenarios = ["v.toml"]\nruns = 1\nseed = 0\n')
-    assert "scenario v: [wheels] viscous_friction = 10 N m s/rad" in refused(capsys, "campaign", path)
-
-
-def test_compare_never_replaces_an_input(tmp_path, capsys):
-    a, b = tmp_path / "a.rrd", tmp_path / "b.rrd"
-    for p in (a, b):
-        assert main(["run", "paper-fig18", "--duration", "2", "--out", str(p)]) == 0
-    before = b.read_bytes()
+def test_run_refuses_to_overwrite_a_recording_or_summary_without_force(tmp_path, capsys):
+    out = tmp_path / "r.rrd"
+    assert cli.main(["run", "paper-case1", "--duration", "2", "--out", str(out)]) == 0
+    first = out.read_bytes(), out.with_suffix(".json").read_text()
     capsys.readouterr()
-    assert "is also an input" in refused(capsys, "compare", a, b, "--out", b)
-    assert b.read_bytes() == before
-    assert main(["compare", str(a), str(b), "--out", str(tmp_path / "c.rrd")]) == 0
+    assert cli.main(["run", "paper-case1", "--duration", "3", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"output {out} (and 1 more) exists" in err and "--force" in err
+    assert (out.read_bytes(), out.with_suffix(".json").read_text()) == first  # nothing touched
+    out.unlink()  # the summary alone is an output too
+    assert cli.main(["run", "paper-case1", "--duration", "3", "--out", str(out)]) == 2
+    assert f"output {out.with_suffix('.json')} exists" in capsys.readouterr().err
+    assert cli.main(["run", "paper-case1", "--duration", "3", "--out", str(out), "--force"]) == 0
+    assert json.loads(out.with_suffix(".json").read_text())["duration_s"] == 3.0
+    assert read_recording(out).summary["duration_s"] == 3.0
 
 
-def test_identifiability_checks_every_source_before_the_first_run(tmp_path, capsys, traps):
-    assert "unknown scenario 'nope'" in refused(capsys, "identifiability", "paper-case3", "nope")
-    assert "no such recording file" in refused(capsys, "identifiability", "paper-case3", tmp_path / "x.rrd")
+def test_default_names_carry_duration_and_plant_and_are_printed(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    assert cli.main(["run", "paper-case1", "--duration", "3"]) == 0
+    assert cli.main(["run", "paper-case1", "--duration", "2", "--plant", "analytic"]) == 0
+    err = capsys.readouterr().err
+    for name in ("paper-case1-seed0-3s", "paper-case1-seed0-2s-analytic"):
+        for suffix in (".rrd", ".json"):
+            assert (tmp_path / "runs" / f"{name}{suffix}").is_file()
+            assert f"wrote runs/{name}{suffix}\n" in err
+    # A shorter run no longer lands on the longer one's file.
+    assert read_recording(tmp_path / "runs/paper-case1-seed0-3s.rrd").summary["duration_s"] == 3.0
+    assert [cli._seconds_tag(d) for d in (5000.0, 150.5, 1e6)] == ["5000s", "150.5s", "1000000s"]
 
 
-def test_overrides_name_the_flag(capsys, traps):
-    assert refused(capsys, "run", "paper-case1", "--duration", "2.5").startswith(
-        "testbed: error: --duration: duration = 2.5 s must be a whole number of control_dt = 1 s")
-    assert "--duration: duration must be a number in [0.01, 1e7] s" in refused(capsys, "validate", "paper-case1",
-                                                                                 "--duration", "1e9")
-    assert "argument --seed: must be an integer >= 0" in refused_by_the_parser(capsys, "run", "paper-case1",
-                                                                               "--seed", "-1")
-    assert "--seed: seed must be an integer in [0, 9223372036854775807]" in refused(capsys, "run", "paper-case1",
-                                                                                     "--seed", str(2**63))
+def test_compare_names_its_output_from_its_inputs_and_refuses_to_overwrite(tmp_path, capsys):
+    a, b = tmp_path / "a-2s.rrd", tmp_path / "b-2s.rrd"
+    for path, seed in ((a, "1"), (b, "2")):
+        assert cli.main(["run", "paper-case1", "--duration", "2", "--seed", seed, "--out", str(path)]) == 0
+    assert cli.main(["compare", str(a), str(b)]) == 0
+    out = tmp_path / "compare_a-2s_vs_b-2s.rrd"
+    assert f"wrote {out}" in capsys.readouterr().out
+    assert set(read_recording(out).summary) == {"paper-case1-seed1", "paper-case1-seed2"}
+    before = out.read_bytes()
+    assert cli.main(["compare", str(b), str(a), "--out", str(out)]) == 2
+    assert "exists; pass --force" in capsys.readouterr().err and out.read_bytes() == before
+    assert cli.main(["compare", str(b), str(a), "--out", str(out), "--force"]) == 0
+
+
+def test_figures_and_crosscheck_refuse_to_overwrite(tmp_path, capsys):
+    rrd = tmp_path / "r.rrd"
+    assert cli.main(["run", "paper-case1", "--duration", "2", "--out", str(rrd), "--figures", str(tmp_path)]) == 0
+    assert cli.main(["figures", str(rrd), "--out", str(tmp_path)]) == 2
+    assert f"output {tmp_path / 'r_bus_rate.png'} (and " in capsys.readouterr().err
+    # `run --figures` refuses before running when figures of that recording are there.
+    assert cli.main(["run", "paper-case1", "--duration", "2", "--out", str(tmp_path / "other" / "r.rrd"),
+                     "--figures", str(tmp_path)]) == 2
+    assert not (tmp_path / "other" / "r.json").exists()
+    cc = tmp_path / "cc.rrd"
+    assert cli.main(["crosscheck", "--duration", "1", "--out", str(cc)]) == 0
+    assert cli.main(["crosscheck", "--duration", "1", "--out", str(cc)]) == 2
+
+
+@pytest.mark.parametrize("argv", [["run", "paper-case1", "--duration", "4"], ["crosscheck", "--duration", "2"],
+                                  ["identifiability", "paper-case1", "--duration", "4"]])
+def test_progress_bar_on_a_terminal_only_and_not_with_quiet(tmp_path, monkeypatch, capsys, argv):
+    if argv[0] == "run":
+        argv = [*argv, "--out", str(tmp_path / "r.rrd"), "--force"]
+    terminal = Terminal()
+    monkeypatch.setattr("sys.stderr", terminal)
+    assert cli.main(argv) == 0
+    bar = terminal.getvalue()
+    total = 2 * 2 if argv[0] == "crosscheck" else 4  # crosscheck: two starts of 2 commands
+    assert "100%" in bar and f"{total}/{total}" in bar and "step" in bar
+    quiet = Terminal()
+    monkeypatch.setattr("sys.stderr", quiet)
+    assert cli.main([*argv, "--quiet"]) == 0
+    assert "%" not in quiet.getvalue()
+    monkeypatch.undo()
+    capsys.readouterr()
+    assert cli.main(argv) == 0  # stderr captured by pytest: not a terminal
+    assert "%" not in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("tty", [True, False])
+def test_campaign_progress_advances_a_bar_and_always_reports_failures(monkeypatch, tty):
+    stderr = Terminal() if tty else io.StringIO()
+    monkeypatch.setattr("sys.stderr", stderr)
+    done = {"scenario": "paper-case1", "run": 0, "status": "completed", "error": None}
+    failed = {"scenario": "paper-case1", "run": 1, "status": "failed", "error": "MuJoCo warning"}
+    with cli._progress("paper-methods", quiet=False, unit="run") as bar:
+        progress = cli._campaign_progress(bar)
+        progress(1, 2, done)
+        progress(2, 2, failed)
+    text = stderr.getvalue()
+    assert "paper-case1 run 1: failed (MuJoCo warning)" in text and "run 0" not in text
+    assert ("2/2" in text and "100%" in text) == tty
+
+
+def test_help_is_plain_text_with_examples():
+    parser = cli.build_parser()
+    subparsers = next(a for a in parser._actions if a.dest == "command").choices
+    texts = {"testbed": parser.format_help(), **{name: p.format_help() for name, p in subparsers.items()}}
+    assert len(texts) == 14
+    for name, text in texts.items():
+        assert not re.search(r"``|:func:|:mod:|:class:", text), name  # no reST markup
+        assert re.search(r"^examples?:|^typical workflow:", text, re.M), name
+        assert "  testbed " in text, name  # an example command line
+
+
+def test_crosscheck_text_output_is_a_table_with_units(capsys):
+    assert cli.main(["crosscheck", "--duration", "2"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0] == "MuJoCo truth vs analytic twin over 2 s"
+    assert lines[1].split() == ["quantity", "unit", "rest", "tumble", "target"]
+    assert "{" not in "\n".join(lines)  # no Python dict
+    for (key, label, unit), line in zip(cli.CROSSCHECK_ROWS, lines[2:], strict=True):
+        assert line.startswith(label) and line[30:39].strip() == unit, line
+    assert "<= 1e-06" in lines[4] and lines[-1].split()[-2:] == ["True", "True"]
+
+
+def test_figure_formats_of_the_parser_are_the_library_formats():
+    assert cli.FIGURE_FORMATS == FORMATS

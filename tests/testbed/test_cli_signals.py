@@ -20,7 +20,7 @@ from testbed.recording import read_recording
 from tests.helpers import strict_json_loads
 
 ROOT = Path(__file__).resolve().parents[2]
-RUN = ["run", "paper-case3", "--duration", "30"]
+RUN = ["run", "paper-case3", "--duration", "30", "--force"]  # --force: the previous outputs are there
 
 
 def start(args, pause=None):

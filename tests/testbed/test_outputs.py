@@ -65,7 +65,7 @@ def test_cli_run_on_a_full_disk_gives_one_line_and_no_false_wrote(tmp_path, monk
         raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
 
     monkeypatch.setattr(os, "fsync", full)
-    code = main(["run", "paper-fig18", "--duration", "4", "--out", str(out)])
+    code = main(["run", "paper-fig18", "--duration", "4", "--out", str(out), "--force"])
     captured = capsys.readouterr()
     assert code == 1
     assert captured.err.strip().splitlines() == [f"testbed: error: cannot write {out}: No space left on device; "
@@ -83,8 +83,8 @@ def test_cli_run_under_a_file_size_limit_gives_one_line_and_keeps_the_previous_o
     def limited():
         resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
 
-    r = subprocess.run([sys.executable, "-m", "testbed", "run", "paper-fig18", "--duration", "4", "--out", str(out)],
-                       cwd=ROOT, capture_output=True, text=True, timeout=120, preexec_fn=limited)
+    r = subprocess.run([sys.executable, "-m", "testbed", "run", "paper-fig18", "--duration", "4", "--out", str(out),
+                        "--force"], cwd=ROOT, capture_output=True, text=True, timeout=120, preexec_fn=limited)
     assert r.returncode == 1, r.stderr
     assert r.stderr.strip().splitlines() == [f"testbed: error: cannot write {out}: File too large; it was left as it was"]
     assert "wrote" not in r.stdout
@@ -95,16 +95,17 @@ def test_full_tmpfs_if_one_can_be_mounted(tmp_path):
     """A real full file system, where this machine allows mounting one (root); skipped elsewhere."""
     mnt = tmp_path / "small"
     mnt.mkdir()
-    if subprocess.run(["mount", "-t", "tmpfs", "-o", "size=256k", "tmpfs", str(mnt)], capture_output=True).returncode:
+    if subprocess.run(["mount", "-t", "tmpfs", "-o", "size=4m", "tmpfs", str(mnt)], capture_output=True).returncode:
         pytest.skip("cannot mount a tmpfs here")
     try:
         out = mnt / "r.rrd"
-        r = subprocess.run([sys.executable, "-m", "testbed", "run", "paper-fig18", "--duration", "3", "--out", str(out)],
-                           cwd=ROOT, capture_output=True, text=True, timeout=120)
+        argv = [sys.executable, "-m", "testbed", "run", "paper-fig18", "--duration", "3", "--out", str(out)]
+        r = subprocess.run(argv, cwd=ROOT, capture_output=True, text=True, timeout=120)
         assert r.returncode == 0, r.stderr
+        stat = os.statvfs(mnt)
+        (mnt / "filler").write_bytes(b"x" * (stat.f_bavail * stat.f_frsize - 16_384))  # 16 kB left
         before = listing(mnt)
-        r = subprocess.run([sys.executable, "-m", "testbed", "run", "paper-fig18", "--duration", "4", "--out", str(out)],
-                           cwd=ROOT, capture_output=True, text=True, timeout=120)
+        r = subprocess.run([*argv, "--force"], cwd=ROOT, capture_output=True, text=True, timeout=120)
         assert r.returncode == 1
         assert r.stderr.strip().splitlines() == [f"testbed: error: cannot write {out}: No space left on device; "
                                                  "it was left as it was"]

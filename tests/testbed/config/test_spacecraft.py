@@ -34,6 +34,11 @@ def test_nonphysical_inertia_refused_without_flag():
     ({"wheel_mass": -1.0}, "wheel_mass"),
     ({"wheel_positions_B": ((0, 0, 0),)}, r"\[wheels\] positions has 1 rows for 4 wheels"),
     ({"J_B": np.diag([0.001, 0.001, 0.0015]).tolist()}, "bus"),  # wheels alone outweigh it
+    ({"I_w": (0.001, 0.001)}, "I_w has 2 values for 4 wheels"),
+    ({"I_w": (0.001, 0.001, -0.001, 0.001)}, r"\[spacecraft\] I_w must be numbers in \[1e-8, 10\] kg m\^2; wheel 3 has -0.001"),
+    ({"I_w": (0.001, 0.001, 0.0013, 0.001)}, r"wheel 3: \[spacecraft\] I_transverse = 0.0006 < \[spacecraft\] I_w / 2"),
+    ({"wheel_mass": "heavy"}, "wheel_mass must be a number or a list of 4 numbers"),
+    ({"mjcf": 3}, "mjcf must be a path"),
 ])
 def test_bad_configs_refused(change, match):
     with pytest.raises(ValueError, match=match):
