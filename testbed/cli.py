@@ -791,6 +791,9 @@ def _main(argv: list[str] | None) -> int:
         return args.func(args)
     except KeyboardInterrupt:
         return _interrupted()
+    except BrokenPipeError:  # the reader of stdout went away (`| head`): nothing left to tell it
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # no second error at exit
+        return 141  # as a program stopped by SIGPIPE
     except (UsageError, ValueError, FileNotFoundError) as e:
         if args.debug:
             raise

@@ -128,3 +128,17 @@ def test_overrides_name_the_flag(capsys, traps):
                                                                                "--seed", "-1")
     assert "--seed: seed must be an integer in [0, 9223372036854775807]" in refused(capsys, "run", "paper-case1",
                                                                                      "--seed", str(2**63))
+
+
+def test_a_closed_stdout_ends_quietly():
+    """`testbed list | head -0`: the reader has gone; no error text, the SIGPIPE exit status."""
+    import os
+    import subprocess
+    import sys
+
+    read_end, write_end = os.pipe()
+    os.close(read_end)
+    r = subprocess.run([sys.executable, "-m", "testbed", "list"], stdout=write_end, stderr=subprocess.PIPE, text=True,
+                       cwd=pathlib.Path(__file__).resolve().parents[2], timeout=60)
+    os.close(write_end)
+    assert (r.returncode, r.stderr) == (141, "")
