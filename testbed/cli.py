@@ -20,6 +20,7 @@ import contextlib
 import ipaddress
 import math
 import os
+import signal
 import sys
 import warnings
 from pathlib import Path
@@ -770,6 +771,7 @@ def _one_line_warning(message, category, filename, lineno, line=None) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """The program (``argv`` None: ``sys.argv``), or one command run in-process (``argv`` given)."""
     # First of all: SIGINT and SIGTERM become KeyboardInterrupt, handled below, imports included.
     previous = install_interrupt_handlers()
     format_warning, warnings.formatwarning = warnings.formatwarning, _one_line_warning
@@ -777,7 +779,8 @@ def main(argv: list[str] | None = None) -> int:
         return _main(argv)
     finally:
         warnings.formatwarning = format_warning
-        restore_handlers(previous)
+        # The program is done and about to exit with its status: a signal now changes nothing.
+        restore_handlers(previous if argv is not None else dict.fromkeys(previous, signal.SIG_IGN))
 
 
 def _main(argv: list[str] | None) -> int:
