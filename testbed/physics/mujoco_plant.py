@@ -19,15 +19,15 @@ When the total angular momentum is zero, ``omega x H_B = 0`` and the torque that
 constant ``u`` is itself constant, so the plant holds it over the whole command with
 ``mj_step(..., nstep)``. Otherwise the torque changes with the state through the gyroscopic
 coupling, and holding it within a physics step would make the drive, and so the whole
-simulation, second order in ``dt``. Without friction or limits the plant therefore evaluates
-the law at every RK4 stage: a MuJoCo control callback (``mjcb_control``, installed only
-while this plant steps) computes, from the stage's state and MuJoCo's own factorised mass
-matrix, the hinge accelerations without motor torque, ``x_w = E_w M^-1 (qfrc_passive -
-qfrc_bias)``, and sets ``tau = W (a_des - x_w)``. RK4 then integrates the closed loop
-``nu_dot = a_des(state)``, fourth order, and ``nu_dot = u`` holds at every stage, so the
-wheel rates are integrated exactly up to round-off. With hinge friction (a constraint MuJoCo
-solves after the controls) or a limit the torque is instead recomputed once per physics step
-from the accelerations under the present torques.
+simulation, second order in ``dt``. So the plant evaluates the law at every RK4 stage: a
+MuJoCo control callback (``mjcb_control``, installed only while this plant steps) computes,
+from the stage's state and MuJoCo's own factorised mass matrix, the hinge accelerations
+without motor torque, ``x_w = E_w M^-1 (qfrc_passive - qfrc_bias)`` (viscous damping
+included), and sets ``tau = W (a_des - x_w)``, within the limits. RK4 then integrates the
+closed loop ``nu_dot = a_des(state)``, fourth order, and ``nu_dot = u`` holds at every stage,
+so the wheel rates are integrated exactly up to round-off. With dry hinge friction
+(``frictionloss``, a constraint MuJoCo solves after the controls) the torque is instead
+recomputed once per physics step from the accelerations under the present torques.
 
 Limits (beyond the paper, off in its presets): the drive compensates hinge friction
 (MuJoCo ``frictionloss``/``damping``: it is inside ``qacc_w``) as a real wheel controller
@@ -79,8 +79,9 @@ class MujocoPlant:
         self._torque_per_ctrl = lay.torque_per_ctrl
         self._passive = bool(np.any(m.dof_damping) or np.any(m.dof_frictionloss))
         self._limited = bool(np.isfinite(cfg.max_wheel_torque) or np.isfinite(cfg.max_wheel_speed))
-        # The per-stage drive needs qacc affine in the controls before any constraint and no clipping.
-        self._smooth = not self._passive and not self._limited
+        # The per-stage drive needs the hinge accelerations affine in the torques before the
+        # constraint stage: dry friction (frictionloss) is a constraint, damping is not.
+        self._per_stage = not np.any(m.dof_frictionloss)
         self._f = np.zeros((1, m.nv))  # qfrc_passive - qfrc_bias at a stage [N m]
         self._x = np.zeros((1, m.nv))  # M^-1 of it [rad/s^2]
         #: True spin axes (3, n) as MuJoCo compiled them; the truth for the estimators.
@@ -159,12 +160,20 @@ class MujocoPlant:
         """
         np.subtract(d.qfrc_passive, d.qfrc_bias, out=self._f[0])
         mujoco.mj_solveM(m, d, self._x, self._f)
-        w = self._w
+        w, cfg = self._w, self.cfg
         # Stages lie on the half-step grid; rounding to it drops the error d.time sums up.
         half = 0.5 * self.dt
         nu_ref = self._nu_ref + self._u * (half * round((d.time - self._t0) / half))
-        tau = self._W @ (self._u + (nu_ref - d.qvel[w]) / self.dt - self._x[0, w])
-        d.ctrl[self._act] = tau / self._torque_per_ctrl
+        nu = d.qvel[w]
+        a_des = self._u + (nu_ref - nu) / self.dt
+        if not self._limited:
+            d.ctrl[self._act] = (self._W @ (a_des - self._x[0, w])) / self._torque_per_ctrl
+            return
+        a = np.clip(a_des, (-cfg.max_wheel_speed - nu) / self.dt, (cfg.max_wheel_speed - nu) / self.dt)
+        tau = self._W @ (a - self._x[0, w])
+        tau_applied = np.clip(tau, -cfg.max_wheel_torque, cfg.max_wheel_torque)
+        d.ctrl[self._act] = tau_applied / self._torque_per_ctrl
+        self._stage_clipped |= bool(np.any(a != a_des) or np.any(tau_applied != tau))
 
     def step(self, nu_dot_cmd, duration: float) -> PlantState:
         u = np.asarray(nu_dot_cmd, dtype=float)
@@ -177,15 +186,15 @@ class MujocoPlant:
             clipped = self._set_torque(u + (self._nu_ref - nu_start) / duration, duration)
             mujoco.mj_step(m, d, nstep=nsteps)
             self._forwarded = False
-        elif self._smooth:
-            clipped = False
-            self._u, self._t0 = u, d.time
+        elif self._per_stage:
+            self._u, self._t0, self._stage_clipped = u, d.time, False
             mujoco.set_mjcb_control(self._stage_torque)
             try:
                 mujoco.mj_step(m, d, nstep=nsteps)
             finally:
                 mujoco.set_mjcb_control(None)  # the callback is global: other models must not see it
             self._forwarded = False
+            clipped = self._stage_clipped
         else:
             clipped = False
             nu_ref = self._nu_ref.copy()
@@ -208,9 +217,10 @@ class MujocoPlant:
         return self.data.warning.number.copy()
 
     def _check_warnings(self) -> None:
-        counts = self._warning_counts()
+        counts = self.data.warning.number
+        if not (counts > self._warnings).any():  # the usual case, checked once per command
+            return
         new = np.flatnonzero(counts > self._warnings)
-        self._warnings = counts
-        if new.size:
-            names = ", ".join(mujoco.mjtWarning(int(i)).name for i in new)
-            raise PlantInstability(f"MuJoCo warning at t = {self.data.time:.3f} s: {names}")
+        self._warnings = counts.copy()
+        names = ", ".join(mujoco.mjtWarning(int(i)).name for i in new)
+        raise PlantInstability(f"MuJoCo warning at t = {self.data.time:.3f} s: {names}")

@@ -7,8 +7,8 @@ decrement tests, merging of candidates, Armijo backtracking and diagonal shift
 per-step sums run over arrays instead of loops, and the Newton step factorises the dense
 Hessian by Cholesky (LAPACK) instead of the compiled O(N) LDL^T of its generators, which is the
 same factorisation regrouped. The plans agree with the compiled kernel's to round-off
-(tests/testbed/planning/test_rh_line.py); a plan costs about a millisecond instead of tens of
-microseconds.
+(tests/testbed/planning/test_rh_kernels.py); a plan costs about 0.5 ms instead of 0.03 ms
+(median over the 200 states of a paper-case3 run).
 """
 
 from __future__ import annotations

@@ -88,7 +88,7 @@ def test_drive_achieves_commanded_acceleration_from_a_tumble():
 def test_hold_torque_path_equals_the_updating_paths_at_zero_momentum(per_stage):
     held, updated = MujocoPlant(PAPER), MujocoPlant(PAPER)
     updated._hold = False  # force the torque update: at every RK4 stage, or once per physics step
-    updated._smooth = per_stage
+    updated._per_stage = per_stage
     u = np.array([0.0, 1.0, 0.7, -0.3])
     for _ in range(5):
         a, b = held.step(u, 1.0), updated.step(u, 1.0)

@@ -53,7 +53,7 @@ def tumble_errors(dt: float, duration: float, per_step_hold: bool) -> dict:
     within each physics step (the drive used with friction or limits) instead of evaluating it
     at every RK4 stage."""
     plant = MujocoPlant(PAPER, dt)
-    plant._smooth = not per_step_hold
+    plant._per_stage = not per_step_hold
     twin = drive(build_plant("analytic", PAPER, dt), "tumble", duration)
     return compare(("mujoco", "analytic"), drive(plant, "tumble", duration), twin, PAPER)
 
