@@ -18,7 +18,6 @@ import numpy as np
 AXIS_MIN_NORM = 1e-9  # an axis shorter than this has no direction
 SPAN_MIN_SINGULAR = 1e-6  # smallest singular value of G_B for the axes to span R^3
 INERTIA_TRIANGLE_TOL = 1e-12  # relative slack on A + B >= C
-PINV_RCOND = 1e-15  # numpy.linalg.pinv's default cutoff, relative to the largest singular value
 
 
 def theta_from_axes(G_B: np.ndarray) -> np.ndarray:
@@ -82,12 +81,9 @@ def nullspace_projector(G_B: np.ndarray, inertia_scale: float | np.ndarray = 1.0
     ``sum_i I_wi a_i nu_dot_i = 0``. Returns an (n, n) symmetric idempotent matrix.
     """
     G_B = np.asarray(G_B, dtype=float)
+    n = G_B.shape[1]
     A = G_B if np.ndim(inertia_scale) == 0 else G_B * np.asarray(inertia_scale, dtype=float)
-    # numpy.linalg.pinv's arithmetic (its default cutoff 1e-15 of the largest singular value),
-    # without its general-purpose wrapping: this runs at every control step.
-    u, s, vt = np.linalg.svd(A, full_matrices=False)
-    s_inv = np.divide(1.0, s, out=np.zeros_like(s), where=s > PINV_RCOND * s.max())
-    return np.eye(A.shape[1]) - (vt.T @ (s_inv[:, None] * u.T)) @ A
+    return np.eye(n) - np.linalg.pinv(A) @ A
 
 
 def principal_moments(J: np.ndarray) -> np.ndarray:

@@ -71,15 +71,6 @@ def test_axis_angles():
     assert np.allclose(ang[1:], 0, atol=1e-12)
 
 
-def test_projector_is_numpys_pseudo_inverse_bit_for_bit():
-    # nullspace_projector spells out numpy.linalg.pinv's arithmetic: the same bits, so the
-    # runs' results do not depend on which of the two computed Gamma.
-    rng = np.random.default_rng(3)
-    for _ in range(300):
-        G = rng.normal(size=(3, int(rng.integers(4, 8))))
-        assert np.array_equal(nullspace_projector(G), np.eye(G.shape[1]) - np.linalg.pinv(G) @ G)
-
-
 def test_axis_angles_of_a_stack_equal_the_angles_of_each():
     rng = np.random.default_rng(4)
     G = rng.normal(size=(3, 5))
