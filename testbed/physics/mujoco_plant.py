@@ -103,6 +103,9 @@ class MujocoPlant:
         X = np.zeros_like(E)
         mujoco.mj_solveM(m, d, X, E)
         self._W = np.linalg.inv(X[:, self._dofs])
+        self._W_ctrl = self._W / self._torque_per_ctrl[:, None]  # controls per wheel acceleration
+        # MjData's arrays stay where they are: views made once serve every stage.
+        self._qfrc_passive, self._qfrc_bias, self._qvel, self._ctrl = d.qfrc_passive, d.qfrc_bias, d.qvel, d.ctrl
         self._nu_ref = nu.copy()
         self._hold = (not self._passive) and np.linalg.norm(self._H_N()) <= ZERO_MOMENTUM
         #: Largest |achieved - commanded| mean wheel acceleration over one command [rad/s^2].
@@ -158,16 +161,16 @@ class MujocoPlant:
         ``qfrc_passive`` and the factorised mass matrix belong to the stage, and before the
         actuation stage, so the torque it sets drives that stage.
         """
-        np.subtract(d.qfrc_passive, d.qfrc_bias, out=self._f[0])
-        mujoco.mj_solveM(m, d, self._x, self._f)
-        w, cfg = self._w, self.cfg
+        f, x, w, cfg = self._f, self._x, self._w, self.cfg
+        np.subtract(self._qfrc_passive, self._qfrc_bias, out=f[0])
+        mujoco.mj_solveM(m, d, x, f)
         # Stages lie on the half-step grid; rounding to it drops the error d.time sums up.
         half = 0.5 * self.dt
         nu_ref = self._nu_ref + self._u * (half * round((d.time - self._t0) / half))
-        nu = d.qvel[w]
+        nu = self._qvel[w]
         a_des = self._u + (nu_ref - nu) / self.dt
         if not self._limited:
-            d.ctrl[self._act] = (self._W @ (a_des - self._x[0, w])) / self._torque_per_ctrl
+            self._ctrl[self._act] = self._W_ctrl @ (a_des - x[0, w])
             return
         a = np.clip(a_des, (-cfg.max_wheel_speed - nu) / self.dt, (cfg.max_wheel_speed - nu) / self.dt)
         tau = self._W @ (a - self._x[0, w])
