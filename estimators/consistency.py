@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 from scipy import linalg, stats
 
-from estimators.regressor import require_positive
+from estimators.regressor import as_covariance, require_positive
 
 # A filter's covariance is symmetric only to round-off, which grows with its condition number
 # (RLS with a weak wheel direction: ~1e-10 of the largest entry after a few hundred updates).
@@ -46,17 +46,8 @@ def nees(x_hat: np.ndarray, x_true: np.ndarray, P: np.ndarray) -> float:
     d = x_hat.size
     if x_true.shape != (d,) or not np.all(np.isfinite(x_true)):
         raise ValueError(f"x_true must be a finite ({d},) array like x_hat, got shape {x_true.shape}")
-    P = np.asarray(P, dtype=float)
-    if P.shape != (d, d) or not np.all(np.isfinite(P)):
-        raise ValueError(f"P must be a finite ({d}, {d}) covariance, got shape {P.shape}")
-    asymmetry = np.abs(P - P.T).max()
-    if asymmetry > ROUND_OFF_ASYMMETRY * np.abs(P).max():
-        raise ValueError(f"P must be symmetric (max |P - P^T| = {asymmetry:.3g})")
-    P = 0.5 * (P + P.T)
-    try:
-        L = np.linalg.cholesky(P)
-    except np.linalg.LinAlgError:
-        raise ValueError(f"P must be positive definite; smallest eigenvalue {np.linalg.eigvalsh(P)[0]:.3g}") from None
+    P = as_covariance(P, d, "P", symmetry_rtol=ROUND_OFF_ASYMMETRY)
+    L = np.linalg.cholesky(0.5 * (P + P.T))
     z = linalg.solve_triangular(L, x_hat - x_true, lower=True)
     return float(z @ z)
 

@@ -144,13 +144,15 @@ def momentum_from_theta(nu: np.ndarray, theta: np.ndarray, I_w: float | np.ndarr
     return theta.reshape(-1, 3).T @ (I_w * nu)
 
 
-def as_covariance(M: np.ndarray, size: int, name: str) -> np.ndarray:
-    """Return ``M`` as a symmetric positive definite (size, size) float array, or raise ValueError."""
+def as_covariance(M: np.ndarray, size: int, name: str, symmetry_rtol: float = SYMMETRY_RTOL) -> np.ndarray:
+    """Return ``M`` as a symmetric positive definite (size, size) float array, or raise ValueError.
+
+    ``symmetry_rtol``: the asymmetry accepted, relative to the largest entry."""
     M = np.asarray(M, dtype=float)
     if M.shape != (size, size) or not np.all(np.isfinite(M)):
         raise ValueError(f"{name} must be a finite ({size}, {size}) matrix, got shape {M.shape}")
     asymmetry = np.abs(M - M.T).max()
-    if asymmetry > SYMMETRY_RTOL * np.abs(M).max():
+    if asymmetry > symmetry_rtol * np.abs(M).max():
         raise ValueError(f"{name} must be symmetric (max |{name} - {name}^T| = {asymmetry:.3g})")
     try:
         np.linalg.cholesky(M)
