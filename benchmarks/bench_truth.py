@@ -6,7 +6,9 @@ process, in alternation, ``--repeat`` times; medians and their ratio are reporte
     python benchmarks/bench_truth.py [--duration 5000] [--repeat 3] [--json] [--basilisk]
 
 ``--basilisk`` also times the Basilisk truth against the MuJoCo truth, both from rest on the
-realizable preset (Basilisk refuses the paper's inertia), in alternation; needs ``pip install bsk``.
+realizable preset (Basilisk refuses the paper's inertia), in alternation; needs
+``pip install -e ".[basilisk]"``. From the tumble the drive is timed twice: with the torque at
+every RK4 stage (the plant's) and held within each physics step (its dry-friction path).
 """
 
 from __future__ import annotations
@@ -25,8 +27,11 @@ from testbed.physics.mujoco_plant import MujocoPlant
 from testbed.config.spacecraft import PAPER
 
 
-def drive_loop(duration: float, start: dict) -> tuple[float, int]:
+def drive_loop(duration: float, start: dict, per_stage: bool = True) -> tuple[float, int]:
+    """Wall time [s] of the drive from ``start``; ``per_stage=False`` holds the torque within each
+    physics step (the drive used with dry friction) instead of evaluating it at every RK4 stage."""
     plant = MujocoPlant(PAPER)
+    plant._per_stage = per_stage
     plant.reset(**start)
     t0 = time.perf_counter()
     for k in range(int(duration)):
@@ -50,13 +55,14 @@ def main() -> None:
     p.add_argument("--json", action="store_true")
     p.add_argument("--basilisk", action="store_true")
     args = p.parse_args()
-    starts = {"rest": {}, "tumble": {"omega_BN_B": [0.01, -0.02, 0.015], "nu": [20.0, -30.0, 40.0, 10.0]}}
+    tumble = {"omega_BN_B": [0.01, -0.02, 0.015], "nu": [20.0, -30.0, 40.0, 10.0]}
+    starts = {"rest": ({}, True), "tumble": (tumble, True), "tumble, torque held per step": (tumble, False)}
     out = {"duration_s": args.duration, "repeat": args.repeat, "machine": platform.processor() or platform.machine(),
            "mujoco": mujoco.__version__}
-    for name, start in starts.items():
+    for name, (start, per_stage) in starts.items():
         loop, raw = [], []
         for _ in range(args.repeat):
-            w, nsteps = drive_loop(args.duration, start)
+            w, nsteps = drive_loop(args.duration, start, per_stage)
             loop.append(w)
             raw.append(raw_steps(nsteps))
         out[name] = {"physics_steps": nsteps, "drive_loop_s": statistics.median(loop),
@@ -72,10 +78,10 @@ def main() -> None:
         print(json.dumps(out, indent=2))
         return
     print(f"{args.duration:g} s of truth simulation, medians of {args.repeat} (MuJoCo {out['mujoco']})")
-    print(f"{'start':<8}{'steps':>10}{'drive loop [s]':>16}{'raw mj_step [s]':>17}{'ratio':>8}")
+    print(f"{'start':<30}{'steps':>10}{'drive loop [s]':>16}{'raw mj_step [s]':>17}{'ratio':>8}")
     for name in starts:
         r = out[name]
-        print(f"{name:<8}{r['physics_steps']:>10}{r['drive_loop_s']:>16.3f}{r['raw_mj_step_s']:>17.3f}{r['ratio']:>8.2f}")
+        print(f"{name:<30}{r['physics_steps']:>10}{r['drive_loop_s']:>16.3f}{r['raw_mj_step_s']:>17.3f}{r['ratio']:>8.2f}")
     if args.basilisk:
         e = out["engines_realizable_rest_s"]
         print(f"realizable preset from rest, drive loop [s]: Basilisk {e['basilisk']:.3f}, MuJoCo {e['mujoco']:.3f}")
