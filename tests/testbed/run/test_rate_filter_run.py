@@ -12,22 +12,23 @@ from testbed.run import run
 from testbed.run.parts import make_estimator, noise_covariance
 
 
-class KeepsRates(RateFilteredRLS):
-    """The estimator of the scenario, keeping its rate estimate and covariance after every update."""
+class KeepsRates:
+    """The scenario's own estimator, keeping its rate estimate and covariance after every update."""
 
-    def __init__(self, scn):
-        e = make_estimator(scn, noise_covariance(scn))
-        super().__init__(e.theta_, e.P_, scn.spacecraft.J_B_array, scn.sensors.sigma_gyro, scn.sensors.sigma_wheel,
-                         scn.estimator.sigma_drive, scn.spacecraft.I_w)
-        self.kept = []
+    def __init__(self, estimator):
+        assert isinstance(estimator, RateFilteredRLS)
+        self._estimator, self.kept = estimator, []
+
+    def __getattr__(self, name):
+        return getattr(self._estimator, name)
 
     def update(self, nu, y, dt=None, context=None):
-        super().update(nu, y, dt, context)
-        self.kept.append((self.nu_hat_, self.P_nu_))
+        self._estimator.update(nu, y, dt, context)
+        self.kept.append((self._estimator.nu_hat_, self._estimator.P_nu_))
 
 
 def rate_errors(scn):
-    est = KeepsRates(scn)
+    est = KeepsRates(make_estimator(scn, noise_covariance(scn)))
     r = run(scn, estimator=est)
     absorbed = ~np.isnan(r.series.nu_regressor[:, 0])
     err = np.array([nu for nu, _ in est.kept]) - r.series.nu[absorbed]
