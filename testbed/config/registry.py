@@ -66,9 +66,9 @@ SCENARIOS.update({s.name: s for s in (
 SCENARIOS["case3-best"] = SCENARIOS["paper-case3"].replace(
     name="case3-best",
     description="Case 3 problem, testbed's recommendation: rate-filtered RLS + RH-NME + complement dither "
-                "(2 mrad/s bus-rate budget)",
+                "(total bus rate kept within 0.019 rad/s)",
     estimator=dataclasses.replace(SCENARIOS["paper-case3"].estimator, kind="rls-rate-filter"),
-    planner=dataclasses.replace(SCENARIOS["paper-case3"].planner, information="rates", dither_bus_rate=0.002,
+    planner=dataclasses.replace(SCENARIOS["paper-case3"].planner, information="rates", dither_max_bus_rate=0.019,
                                 dither_period=2000.0, dither_start=500.0),
     physics_dt=REST_STEP, paper_figures={})
 

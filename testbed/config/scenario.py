@@ -97,10 +97,11 @@ class PlannerConfig:
     information : where RH-NME's fast path takes the information of theta from: 'filter' (the
         filter's P, the paper's) or 'rates' (kept up to date from the planned-from rates where
         P has no exact Kronecker form; testbed.planning.receding_horizon)
-    dither_bus_rate : > 0 adds a sinusoid of the wheel rates along the wheel direction null motion
-        cannot reach, causing at most this bus rate [rad/s] (testbed.planning.complement_dither;
-        0: off, the paper's); dither_period [s], dither_max_accel [rad/s^2] and dither_start [s]
-        shape it
+    dither_max_bus_rate : > 0 adds a sinusoid of the wheel rates along the wheel direction null
+        motion cannot reach, as large as keeps the predicted total bus rate within this [rad/s]
+        (testbed.planning.complement_dither; 0: off, the paper's); dither_period T [s] and
+        dither_max_accel [rad/s^2] set its target amplitude (max_accel T / 2 pi), dither_start [s]
+        when it begins; it needs a spacecraft at rest (zero total momentum)
     """
 
     kind: str = "none"
@@ -112,14 +113,14 @@ class PlannerConfig:
     rho_t_floor: float = 1000.0
     criterion: str = "trace"
     information: str = "filter"
-    dither_bus_rate: float = 0.0
+    dither_max_bus_rate: float = 0.0
     dither_period: float = 1000.0
     dither_max_accel: float = 0.2
     dither_start: float = 500.0
 
     def __post_init__(self) -> None:
         require_choice(self.kind, "planner.kind", PLANNERS)
-        for name in ("gain", "rho_start", "rho_floor", "rho_t_floor", "dither_bus_rate", "dither_period",
+        for name in ("gain", "rho_start", "rho_floor", "rho_t_floor", "dither_max_bus_rate", "dither_period",
                      "dither_max_accel", "dither_start"):
             require_in_range(getattr(self, name), f"planner.{name}")
         require_choice(self.information, "planner.information", ("filter", "rates"))

@@ -1,4 +1,4 @@
-"""Excitation of the wheel direction that null motion cannot reach, within a bus-rate budget.
+"""Excitation of the wheel direction that null motion cannot reach, within a bus-rate limit.
 
 With four wheels the estimated null space is one direction ``g`` and the paper's nominal
 command moves wheels 2 and 3 only, so once ``theta_hat`` has settled the wheel rates stay in
@@ -7,23 +7,39 @@ parameter combinations it carries (``sum_i w_i a_i`` along each bus axis) are ne
 whatever a null-motion planner does (``testbed identifiability`` shows it: the smallest Gram
 eigenvalue stays near the noise floor). Reaching ``w`` moves the bus, because ``w`` is not in
 the null space; the bus is allowed to move a little (the paper's own nominal command turns it
-at up to 0.017 rad/s).
+at up to 0.017 rad/s, and the paper's limit is 0.02 rad/s).
 
-:class:`ComplementDither` adds to an inner null-motion planner's excitation a slow sinusoid
-of the wheel rates along the least-visited wheel direction ``w`` (the eigenvector of the
-smallest eigenvalue of the Gram of the rates it has planned from),
-``nu_w(t) = A sin(2 pi (t - t_0) / T)`` from ``t_0`` on, i.e. the wheel acceleration
-``A (2 pi / T) cos(2 pi (t - t_0) / T) w``, whose amplitude ``A`` keeps the bus rate it causes,
-``|J^-1 I_w G_hat w| A`` (eq. 1 with H = 0), within ``bus_rate_budget`` and its acceleration
-within ``max_accel``. It starts at ``t_0`` (``start``), once the null-motion excitation has
-settled the estimate in the directions it does reach: the predicted bus rate uses the
-estimated axes, and with the initial estimate (an axis 95 degrees off in the paper) it would
-be wrong. The inner planner's part stays in the null space; this part does not,
-which is why it answers ``in_null_space = False`` and returns the whole wheel acceleration
-to subtract from D.
+:class:`ComplementDither` adds to an inner null-motion planner's excitation a slow sinusoid of
+the wheel rates along the least-visited wheel direction ``w`` (the eigenvector of the smallest
+eigenvalue of the Gram of the rates it has planned from, within the directions the bus feels):
+from ``t_0`` (``start``) on, its own wheel rates ``nu_d`` follow the target
+``A sin(2 pi (t - t_0) / T) w`` with ``A = max_accel T / (2 pi)`` (the largest amplitude whose
+acceleration stays within ``max_accel``), as far as the **total** bus rate allows: at every
+step the predicted bus rate at the next control instant,
+
+    omega_hat+ = -J^-1 I_w G_hat (nu_hat + (D + a) dT)    (eq. 1 with H = 0),
+
+with ``a`` the dither's acceleration, must stay within ``max_bus_rate``. ``D``'s own share
+comes and goes (its wheel-2 and wheel-3 sinusoids), so the dither takes what the limit leaves:
+a large amplitude where D turns the bus little, less (down to steering the bus rate back along
+its direction) where D is near the limit. The inner planner's part stays in the null space
+and does not enter the prediction. The prediction uses the model's inertia and the estimated
+axes, which is consistent by construction: the estimator fits ``I_w G_hat`` to the momentum
+measured through the model's ``J`` (eq. 8), so ``J^-1 I_w G_hat`` is what the measurements
+say maps wheel rates to bus rate, whatever error ``J`` has. Its error is the estimate's; the
+margin between ``max_bus_rate`` and a hard limit covers it.
+
+The total momentum must be zero (a spacecraft that starts at rest, as in every paper case):
+the prediction has no other term. The dither starts at ``t_0``, once the null-motion
+excitation has settled the estimate in the directions it reaches: with the initial estimate
+(an axis 95 degrees off in the paper) the prediction would be wrong. This planner's output
+leaves the null space, which is why it answers ``in_null_space = False`` and returns the
+whole wheel acceleration to subtract from D.
 """
 
 from __future__ import annotations
+
+from typing import Callable
 
 import numpy as np
 
@@ -32,8 +48,53 @@ from testbed.geometry import axes_from_theta, nullspace_projector
 from testbed.planning.protocol import Planner
 
 
+def feasible_step(b: np.ndarray, c: np.ndarray, max_change: float, limit: float) -> tuple[float, float]:
+    """The interval of next-step moves ``x`` of the dither's coordinate from which some path keeps
+    every future bus rate ``b_j + y_j c`` within ``limit``.
+
+    The coordinate moves by at most ``max_change`` per step (``|y_{j+1} - y_j| <= max_change``,
+    ``y_1 = x``). The constraint at instant ``j`` is an interval of ``y_j``; where no ``y_j``
+    meets it (the rest of the command alone turns the bus faster than ``limit`` along the
+    directions the dither cannot reach) the ``y_j`` that comes closest stands in for it. The
+    intervals that can still be met are carried back from the last instant to the first
+    (``F_j = I_j`` intersected with ``F_{j+1}`` widened by ``max_change``); where the
+    intersection is empty the point of the widened ``F_{j+1}`` nearest to ``I_j`` is kept, so the
+    path favours the later instants it can still save.
+
+    Parameters
+    ----------
+    b : (m, 3) array
+        Predicted bus rates at the next ``m`` control instants with the coordinate held [rad/s].
+    c : (3,) array
+        Bus rate per unit of the coordinate [-].
+    max_change : float
+        Largest move of the coordinate in one step [rad/s].
+    limit : float
+        Bus-rate limit [rad/s].
+
+    Returns
+    -------
+    (low, high) : the interval ``F_1`` of ``x`` [rad/s].
+    """
+    cc = float(c @ c)
+    centre = -(b @ c) / cc  # the y_j that brings |b_j + y_j c| lowest
+    miss = np.einsum("ij,ij->i", b, b) - centre**2 * cc  # |b_j + centre_j c|^2
+    half = np.sqrt(np.maximum(limit**2 - miss, 0.0) / cc)
+    lows, highs = (centre - half).tolist(), (centre + half).tolist()
+    low, high = lows[-1], highs[-1]
+    for lo_j, hi_j in zip(reversed(lows[:-1]), reversed(highs[:-1])):
+        low, high = low - max_change, high + max_change
+        if lo_j > high:
+            low = high
+        elif hi_j < low:
+            high = low
+        else:
+            low, high = max(low, lo_j), min(high, hi_j)
+    return low, high
+
+
 class ComplementDither:
-    """An inner null-motion planner plus a bus-rate-budgeted sinusoid along the unvisited wheel direction.
+    """An inner null-motion planner plus a bus-rate-limited sinusoid along the unvisited wheel direction.
 
     Parameters
     ----------
@@ -43,36 +104,74 @@ class ComplementDither:
         Locked inertia [kg m^2] (the model's, for the predicted bus rate).
     I_w : float or (n,) array
         Wheel spin inertia [kg m^2], common or per wheel (the bus then feels ``G_hat diag(I_w)``).
-    bus_rate_budget : float
-        Largest bus rate the sinusoid may cause [rad/s], > 0.
+    dT : float
+        Control step [s], > 0: the command is held that long.
+    nominal : callable
+        ``D(t)`` (n,) [rad/s^2], the nominal command at time ``t`` [s]: the dither looks ahead
+        at the bus rate it will cause (the attitude controller's plan, known in advance).
+    max_bus_rate : float
+        Largest predicted total bus rate [rad/s], > 0.
     period : float
         ``T`` [s], > 0.
     max_accel : float
-        Largest wheel acceleration of the sinusoid [rad/s^2], > 0.
+        Largest wheel acceleration of the dither [rad/s^2], > 0; with ``T`` it sets the target
+        amplitude ``A = max_accel T / (2 pi)``.
     start : float
         ``t_0`` [s], >= 0.
+
+    Attributes
+    ----------
+    last_direction_ : (n,) array or None
+        The direction ``w`` of the last plan.
+    nu_dither_ : (n,) array
+        The dither's own wheel rates so far (the integral of its accelerations) [rad/s].
+    last_predicted_bus_rate_ : (3,) array or None
+        ``omega_hat+`` of the last plan from ``t_0`` on [rad/s].
     """
 
     in_null_space = False
 
-    def __init__(self, inner: Planner, J_B: np.ndarray, I_w: float | np.ndarray, bus_rate_budget: float = 0.002,
-                 period: float = 1000.0, max_accel: float = 0.2, start: float = 500.0):
+    def __init__(self, inner: Planner, J_B: np.ndarray, I_w: float | np.ndarray, dT: float,
+                 nominal: Callable[[float], np.ndarray], max_bus_rate: float = 0.019, period: float = 2000.0,
+                 max_accel: float = 0.2, start: float = 500.0):
         self.inner = inner
+        self.nominal = nominal
         self.J_inv = np.linalg.inv(np.asarray(J_B, dtype=float))
         self.I_w = as_spin_inertia(I_w)
         self.inertia_scale = spin_inertia_scale(self.I_w)[1]
-        self.bus_rate_budget = require_positive("bus_rate_budget", bus_rate_budget)
+        self.dT = require_positive("dT", dT)
+        self.max_bus_rate = require_positive("max_bus_rate", max_bus_rate)
         self.period = require_positive("period", period)
         self.max_accel = require_positive("max_accel", max_accel)
         if not np.isfinite(start) or start < 0:
             raise ValueError(f"start must be a finite time >= 0 [s], got {start!r}")
         self.start = float(start)
+        # Long enough to take the whole amplitude back at max_accel: A / max_accel = T / (2 pi).
+        self.lookahead_steps = max(1, int(np.ceil(self.period / (2.0 * np.pi) / self.dT)))
         self.reset()
+
+    @property
+    def amplitude(self) -> float:
+        """``A`` [rad/s], the target amplitude of the dither's wheel rates."""
+        return self.max_accel * self.period / (2.0 * np.pi)
 
     def reset(self) -> None:
         self.inner.reset()
         self._gram: np.ndarray | None = None
         self.last_direction_: np.ndarray | None = None
+        self.nu_dither_: np.ndarray | None = None
+        self.last_predicted_bus_rate_: np.ndarray | None = None
+        self._nominal_cache: dict[int, np.ndarray] = {}
+
+    def _nominal_ahead(self, t: float) -> np.ndarray:
+        """D at the next ``lookahead_steps`` control instants from ``t`` (m, n), each evaluated once."""
+        k0 = int(round(t / self.dT))
+        cache = self._nominal_cache
+        for k in [k for k in cache if k < k0]:
+            del cache[k]
+        ks = range(k0, k0 + self.lookahead_steps)
+        return np.array([cache[k] if k in cache else cache.setdefault(k, np.asarray(self.nominal(k * self.dT), float))
+                         for k in ks])
 
     def excitation_weight(self, t: float) -> float | None:
         return self.inner.excitation_weight(t)
@@ -85,22 +184,37 @@ class ComplementDither:
         w = B @ np.linalg.eigh(B.T @ self._gram @ B)[1][:, 0]
         return w * np.sign(w[np.argmax(np.abs(w))])
 
-    def amplitude(self, theta_hat: np.ndarray, w: np.ndarray) -> float:
-        """``A`` [rad/s]: the bus-rate budget and the acceleration limit, whichever binds."""
-        bus_rate_per_wheel_rate = np.linalg.norm(self.J_inv @ (self.I_w * axes_from_theta(theta_hat) @ w))
-        omega = 2.0 * np.pi / self.period
-        return min(self.bus_rate_budget / bus_rate_per_wheel_rate, self.max_accel / omega)
+    def acceleration(self, t: float, theta_hat: np.ndarray, nu: np.ndarray, w: np.ndarray) -> np.ndarray:
+        """The dither's wheel acceleration ``a = u w`` (n,) [rad/s^2] for the step from ``t``.
+
+        ``u`` tracks the target sinusoid as closely as the bus-rate limit allows over the
+        look-ahead (:func:`feasible_step`): the coordinate must be able to get out of the way
+        of the bus rate D will cause, at ``max_accel``, before D causes it.
+        """
+        dT, a_max = self.dT, self.max_accel
+        target = self.amplitude * np.sin(2.0 * np.pi * (t + dT - self.start) / self.period)
+        u_track = float(np.clip((target - w @ self.nu_dither_) / dT, -a_max, a_max))
+        M = self.J_inv @ (axes_from_theta(theta_hat) * self.I_w)  # wheel rates -> minus the bus rate
+        future_D = self._nominal_ahead(t)
+        b = -(nu + np.cumsum(future_D, axis=0) * dT) @ M.T  # (m, 3) with the dither held
+        low, high = feasible_step(b, -M @ w, a_max * dT, self.max_bus_rate)
+        u = float(np.clip(np.clip(u_track, low / dT, high / dT), -a_max, a_max))
+        self.last_predicted_bus_rate_ = b[0] - M @ w * u * dT
+        return u * w
 
     def plan(self, t: float, theta_hat: np.ndarray, P: np.ndarray | None, nu: np.ndarray, D: np.ndarray) -> np.ndarray:
-        """The wheel acceleration to subtract from D (n,) [rad/s^2]: ``Gamma n_inner - a(t) w``."""
+        """The wheel acceleration to subtract from D (n,) [rad/s^2]: ``Gamma n_inner - a``."""
         nu = np.asarray(nu, dtype=float)
         self._gram = np.outer(nu, nu) if self._gram is None else self._gram + np.outer(nu, nu)
+        if self.nu_dither_ is None:
+            self.nu_dither_ = np.zeros(nu.shape)
         n_inner = np.asarray(self.inner.plan(t, theta_hat, P, nu, D), dtype=float)
         Gamma = nullspace_projector(axes_from_theta(theta_hat), self.inertia_scale)
-        w = self.direction(theta_hat)
-        self.last_direction_ = w
         if t < self.start:
             return Gamma @ n_inner
-        omega = 2.0 * np.pi / self.period
-        accel = self.amplitude(theta_hat, w) * omega * np.cos(omega * (t - self.start))
-        return Gamma @ n_inner - accel * w
+        if self.last_direction_ is None:
+            self.last_direction_ = self.direction(theta_hat)
+        w = self.last_direction_
+        a = self.acceleration(t, theta_hat, nu, w)
+        self.nu_dither_ = self.nu_dither_ + a * self.dT
+        return Gamma @ n_inner - a

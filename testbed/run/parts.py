@@ -29,6 +29,7 @@ from testbed.config.validation import file_key
 from testbed.geometry import axes_from_rows, theta_from_axes, unit_axes
 from testbed.physics.analytic_plant import AnalyticPlant
 from testbed.physics.mujoco_plant import MujocoPlant
+from testbed.physics.nominal import paper_nominal
 from testbed.physics.plant import EngineUnavailable, Plant, steps_in
 from testbed.physics.sensors import Sensors
 from testbed.planning import ComplementDither, LocalGradient, NoExcitation, Planner, RecedingHorizon, RhoSchedule
@@ -103,9 +104,10 @@ def make_planner(scn: Scenario, R: np.ndarray) -> Planner:
     planner = RecedingHorizon(I_w, R, horizon=p.horizon, dT=scn.control_dt,
                               rho=RhoSchedule(p.rho_start, p.rho_floor, p.rho_t_floor), criterion=p.criterion,
                               information=p.information)
-    if p.dither_bus_rate > 0:
-        return ComplementDither(planner, scn.model_J_B, I_w, p.dither_bus_rate, p.dither_period,
-                                p.dither_max_accel, p.dither_start)
+    if p.dither_max_bus_rate > 0:
+        n_w = scn.spacecraft.n_wheels
+        return ComplementDither(planner, scn.model_J_B, I_w, scn.control_dt, lambda t: paper_nominal(t, n_w),
+                                p.dither_max_bus_rate, p.dither_period, p.dither_max_accel, p.dither_start)
     return planner
 
 
@@ -153,6 +155,12 @@ def build_parts(scn: Scenario) -> Parts:
                          f") that is not positive definite (smallest eigenvalue {np.linalg.eigvalsh(R)[0]:.3g} "
                          "(N m s)^2); raise the noise level") from None
     plant = make_plant(scn)
+    if scn.planner.dither_max_bus_rate > 0:
+        state = plant.reset(scn.omega0_BN_B, scn.nu0)
+        if np.linalg.norm(state.H_N) > 0.0:  # the dither's bus-rate prediction has no momentum term
+            raise ValueError(f"{file_key('planner.dither_max_bus_rate')} needs a spacecraft at rest (zero total "
+                             f"momentum); {file_key('omega0_BN_B')} and {file_key('nu0')} give "
+                             f"|H| = {np.linalg.norm(state.H_N):.3g} N m s (set both to zero, or the dither off)")
     dt = getattr(plant, "dt", None)  # a fixed-step engine; the analytic twin integrates adaptively
     if dt is not None:
         try:
