@@ -13,10 +13,15 @@ Conventions
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 AXIS_MIN_NORM = 1e-9  # an axis shorter than this has no direction
 SPAN_MIN_SINGULAR = 1e-6  # smallest singular value of G_B for the axes to span R^3
+# Guaranteed lower bound on s_3 / s_1 of the axes for the closed-form null-space projector:
+# its round-off then stays within ~1e-12 (nullspace_projector).
+PROJECTOR_CLOSED_FORM_MIN = 1e-2
 INERTIA_TRIANGLE_TOL = 1e-12  # relative slack on A + B >= C
 
 
@@ -79,11 +84,61 @@ def nullspace_projector(G_B: np.ndarray, inertia_scale: float | np.ndarray = 1.0
     per-wheel inertias ``I_w = I_ref s`` pass their ratios ``inertia_scale = s`` (n,) (see
     ``estimators.regressor.spin_inertia_scale``): the null motions are those with
     ``sum_i I_wi a_i nu_dot_i = 0``. Returns an (n, n) symmetric idempotent matrix.
+
+    Where ``A = G_B diag(s)`` (3, n) has full rank with a margin, closed forms replace the
+    pseudo-inverse (its SVD costs several times the arithmetic on these sizes): with
+    ``g = cofactors(A)`` (:func:`null_vector`), ``Gamma = g g^T / |g|^2`` for n = 4; ``Gamma
+    = I - A^T (A A^T)^-1 A`` for n > 4, ``(A A^T)^-1`` from its adjugate. Both are the same
+    projector as ``I - pinv(A) A`` to round-off ``~ eps cond(A)`` and ``~ eps cond(A)^2``.
+    The margin: ``det(A A^T) = (s_1 s_2 s_3)^2`` with the singular values ``s_i`` of ``A``
+    bounds ``s_3 / s_1 >= 2 sqrt(det(A A^T)) / |A|_F^3``; below :data:`PROJECTOR_CLOSED_FORM_MIN`
+    (nearly coplanar axes, fewer than four wheels, NaN or inf) the pseudo-inverse decides, with
+    its own rank cutoff, as always.
     """
     G_B = np.asarray(G_B, dtype=float)
     n = G_B.shape[1]
     A = G_B if np.ndim(inertia_scale) == 0 else G_B * np.asarray(inertia_scale, dtype=float)
+    if n >= 4 and A.shape[0] == 3:
+        margin = PROJECTOR_CLOSED_FORM_MIN**2 * float(np.vdot(A, A)) ** 3 / 4.0
+        if n == 4:
+            g = null_vector(A)
+            gg = float(g @ g)  # det(A A^T) (Cauchy-Binet)
+            if gg > margin:
+                g = g / math.sqrt(gg)
+                return np.outer(g, g)  # exactly symmetric
+        else:
+            M = A @ A.T
+            adj = _adjugate3(M)
+            det = float(M[0] @ adj[0])
+            if det > margin:
+                Gamma = (A.T @ (adj @ A)) / -det
+                Gamma.ravel()[:: n + 1] += 1.0
+                return 0.5 * (Gamma + Gamma.T)
     return np.eye(n) - np.linalg.pinv(A) @ A
+
+
+def _cross(a, b) -> tuple[float, float, float]:
+    """``a x b`` of two 3-sequences of floats, in scalar arithmetic (numpy.cross costs ~15 us a call)."""
+    return a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]
+
+
+def _dot(a, b) -> float:
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def _adjugate3(M: np.ndarray) -> np.ndarray:
+    """The adjugate (3, 3) of a symmetric (3, 3) ``M``: rows ``m1 x m2, m2 x m0, m0 x m1``."""
+    m0, m1, m2 = M.tolist()
+    return np.array([_cross(m1, m2), _cross(m2, m0), _cross(m0, m1)])
+
+
+def null_vector(A: np.ndarray) -> np.ndarray:
+    """The signed 3 x 3 minors ``g`` (4,) of a (3, 4) ``A``, ``g_i = (-1)^i det(A without column i)``:
+    the generalised cross product, ``A g = 0`` (Cramer's rule) and ``|g|^2 = det(A A^T)``
+    (Cauchy-Binet), so ``g`` spans the null space of a rank-3 ``A`` and is 0 for a lower rank."""
+    a0, a1, a2, a3 = np.asarray(A, dtype=float).T.tolist()
+    c23, c01 = _cross(a2, a3), _cross(a0, a1)
+    return np.array([_dot(a1, c23), -_dot(a0, c23), _dot(c01, a3), -_dot(c01, a2)])
 
 
 def principal_moments(J: np.ndarray) -> np.ndarray:
@@ -120,8 +175,9 @@ def skew(v: np.ndarray) -> np.ndarray:
 
 def quat_mul(p: np.ndarray, q: np.ndarray) -> np.ndarray:
     """Hamilton product of wxyz quaternions."""
-    pw, px, py, pz = p
-    qw, qx, qy, qz = q
+    # Python floats: the same IEEE arithmetic as NumPy scalars, at a fraction of the cost.
+    pw, px, py, pz = np.asarray(p, dtype=float).tolist()
+    qw, qx, qy, qz = np.asarray(q, dtype=float).tolist()
     return np.array([
         pw * qw - px * qx - py * qy - pz * qz,
         pw * qx + px * qw + py * qz - pz * qy,
@@ -132,7 +188,7 @@ def quat_mul(p: np.ndarray, q: np.ndarray) -> np.ndarray:
 
 def quat_to_dcm(q: np.ndarray) -> np.ndarray:
     """Rotation matrix C with ``v_N = C @ v_B`` for ``q = q_BN`` (wxyz, unit)."""
-    w, x, y, z = q
+    w, x, y, z = np.asarray(q, dtype=float).tolist()  # Python floats, as in quat_mul
     return np.array([
         [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
         [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],

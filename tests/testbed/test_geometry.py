@@ -4,9 +4,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from testbed.geometry import (axes_from_theta, axis_angles_deg, check_wheel_set, inertia_problem,
-                              nullspace_projector, quat_angle, quat_mul, quat_to_dcm, theta_from_axes,
-                              triangle_problem, unit_axes)
+from testbed.geometry import (PROJECTOR_CLOSED_FORM_MIN, axes_from_theta, axis_angles_deg, check_wheel_set,
+                              inertia_problem, null_vector, nullspace_projector, quat_angle, quat_mul, quat_to_dcm,
+                              theta_from_axes, triangle_problem, unit_axes)
 
 finite = st.floats(-1, 1, allow_nan=False)
 
@@ -21,6 +21,55 @@ def test_projector_is_symmetric_idempotent_and_annihilated(G):
     assert np.allclose(Gam @ Gam, Gam, atol=1e-10)
     assert np.allclose(Gam, Gam.T, atol=1e-12)
     assert np.isclose(np.trace(Gam), 2.0)  # rank n - 3
+
+
+def pinv_projector(A):
+    """The reference: I - pinv(A) A from NumPy's SVD."""
+    return np.eye(A.shape[1]) - np.linalg.pinv(A) @ A
+
+
+@pytest.mark.parametrize("n", [4, 5, 6])
+@pytest.mark.parametrize("per_wheel", [False, True])
+def test_closed_form_projector_matches_the_pseudo_inverse(n, per_wheel):
+    rng = np.random.default_rng(17 + n)
+    worst, closed = 0.0, 0
+    for _ in range(200):
+        G = unit_axes(rng.normal(size=(3, n)))
+        scale = rng.uniform(0.2, 1.0, n) if per_wheel else 1.0
+        A = G * scale if per_wheel else G
+        Gamma, reference = nullspace_projector(G, scale), pinv_projector(A)
+        s = np.linalg.svd(A, compute_uv=False)
+        if 2 * np.prod(s) / np.sum(s**2) ** 1.5 > PROJECTOR_CLOSED_FORM_MIN:  # the closed form's domain
+            closed += 1
+            worst = max(worst, np.abs(Gamma - reference).max())
+            assert np.array_equal(Gamma, Gamma.T)
+            assert np.abs(A @ Gamma).max() < 1e-13
+        else:
+            assert np.array_equal(Gamma, reference)
+    assert worst <= 1e-12 and closed >= 190
+
+
+def test_null_vector_is_the_generalised_cross_product():
+    rng = np.random.default_rng(3)
+    A = rng.normal(size=(3, 4))
+    g = null_vector(A)
+    np.testing.assert_allclose(A @ g, 0.0, atol=1e-14)
+    assert np.isclose(g @ g, np.linalg.det(A @ A.T), rtol=1e-13)  # Cauchy-Binet
+    for i in range(4):  # g_i = (-1)^i det(A without column i)
+        assert np.isclose(g[i], (-1) ** i * np.linalg.det(np.delete(A, i, axis=1)), rtol=1e-13)
+    assert np.abs(null_vector(A[:, [0, 1, 0, 1]])).max() < 1e-14  # rank 2: every minor vanishes (round-off)
+
+
+@pytest.mark.parametrize("n", [4, 5])
+def test_nearly_coplanar_axes_fall_back_to_the_pseudo_inverse(n):
+    rng = np.random.default_rng(5)
+    G = unit_axes(rng.normal(size=(3, n)))
+    for tilt in (0.1 * PROJECTOR_CLOSED_FORM_MIN, 1e-9, 0.0):  # below the closed form's margin
+        G_flat = G.copy()
+        G_flat[2] *= tilt
+        assert np.array_equal(nullspace_projector(G_flat), pinv_projector(G_flat))
+    with pytest.raises(np.linalg.LinAlgError):  # NaN: the pseudo-inverse's SVD refuses it, as before
+        nullspace_projector(np.full((3, n), np.nan))
 
 
 def test_theta_round_trip_and_order():
