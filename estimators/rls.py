@@ -4,9 +4,14 @@ from __future__ import annotations
 
 import numpy as np
 from filterpy.kalman import KalmanFilter
+from scipy.linalg import lapack
 
 from estimators.protocol import UpdateContext
 from estimators.regressor import as_covariance, as_spin_inertia, as_theta, regressor
+
+#: Smallest eigenvalue of P, relative to trace P, that the Cholesky test of
+#: :meth:`RecursiveLeastSquares.repair_covariance` clears without an eigendecomposition.
+PD_MARGIN = 1e-13
 
 
 class RecursiveLeastSquares:
@@ -78,7 +83,7 @@ class RecursiveLeastSquares:
             :func:`estimators.measurement.rate_aware_covariance` for estimated rates.
         """
         y = np.asarray(y, dtype=float)
-        if y.shape != (3,) or not np.all(np.isfinite(y)):
+        if y.shape != (3,) or not np.isfinite(y).all():
             raise ValueError(f"y must be a finite (3,) measurement [N m s], got {y!r}")
         Y1 = regressor(nu, self.I_w)
         if Y1.shape[1] != self._kf.dim_x:
@@ -91,13 +96,30 @@ class RecursiveLeastSquares:
     def repair_covariance(self, min_eigenvalue: float = 1e-15) -> bool:
         """Restore a symmetric positive-definite ``P`` if round-off has broken it.
 
-        Symmetrises ``P`` and raises eigenvalues below ``min_eigenvalue`` times its largest
-        one to that floor. Returns whether anything had to change (symmetry beyond 1e-12
-        relative, or a non-positive eigenvalue).
+        ``P`` is broken when it is asymmetric beyond 1e-12 relative to its largest entry, or
+        when the smallest eigenvalue of its symmetric part is at most ``min_eigenvalue``
+        times its largest one; a broken ``P`` is symmetrised and its eigenvalues below that
+        floor raised to it. Returns whether anything changed; a ``P`` that is not broken is
+        left as it is, bit for bit.
+
+        The test that clears a sound ``P`` is a Cholesky factorisation of ``P`` (one triangle)
+        less ``tau I``, ``tau = max(min_eigenvalue, PD_MARGIN) trace P + m |P - P^T|_max / 2``:
+        success proves the symmetric part positive definite (the second term bounds the
+        spectral norm of the other triangle's difference from it) with its smallest eigenvalue
+        above the floor (``trace P`` then bounds the largest), with a margin
+        :data:`PD_MARGIN` far above the factorisation's round-off (~m eps). Only a ``P`` it does
+        not clear (asymmetric, nearly singular, NaN or inf) goes to the eigendecomposition,
+        which decides as above: a test of a few microseconds where the decomposition costs ~10.
         """
         P = self._kf.P
-        scale = float(np.abs(P).max())
-        asymmetric = np.abs(P - P.T).max() > 1e-12 * scale
+        m = P.shape[0]
+        skew_max = float((P - P.T).max())  # P - P^T is antisymmetric: its max is its largest |entry|
+        asymmetric = skew_max > 1e-12 * float(np.abs(P).max())
+        if not asymmetric:
+            shifted = P.copy()
+            shifted.ravel()[:: m + 1] -= max(min_eigenvalue, PD_MARGIN) * float(P.trace()) + 0.5 * m * skew_max
+            if not lapack.dpotrf(shifted.T, overwrite_a=1)[1]:  # the transpose: Fortran order, no copy
+                return False
         P_sym = 0.5 * (P + P.T)
         w, V = np.linalg.eigh(P_sym)
         floor = min_eigenvalue * max(w.max(), 0.0)

@@ -107,3 +107,46 @@ def test_repair_covariance_leaves_a_good_P_alone_and_fixes_a_broken_one():
     assert rls.repair_covariance()
     P = rls.P_
     assert np.array_equal(P, P.T) and np.linalg.eigvalsh(P).min() > 0
+
+
+def eigh_repair(P, min_eigenvalue=1e-15):
+    """The reference decision of repair_covariance: the eigendecomposition of the symmetric part."""
+    asymmetric = np.abs(P - P.T).max() > 1e-12 * np.abs(P).max()
+    w, V = np.linalg.eigh(0.5 * (P + P.T))
+    floor = min_eigenvalue * max(w.max(), 0.0)
+    if not asymmetric and w.min() > floor:
+        return False, P
+    return True, (V * np.maximum(w, floor)) @ V.T
+
+
+@pytest.mark.parametrize("smallest", [1e-2, 1e-9, 1e-12, 1e-16, 0.0, -1e-9, -1e-2])
+@pytest.mark.parametrize("asymmetry", [0.0, 1e-14, 1e-9])
+def test_repair_covariance_decides_as_the_eigendecomposition(smallest, asymmetry):
+    """The Cholesky test and the eigendecomposition agree on what is broken and on the repair,
+    for eigenvalue ratios from sound to indefinite and asymmetries below and above the tolerance."""
+    rng = np.random.default_rng(11)
+    Q, _ = np.linalg.qr(rng.normal(size=(12, 12)))
+    w = np.geomspace(1.0, 1e-3, 12)
+    w[-1] = smallest
+    P = (Q * w) @ Q.T
+    P = P + asymmetry * np.triu(rng.normal(size=(12, 12)), 1)
+    rls = RecursiveLeastSquares(np.zeros(12), P0, R_PAPER, I_W)
+    rls._kf.P = P.copy()
+    expected, P_expected = eigh_repair(P)
+    assert rls.repair_covariance() == expected
+    assert np.array_equal(rls._kf.P, P_expected)  # untouched (bit for bit) or the same repair
+
+
+def test_sound_covariance_is_cleared_without_an_eigendecomposition(monkeypatch):
+    rls = RecursiveLeastSquares(THETA0, P0, R_PAPER, I_W)
+    rng = np.random.default_rng(2)
+    for _ in range(50):
+        rls.update(rng.normal(size=4) * 50, rng.normal(size=3) * 1e-3)
+
+    def no_eigh(*args, **kwargs):
+        raise AssertionError("eigh called for a sound P")
+
+    monkeypatch.setattr(np.linalg, "eigh", no_eigh)
+    before = rls.P_
+    assert not rls.repair_covariance()
+    assert np.array_equal(rls.P_, before)
