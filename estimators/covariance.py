@@ -292,20 +292,20 @@ class KronInformation:
         if info:
             return None
         Lam = Lam + Lam.T
-        Lam.flat[:: m + 1] *= 0.5
+        Lam.ravel()[:: m + 1] *= 0.5  # ravel of a contiguous array: a view, faster than .flat
         Pi = (Lam.reshape(n, 3, n, 3) * self._W[:, None, :]).sum(axis=(1, 3))
         c = (np.trace(Lam) - self._trW / self._W2 * np.trace(Pi)) / (n * self._c_scale)
         G = Pi / self._W2
-        G.flat[:: n + 1] -= c * self._trW / self._W2
+        G.ravel()[:: n + 1] -= c * self._trW / self._W2
         return (float(c), G) if self._accepts(P, c, G) else None
 
     def _accepts(self, P: np.ndarray, c: float, G: np.ndarray) -> bool:
         """``|P (c I + I_w^2 G kron R^-1) - I|_F <= rtol`` (False for NaN)."""
         m = P.shape[0]
         Lam_fit = (G[:, None, :, None] * self._W[:, None, :]).reshape(m, m)
-        Lam_fit.flat[:: m + 1] += c
+        Lam_fit.ravel()[:: m + 1] += c
         resid = P @ Lam_fit
-        resid.flat[:: m + 1] -= 1.0
+        resid.ravel()[:: m + 1] -= 1.0
         return bool(np.vdot(resid, resid) <= self.rtol**2)
 
 

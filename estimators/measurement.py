@@ -10,7 +10,7 @@ from estimators.regressor import SYMMETRY_RTOL, as_spin_inertia
 def as_inertia(J_B: np.ndarray) -> np.ndarray:
     """Return ``J_B`` as a finite (3, 3) float array, or raise ValueError."""
     J_B = np.asarray(J_B, dtype=float)
-    if J_B.shape != (3, 3) or not np.all(np.isfinite(J_B)):
+    if J_B.shape != (3, 3) or not np.isfinite(J_B).all():
         raise ValueError(f"J_B must be a finite (3, 3) inertia matrix [kg m^2], got shape {J_B.shape}")
     return J_B
 

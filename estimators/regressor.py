@@ -17,14 +17,17 @@ inertias with the *scaled rates* ``s * nu`` and one reference inertia ``I_ref``:
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
-_EYE3 = np.eye(3)
 SYMMETRY_RTOL = 1e-10  # asymmetry allowed in a covariance, relative to its largest entry
 
 
 def require_positive(name: str, value: float) -> float:
     """Return ``value`` as a float, or raise ValueError unless it is finite and > 0."""
+    if type(value) is float and 0.0 < value < math.inf:  # the common case, in ~0.1 us (NaN fails it)
+        return value
     try:
         number = np.nan if isinstance(value, str) or np.ndim(value) != 0 else float(value)
     except (TypeError, ValueError):
@@ -39,7 +42,7 @@ def as_wheel_rates(nu: np.ndarray, name: str = "nu") -> np.ndarray:
     nu = np.asarray(nu, dtype=float)
     if nu.ndim != 1 or nu.size == 0:
         raise ValueError(f"{name} must be a 1-D array of n >= 1 wheel rates [rad/s], got shape {nu.shape}")
-    if not np.all(np.isfinite(nu)):
+    if not np.isfinite(nu).all():
         raise ValueError(f"{name} contains NaN or inf: {nu}")
     return nu
 
@@ -53,7 +56,7 @@ def as_theta(theta: np.ndarray, n_wheels: int | None = None, name: str = "theta"
     n = theta.size // 3 if n_wheels is None else n_wheels
     if theta.shape != (3 * n,) or n == 0:
         raise ValueError(f"{name} must have shape (3n,) for n >= 1 wheels (n = {n}), got shape {theta.shape}")
-    if not np.all(np.isfinite(theta)):
+    if not np.isfinite(theta).all():
         raise ValueError(f"{name} contains NaN or inf")
     return theta
 
@@ -108,9 +111,12 @@ def regressor(nu: np.ndarray, I_w: float | np.ndarray) -> np.ndarray:
         ``h_B = Y1 @ theta`` [N m s].
     """
     nu = as_wheel_rates(nu)
-    # The block row [I_w1 nu_1 I_3, ...] by broadcasting: np.kron costs ~50x more here,
+    # The block row [I_w1 nu_1 I_3, ...] filled in by strides: np.kron costs ~50x more here,
     # and this runs once per sample.
-    return ((as_spin_inertia(I_w, nu.size) * nu)[None, :, None] * _EYE3[:, None, :]).reshape(3, 3 * nu.size)
+    w = as_spin_inertia(I_w, nu.size) * nu
+    Y1 = np.zeros((3, 3 * nu.size))
+    Y1[0, 0::3], Y1[1, 1::3], Y1[2, 2::3] = w, w, w
+    return Y1
 
 
 def regressor_gain(nu: np.ndarray, I_w: float | np.ndarray) -> float:

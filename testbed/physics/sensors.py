@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -39,6 +40,8 @@ class Sensors:
         if c.sigma_attitude == 0.0:  # a rotation by zero: the true attitude
             return Measurement(s.t, omega, nu, s.q_BN.copy(), valid)
         dphi = c.sigma_attitude * z[3 + n:]
-        angle = np.linalg.norm(dphi)
-        dq = np.concatenate([[np.cos(angle / 2)], np.sinc(angle / 2 / np.pi) * dphi / 2])
+        angle = math.sqrt(float(dphi @ dphi))  # numpy.linalg.norm's arithmetic for a vector
+        # sin(angle / 2) / (angle / 2) as numpy.sinc(angle / 2 / pi) computes it, at a fifth of its cost
+        y = np.pi * (angle / 2 / np.pi or 1e-20)
+        dq = np.concatenate([[np.cos(angle / 2)], np.sin(y) / y * dphi / 2])
         return Measurement(s.t, omega, nu, quat_mul(s.q_BN, dq), valid)

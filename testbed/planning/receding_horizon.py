@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -38,7 +39,7 @@ class RhoSchedule:
         require_positive("t_floor", self.t_floor)
 
     def __call__(self, t: float) -> float:
-        if not np.isfinite(t) or t < 0:
+        if not (0.0 <= t < math.inf):  # NaN fails it too
             raise ValueError(f"t must be a finite time >= 0 [s], got {t!r}")
         return self.start + (self.floor - self.start) * min(t / self.t_floor, 1.0)
 
@@ -328,18 +329,19 @@ class RecedingHorizon:
         Only shapes are checked here: a NaN or inf anywhere makes the fit, the SVD or the
         cost fail, and the L-BFGS-B path, which checks every argument, takes over.
         """
-        theta_hat, P, nu, D = (np.asarray(x, dtype=float) for x in (theta_hat, P, nu, D))
+        theta_hat, P, nu, D = np.asarray(theta_hat, dtype=float), np.asarray(P, dtype=float), \
+            np.asarray(nu, dtype=float), np.asarray(D, dtype=float)
         fit = None
         if nu.shape == (4,) and theta_hat.shape == (12,) and D.shape == (4,) and P.shape == (12, 12):
             basis, is_line = rh_line.null_line_basis(theta_hat)
-            guess = None if self._fit is None else (self._fit[0], self._fit[1] + np.outer(nu, nu))
+            guess = None if self._fit is None else (self._fit[0], self._fit[1] + nu[:, None] * nu)
             fit = self.kron.fit(P, guess) if is_line else None
             if fit is None and is_line and guess is not None and self.information == "rates":
                 fit = guess
         self._fit = fit
         if fit is None:
             return None
-        s, cost, n_iter, converged = rh_line.plan(*fit, self.info_weights, basis, nu, D, self.dT, self.rho(t), np.trace(P),
+        s, cost, n_iter, converged = rh_line.plan(*fit, self.info_weights, basis, nu, D, self.dT, self.rho(t), P.trace(),
                                                   self.warm_start(4), self.horizon, self.newton_tol, self.max_iter)
         if not converged:
             return None

@@ -30,7 +30,7 @@ from estimators.consistency import nees
 from estimators.identifiability import cumulative_gram, weakest_information
 from estimators.measurement import measurement
 from estimators.protocol import Estimator, UpdateContext
-from estimators.regressor import regressor, spin_inertia_scale
+from estimators.regressor import spin_inertia_scale
 from estimators.unit_axes import project_unit_axes
 from testbed.config import Scenario
 from testbed.geometry import axes_from_theta, axis_angles_deg, nullspace_projector, quat_to_dcm, theta_from_axes
@@ -47,13 +47,13 @@ NUMERICAL_FAILURES = (ArithmeticError, np.linalg.LinAlgError)
 
 def _plan_or_reason(planner: Planner, t, theta_hat, P, nu, D) -> tuple[np.ndarray | None, str]:
     """The planner's excitation, or None and why, when it failed numerically or returned something non-finite."""
-    if not (np.all(np.isfinite(theta_hat)) and (P is None or np.all(np.isfinite(P)))):
+    if not (np.isfinite(theta_hat).all() and (P is None or np.isfinite(P).all())):
         return None, "the estimate or its covariance is not finite"
     try:
         n = np.asarray(planner.plan(t, theta_hat, P, nu, D), dtype=float)
     except NUMERICAL_FAILURES as e:
         return None, f"raised {type(e).__name__}: {e}"
-    if n.shape == nu.shape and np.all(np.isfinite(n)):
+    if n.shape == nu.shape and np.isfinite(n).all():
         return n, ""
     return None, f"returned {n!r}"
 
@@ -194,7 +194,7 @@ def run(scenario: Scenario, *, plant: Plant | None = None, estimator: Estimator 
     series = RunSeries(
         **S, theta_true=theta_true, theta_error=theta_error,
         axis_error_deg=axis_angles_deg(np.swapaxes(S["theta_hat"].reshape(k_done, n_w, 3), 1, 2), G_true),
-        h_error=np.array([regressor(nu, I_w) @ e for nu, e in zip(S["nu"], theta_error)]),
+        h_error=np.einsum("kn,kni->ki", S["nu"] * I_w, theta_error.reshape(k_done, n_w, 3)),  # Y_1(nu_k) e_k (eq. 4)
         gram_eig=np.linalg.eigvalsh(gram),
         info_min_eig=weakest_information(gram, R, I_ref, 1.0 / scn.estimator.p0))
     summary = _summarise(scn, plant, estimator, series, status, faults, H_N_true, wall0)
