@@ -89,19 +89,24 @@ class RecursiveLeastSquares:
         self.n_updates_ += 1
 
     def repair_covariance(self, min_eigenvalue: float = 1e-15) -> bool:
-        """Restore a symmetric positive-definite ``P`` if round-off has broken it.
-
-        Symmetrises ``P`` and raises eigenvalues below ``min_eigenvalue`` times its largest
-        one to that floor. Returns whether anything had to change (symmetry beyond 1e-12
-        relative, or a non-positive eigenvalue).
-        """
-        P = self._kf.P
-        scale = float(np.abs(P).max())
-        asymmetric = np.abs(P - P.T).max() > 1e-12 * scale
-        P_sym = 0.5 * (P + P.T)
-        w, V = np.linalg.eigh(P_sym)
-        floor = min_eigenvalue * max(w.max(), 0.0)
-        if not asymmetric and w.min() > floor:
+        """Restore a symmetric positive-definite ``P`` if round-off has broken it
+        (:func:`repaired_covariance`); returns whether anything had to change."""
+        P = repaired_covariance(self._kf.P, min_eigenvalue)
+        if P is None:
             return False
-        self._kf.P = (V * np.maximum(w, floor)) @ V.T
+        self._kf.P = P
         return True
+
+
+def repaired_covariance(P: np.ndarray, min_eigenvalue: float = 1e-15) -> np.ndarray | None:
+    """``P`` (m, m) symmetrised with eigenvalues below ``min_eigenvalue`` times its largest one
+    raised to that floor, or None where nothing has to change (symmetric within 1e-12 relative
+    and every eigenvalue above the floor)."""
+    scale = float(np.abs(P).max())
+    asymmetric = np.abs(P - P.T).max() > 1e-12 * scale
+    P_sym = 0.5 * (P + P.T)
+    w, V = np.linalg.eigh(P_sym)
+    floor = min_eigenvalue * max(w.max(), 0.0)
+    if not asymmetric and w.min() > floor:
+        return None
+    return (V * np.maximum(w, floor)) @ V.T

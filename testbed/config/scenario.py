@@ -14,7 +14,9 @@ from testbed.config.validation import (MAX_CONTROL_STEPS, MAX_SEED, RANGES, file
 from testbed.config.spacecraft import PAPER, PAPER_AXES_ESTIMATE_0, SpacecraftConfig
 from testbed.geometry import inertia_problem
 
-ESTIMATORS = ("rls", "gradient", "rls-bc", "rls-unknown-H", "rls-rate-filter")
+ESTIMATORS = ("rls", "gradient", "rls-bc", "rls-unknown-H", "rls-rate-filter", "ekf-axes-rates")
+#: The estimators that estimate the wheel rates themselves (their R of eq. 8 is the gyro term only).
+RATE_ESTIMATORS = ("rls-rate-filter", "ekf-axes-rates")
 REGRESSOR_RATES = ("measured", "true")
 PLANNERS = ("none", "local-gradient", "receding-horizon")
 PLANTS = ("mujoco", "analytic", "basilisk")
@@ -51,7 +53,9 @@ class EstimatorConfig:
         estimators.bias_compensated) or 'rls-unknown-H' (RLS over theta and the total momentum
         H_N, which the filter is not told; estimators.augmented_momentum) or 'rls-rate-filter'
         (RLS on wheel rates estimated from the commanded accelerations and the tachometers, each
-        sample with its own R; estimators.rate_filtered_rls)
+        sample with its own R; estimators.rate_filtered_rls) or 'ekf-axes-rates' (one extended
+        Kalman filter of the axes and the wheel rates, from the momentum, the tachometers and
+        the commands; estimators.axes_rates_ekf)
     gamma : gradient-law gain (gamma I_12), the paper's 10
     p0 : initial covariance P(0) = p0 I (RLS), the paper's 1/3
     theta0 : initial estimate of the axes, (n, 3) rows
@@ -60,8 +64,8 @@ class EstimatorConfig:
     regressor_rates : 'measured' (the paper: the wheel-rate sensor, noise and all) or 'true'
         (the plant's rates, the errors-in-variables reference; R is left as it is)
     pH0 : 'rls-unknown-H' prior variance of each component of H_N [(N m s)^2], prior mean 0
-    sigma_drive : 'rls-rate-filter' drive error per wheel and command [rad/s^2], the rate
-        filter's process noise (0: the commands are delivered exactly)
+    sigma_drive : 'rls-rate-filter' and 'ekf-axes-rates' drive error per wheel and command
+        [rad/s^2], the rate filter's process noise (0: the commands are delivered exactly)
     """
 
     kind: str = "rls"
@@ -216,7 +220,8 @@ class Scenario:
         require_rows(self.estimator.theta0, "estimator.theta0", n)
         if self.planner.kind == "receding-horizon" and self.estimator.kind == "gradient":
             raise ValueError(f"{file_key('planner.kind')} = 'receding-horizon' predicts the covariance P: use "
-                             f"{file_key('estimator.kind')} = 'rls' (or 'rls-bc', 'rls-unknown-H', 'rls-rate-filter')")
+                             f"{file_key('estimator.kind')} = 'rls' (or 'rls-bc', 'rls-unknown-H', 'rls-rate-filter', "
+                             "'ekf-axes-rates')")
         require_vector(self.omega0_BN_B, "omega0_BN_B", 3, norm=True)
         if self.nu0 is not None:
             nu0 = require_vector(self.nu0, "nu0", n)

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from estimators.augmented_momentum import AugmentedMomentumRLS
+from estimators.axes_rates_ekf import AxesRatesEKF
 from estimators.bias_compensated import BiasCompensatedLeastSquares
 from estimators.gradient_law import GradientAdaptation
 from estimators.measurement import measurement_covariance
@@ -23,7 +24,7 @@ from estimators.protocol import Estimator
 from estimators.rate_filtered_rls import RateFilteredRLS
 from estimators.rls import RecursiveLeastSquares
 from testbed.config import Scenario
-from testbed.config.scenario import PLANTS
+from testbed.config.scenario import PLANTS, RATE_ESTIMATORS
 from testbed.config.spacecraft import SpacecraftConfig
 from testbed.config.validation import file_key
 from testbed.geometry import axes_from_rows, theta_from_axes, unit_axes
@@ -72,7 +73,7 @@ def noise_covariance(scn: Scenario) -> np.ndarray:
     G = None if scn.estimator.R_wheel_model == "paper" else unit_axes(axes_from_rows(scn.estimator.theta0))
     # Estimated rates: what remains of the tachometer noise falls as 1/k and is left out here
     # (the estimator itself adds it to every sample's R).
-    sigma_wheel = 0.0 if scn.estimator.kind == "rls-rate-filter" else se.sigma_wheel
+    sigma_wheel = 0.0 if scn.estimator.kind in RATE_ESTIMATORS else se.sigma_wheel
     return measurement_covariance(scn.model_J_B, se.sigma_gyro, sigma_wheel, scn.model_I_w, G_B=G)
 
 
@@ -85,10 +86,10 @@ def make_estimator(scn: Scenario, R: np.ndarray) -> Estimator:
         # The true rates carry no noise to compensate.
         sigma = scn.model_sensors.sigma_wheel if e.regressor_rates == "measured" else 0.0
         return BiasCompensatedLeastSquares(theta0, e.p0, R, I_w, sigma)
-    if e.kind == "rls-rate-filter":
+    if e.kind in RATE_ESTIMATORS:
         se = scn.model_sensors
-        return RateFilteredRLS(theta0, e.p0 * np.eye(theta0.size), scn.model_J_B, se.sigma_gyro, se.sigma_wheel,
-                               e.sigma_drive, I_w)
+        cls = RateFilteredRLS if e.kind == "rls-rate-filter" else AxesRatesEKF
+        return cls(theta0, e.p0 * np.eye(theta0.size), scn.model_J_B, se.sigma_gyro, se.sigma_wheel, e.sigma_drive, I_w)
     if e.kind == "rls-unknown-H":
         return AugmentedMomentumRLS(theta0, e.p0 * np.eye(theta0.size), R, I_w, pH0=e.pH0)
     return GradientAdaptation(theta0, I_w, gamma=e.gamma)
@@ -149,7 +150,7 @@ def build_parts(scn: Scenario) -> Parts:
         np.linalg.cholesky(R)
     except np.linalg.LinAlgError:
         raise ValueError(f"{_noise_keys(scn)} give a measurement covariance R (eq. 8"
-                         f"{', the gyro term only for rls-rate-filter' if scn.estimator.kind == 'rls-rate-filter' else ''}"
+                         f"{f', the gyro term only for {scn.estimator.kind}' if scn.estimator.kind in RATE_ESTIMATORS else ''}"
                          f") that is not positive definite (smallest eigenvalue {np.linalg.eigvalsh(R)[0]:.3g} "
                          "(N m s)^2); raise the noise level") from None
     plant = make_plant(scn)

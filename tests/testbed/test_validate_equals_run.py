@@ -120,7 +120,7 @@ FIELDS = {
     ("sensors", "sigma_wheel"): number("sensors.sigma_wheel", [2.0, 0.0]),
     ("sensors", "sigma_attitude"): number("sensors.sigma_attitude", [0.0, 1e-3]),
     ("sensors", "dropout_probability"): number("sensors.dropout_probability", [0.0, 0.3]),
-    ("estimator", "kind"): choice(["rls", "gradient", "rls-bc", "rls-unknown-H", "rls-rate-filter"], ["kalman", ["rls"]]),
+    ("estimator", "kind"): choice(["rls", "gradient", "rls-bc", "rls-unknown-H", "rls-rate-filter", "ekf-axes-rates"], ["kalman", ["rls"]]),
     ("estimator", "sigma_drive"): number("estimator.sigma_drive", [0.0, 0.01]),
     ("estimator", "gamma"): number("estimator.gamma", [10.0, 1.0]),
     ("estimator", "p0"): number("estimator.p0", [1 / 3, 1.0]),
