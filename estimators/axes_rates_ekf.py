@@ -142,21 +142,19 @@ class AxesRatesEKF:
     def P_full_(self) -> np.ndarray:
         return self._kf.P.copy()
 
-    def _jacobian(self, x: np.ndarray, rows: int) -> np.ndarray:
-        """``H`` ((rows, 4n)) at the state ``x`` (4n, 1): the momentum rows, then the tachometers'."""
-        theta, nu = x[: self.m, 0], x[self.m:, 0]
+    def _linearisation(self, rows: int) -> tuple[np.ndarray, np.ndarray]:
+        """At the current state: the Jacobian ``H`` (rows, 4n) and ``h(x)`` (rows, 1), the momentum
+        ``Y_1(nu) theta`` (eq. 4) first, then the tachometers' ``nu`` where ``rows = 3 + n``."""
+        theta, nu = self._kf.x[: self.m, 0], self._kf.x[self.m:, 0]
         H = np.zeros((rows, self.m + self.n_wheels))
         H[:3, : self.m] = regressor(nu, self.I_w)
         H[:3, self.m:] = theta.reshape(-1, 3).T * self.I_w  # columns I_wi a_i
+        h = np.empty((rows, 1))
+        h[:3, 0] = H[:3, : self.m] @ theta
         if rows > 3:
             H[3:, self.m:] = np.eye(self.n_wheels)
-        return H
-
-    def _h(self, x: np.ndarray, rows: int) -> np.ndarray:
-        """``h(x)`` (rows, 1): ``Y_1(nu) theta`` (eq. 4), then ``nu`` where ``rows = 3 + n``."""
-        theta, nu = x[: self.m, 0], x[self.m:, 0]
-        momentum = regressor(nu, self.I_w) @ theta
-        return (np.concatenate([momentum, nu]) if rows > 3 else momentum).reshape(-1, 1)
+            h[3:, 0] = nu
+        return H, h
 
     def _bilinear_moments(self) -> tuple[np.ndarray, np.ndarray]:
         """Mean (3,) and covariance (3, 3) [N m s, (N m s)^2] of the second-order term ``q`` of the
@@ -199,8 +197,7 @@ class AxesRatesEKF:
         mean_q, cov_q = self._bilinear_moments()
         R = R.copy()
         R[:3, :3] += cov_q
-        H = self._jacobian(kf.x, z.shape[0])
-        predicted = self._h(kf.x, z.shape[0])
+        H, predicted = self._linearisation(z.shape[0])
         predicted[:3, 0] += mean_q
         kf.update(z, lambda x: H, lambda x: predicted, R=R)
         self.n_updates_ += 1

@@ -44,13 +44,19 @@ NU_PLAN = planned_rates()
 U_CMD = np.diff(NU_PLAN, axis=0) / DT  # commanded relative accelerations [rad/s^2]
 
 
-def run_seed(seed):
-    """One identification: true rates, tachometer rates, measurements, and RLS on the filtered rates."""
+def synthetic_data(seed, sigma_drive=SIGMA_DRIVE):
+    """True rates (K+1, 4) [rad/s], tachometer rates (K+1, 4) [rad/s] and measurements (K+1, 3) [N m s] (eq. 8)."""
     rng = np.random.default_rng(1000 + seed)
-    drive_error = SIGMA_DRIVE * rng.standard_normal((K, 4))
+    drive_error = sigma_drive * rng.standard_normal((K, 4))
     nu = NU_PLAN[0] + np.vstack([np.zeros(4), np.cumsum((U_CMD + drive_error) * DT, axis=0)])
     nu_meas = nu + SIGMA_WHEEL * rng.standard_normal(nu.shape)
     ys = I_W * nu @ G_TRUE_B.T - SIGMA_GYRO * rng.standard_normal((K + 1, 3)) @ J_B.T  # H_B - J omega_meas
+    return nu, nu_meas, ys
+
+
+def run_seed(seed):
+    """One identification: true rates, tachometer rates, measurements, and RLS on the filtered rates."""
+    nu, nu_meas, ys = synthetic_data(seed)
     rate_filter = WheelRateFilter(4, SIGMA_WHEEL, SIGMA_DRIVE)
     rls = RecursiveLeastSquares(THETA0, P0 * np.eye(12), R_PAPER, I_W)
     P_nu_diag = []
