@@ -1,22 +1,24 @@
-"""The rate-filtered RLS in closed loop on the MuJoCo truth: rates, consistency, every direction learned."""
+"""The estimators of the wheel rates (rate-filtered RLS, the joint filter of axes and rates) in closed
+loop on the MuJoCo truth: rates, consistency, every direction learned."""
 
 import dataclasses
 
 import numpy as np
 import pytest
 
+from estimators.axes_rates_ekf import AxesRatesEKF
 from estimators.rate_filtered_rls import RateFilteredRLS
 from testbed.analysis.identifiability_report import analyse_run
 from testbed.config import get_scenario
 from testbed.run import run
-from testbed.run.parts import make_estimator, noise_covariance
+from testbed.run.parts import make_estimator, make_planner, noise_covariance
 
 
 class KeepsRates:
     """The scenario's own estimator, keeping its rate estimate and covariance after every update."""
 
     def __init__(self, estimator):
-        assert isinstance(estimator, RateFilteredRLS)
+        assert isinstance(estimator, (RateFilteredRLS, AxesRatesEKF))
         self._estimator, self.kept = estimator, []
 
     def __getattr__(self, name):
@@ -44,9 +46,14 @@ def with_drive_faults(scn, sigma_drive):
     return scn.replace(spacecraft=sc, estimator=dataclasses.replace(scn.estimator, sigma_drive=sigma_drive))
 
 
+def with_kind(scn, kind):
+    return scn.replace(estimator=dataclasses.replace(scn.estimator, kind=kind))
+
+
+@pytest.mark.parametrize("kind", ["rls-rate-filter", "ekf-axes-rates"])
 @pytest.mark.parametrize("faults", [False, True], ids=["exact drive", "friction and limits"])
-def test_rate_filter_error_lies_inside_its_own_3_sigma(faults):
-    scn = get_scenario("case3-best").replace(duration=400.0)
+def test_rate_filter_error_lies_inside_its_own_3_sigma(faults, kind):
+    scn = with_kind(get_scenario("case3-best").replace(duration=400.0), kind)
     if faults:
         # sigma_drive from the rule of estimators.rate_filter for a persistent drive error b:
         # (2 b^2 sigma_wheel / dt)^(1/3), b = 1e-4 rad/s^2 (the drive errors seen with this friction).
@@ -60,8 +67,9 @@ def test_rate_filter_error_lies_inside_its_own_3_sigma(faults):
     assert np.sqrt(np.mean(err[50:] ** 2)) < 0.2 * scn.sensors.sigma_wheel
 
 
-def test_summary_nees_is_the_direct_computation():
-    scn = get_scenario("case3-best").replace(duration=60.0)
+@pytest.mark.parametrize("kind", ["rls-rate-filter", "ekf-axes-rates"])
+def test_summary_nees_is_the_direct_computation(kind):
+    scn = with_kind(get_scenario("case3-best").replace(duration=60.0), kind)
     est = make_estimator(scn, noise_covariance(scn))
     s = run(scn, estimator=est).summary
     e = np.array(s.theta_hat) - np.array(s.theta_true)
@@ -89,3 +97,26 @@ def test_friction_and_limits_degrade_the_identification_by_less_than_ten_percent
     assert faulty.status == "completed"
     assert faulty.param_error_norm <= 1.1 * exact.param_error_norm + 0.005
     assert max(faulty.axis_error_deg) <= 1.1 * max(exact.axis_error_deg) + 0.5
+
+
+def test_the_joint_filter_keeps_the_planner_on_the_newton_path_and_its_axes_consistent():
+    # information = "rates": the planner keeps its information from the rates it is given where
+    # the joint filter's P no longer has the Kronecker form; every plan must stay on that path.
+    scn = with_kind(get_scenario("case3-best").replace(duration=600.0), "ekf-axes-rates")
+    planner = make_planner(scn, noise_covariance(scn))
+    horizon = getattr(planner, "inner", planner)  # the receding horizon inside the dither
+    solvers, plan = [], horizon.plan
+
+    def counted_plan(*args):
+        n = plan(*args)
+        solvers.append(horizon.last_result_.solver)
+        return n
+
+    horizon.plan = counted_plan
+    r = run(scn, planner=planner)
+    assert r.summary.status == "completed" and r.summary.planner_fallbacks == 0
+    assert len(solvers) == 600 and set(solvers) == {"newton"}
+    # One run's NEES of 12 parameters: chi2(12), inside its two-sided 99.9 % interval.
+    assert 1.93 <= r.summary.theta_nees <= 34.8
+    assert r.summary.param_error_norm < 0.5 * np.linalg.norm(np.array(scn.estimator.theta0).ravel()
+                                                             - np.array(r.summary.theta_true))
