@@ -8,6 +8,8 @@ Usable on flight or lab data without the simulator (this package never imports `
 * :mod:`estimators.rate_filter` -- wheel rates from the commanded accelerations and the
   tachometers (a Kalman filter on filterpy), so that the regressor does not carry the raw
   tachometer noise;
+* :mod:`estimators.axes_rates_ekf` -- one extended Kalman filter of the axes and the wheel
+  rates together (the rate errors' correlation between samples carried in the state);
 * :mod:`estimators.rls` -- recursive least squares on filterpy (eqs. 9-10), with an optional
   covariance per sample;
 * :mod:`estimators.gradient_law` -- the gradient adaptation law (eq. 12);
