@@ -94,36 +94,41 @@ class RecursiveLeastSquares:
         self.n_updates_ += 1
 
     def repair_covariance(self, min_eigenvalue: float = 1e-15) -> bool:
-        """Restore a symmetric positive-definite ``P`` if round-off has broken it.
-
-        ``P`` is broken when it is asymmetric beyond 1e-12 relative to its largest entry, or
-        when the smallest eigenvalue of its symmetric part is at most ``min_eigenvalue``
-        times its largest one; a broken ``P`` is symmetrised and its eigenvalues below that
-        floor raised to it. Returns whether anything changed; a ``P`` that is not broken is
-        left as it is, bit for bit.
-
-        The test that clears a sound ``P`` is a Cholesky factorisation of ``P`` (one triangle)
-        less ``tau I``, ``tau = max(min_eigenvalue, PD_MARGIN) trace P + m |P - P^T|_max / 2``:
-        success proves the symmetric part positive definite (the second term bounds the
-        spectral norm of the other triangle's difference from it) with its smallest eigenvalue
-        above the floor (``trace P`` then bounds the largest), with a margin
-        :data:`PD_MARGIN` far above the factorisation's round-off (~m eps). Only a ``P`` it does
-        not clear (asymmetric, nearly singular, NaN or inf) goes to the eigendecomposition,
-        which decides as above: a test of a few microseconds where the decomposition costs ~10.
-        """
-        P = self._kf.P
-        m = P.shape[0]
-        skew_max = float((P - P.T).max())  # P - P^T is antisymmetric: its max is its largest |entry|
-        asymmetric = skew_max > 1e-12 * float(np.abs(P).max())
-        if not asymmetric:
-            shifted = P.copy()
-            shifted.ravel()[:: m + 1] -= max(min_eigenvalue, PD_MARGIN) * float(P.trace()) + 0.5 * m * skew_max
-            if not lapack.dpotrf(shifted.T, overwrite_a=1)[1]:  # the transpose: Fortran order, no copy
-                return False
-        P_sym = 0.5 * (P + P.T)
-        w, V = np.linalg.eigh(P_sym)
-        floor = min_eigenvalue * max(w.max(), 0.0)
-        if not asymmetric and w.min() > floor:
+        """Restore a symmetric positive-definite ``P`` if round-off has broken it
+        (:func:`repaired_covariance`); returns whether anything had to change."""
+        P = repaired_covariance(self._kf.P, min_eigenvalue)
+        if P is None:
             return False
-        self._kf.P = (V * np.maximum(w, floor)) @ V.T
+        self._kf.P = P
         return True
+
+
+def repaired_covariance(P: np.ndarray, min_eigenvalue: float = 1e-15) -> np.ndarray | None:
+    """``P`` (m, m) repaired, or None where it is not broken (and is then to be left bit for bit).
+
+    ``P`` is broken when it is asymmetric beyond 1e-12 relative to its largest entry, or when
+    the smallest eigenvalue of its symmetric part is at most ``min_eigenvalue`` times its
+    largest one; a broken ``P`` is symmetrised and its eigenvalues below that floor raised to it.
+
+    The test that clears a sound ``P`` is a Cholesky factorisation of ``P`` (one triangle) less
+    ``tau I``, ``tau = max(min_eigenvalue, PD_MARGIN) trace P + m |P - P^T|_max / 2``: success
+    proves the symmetric part positive definite (the second term bounds the spectral norm of
+    the other triangle's difference from it) with its smallest eigenvalue above the floor
+    (``trace P`` then bounds the largest), with a margin :data:`PD_MARGIN` far above the
+    factorisation's round-off (~m eps). Only a ``P`` it does not clear (asymmetric, nearly
+    singular, NaN or inf) goes to the eigendecomposition, which decides as above: a test of a
+    few microseconds where the decomposition costs ~10.
+    """
+    m = P.shape[0]
+    skew_max = float((P - P.T).max())  # P - P^T is antisymmetric: its max is its largest |entry|
+    asymmetric = skew_max > 1e-12 * float(np.abs(P).max())
+    if not asymmetric:
+        shifted = P.copy()
+        shifted.ravel()[:: m + 1] -= max(min_eigenvalue, PD_MARGIN) * float(P.trace()) + 0.5 * m * skew_max
+        if not lapack.dpotrf(shifted.T, overwrite_a=1)[1]:  # the transpose: Fortran order, no copy
+            return None
+    w, V = np.linalg.eigh(0.5 * (P + P.T))
+    floor = min_eigenvalue * max(w.max(), 0.0)
+    if not asymmetric and w.min() > floor:
+        return None
+    return (V * np.maximum(w, floor)) @ V.T
