@@ -9,7 +9,7 @@ import numpy as np
 
 from estimators.covariance import CRITERIA
 from testbed.config.validation import (MAX_CONTROL_STEPS, MAX_SEED, RANGES, file_key, number_text, require_choice,
-                                       require_file_stem, require_in_range, require_integer, require_matrix,
+                                       require_file_stem, require_in_range, require_integer, require_limit, require_matrix,
                                        require_per_wheel, require_rows, require_text, require_vector)
 from testbed.config.spacecraft import PAPER, PAPER_AXES_ESTIMATE_0, SpacecraftConfig
 from testbed.geometry import inertia_problem
@@ -101,6 +101,8 @@ class PlannerConfig:
     information : where RH-NME's fast path takes the information of theta from: 'filter' (the
         filter's P, the paper's) or 'rates' (kept up to date from the planned-from rates where
         P has no exact Kronecker form; testbed.planning.receding_horizon)
+    max_excitation : largest excitation |n| the planner may return [rad/s^2] (RH-NME saturates its
+        first move; the complement dither its whole output), inf: no limit (the paper's)
     dither_max_bus_rate : > 0 adds a sinusoid of the wheel rates along the wheel direction null
         motion cannot reach, as large as keeps the predicted total bus rate within this [rad/s]
         (testbed.planning.complement_dither; 0: off, the paper's); dither_period T [s] and
@@ -117,6 +119,7 @@ class PlannerConfig:
     rho_t_floor: float = 1000.0
     criterion: str = "trace"
     information: str = "filter"
+    max_excitation: float = float("inf")
     dither_max_bus_rate: float = 0.0
     dither_period: float = 1000.0
     dither_max_accel: float = 0.2
@@ -128,6 +131,11 @@ class PlannerConfig:
                      "dither_max_accel", "dither_start"):
             require_in_range(getattr(self, name), f"planner.{name}")
         require_choice(self.information, "planner.information", ("filter", "rates"))
+        require_limit(self.max_excitation, "planner.max_excitation")
+        if self.dither_max_bus_rate > 0 and self.dither_max_accel >= self.max_excitation:
+            raise ValueError(f"{file_key('planner.dither_max_accel')} = {self.dither_max_accel:g} must be below "
+                             f"{file_key('planner.max_excitation')} = {self.max_excitation:g}: the dither's "
+                             "acceleration is part of the excitation")
         require_integer(self.window, "planner.window", 1)
         require_integer(self.horizon, "planner.horizon", 1)
         require_choice(self.criterion, "planner.criterion", tuple(CRITERIA))

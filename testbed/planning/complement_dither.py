@@ -118,6 +118,9 @@ class ComplementDither:
         amplitude ``A = max_accel T / (2 pi)``.
     start : float
         ``t_0`` [s], >= 0.
+    max_norm : float
+        Largest ``|Gamma n_inner - a|`` returned [rad/s^2], > ``max_accel`` (inf: no limit):
+        the inner planner's part is scaled down to keep within it, the dither's is not.
 
     Attributes
     ----------
@@ -133,7 +136,7 @@ class ComplementDither:
 
     def __init__(self, inner: Planner, J_B: np.ndarray, I_w: float | np.ndarray, dT: float,
                  nominal: Callable[[float], np.ndarray], max_bus_rate: float = 0.019, period: float = 2000.0,
-                 max_accel: float = 0.2, start: float = 500.0):
+                 max_accel: float = 0.2, start: float = 500.0, max_norm: float = float("inf")):
         self.inner = inner
         self.nominal = nominal
         self.J_inv = np.linalg.inv(np.asarray(J_B, dtype=float))
@@ -146,6 +149,9 @@ class ComplementDither:
         if not np.isfinite(start) or start < 0:
             raise ValueError(f"start must be a finite time >= 0 [s], got {start!r}")
         self.start = float(start)
+        if not max_norm > self.max_accel:
+            raise ValueError(f"max_norm must exceed max_accel = {self.max_accel:g} [rad/s^2], got {max_norm!r}")
+        self.max_norm = float(max_norm)
         # Long enough to take the whole amplitude back at max_accel: A / max_accel = T / (2 pi).
         self.lookahead_steps = max(1, int(np.ceil(self.period / (2.0 * np.pi) / self.dT)))
         self.reset()
@@ -217,4 +223,8 @@ class ComplementDither:
         w = self.last_direction_
         a = self.acceleration(t, theta_hat, nu, w)
         self.nu_dither_ = self.nu_dither_ + a * self.dT
-        return Gamma @ n_inner - a
+        null = Gamma @ n_inner
+        if np.linalg.norm(null - a) > self.max_norm:  # |beta null - a| = max_norm, beta in [0, 1)
+            nn, na, aa = null @ null, null @ a, a @ a
+            null *= (na + np.sqrt(na**2 - nn * (aa - self.max_norm**2))) / nn
+        return null - a

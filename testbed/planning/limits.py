@@ -1,4 +1,4 @@
-"""Wheel-speed limits as a constraint on the excitation (beyond the paper)."""
+"""Limits on the excitation: its size, and the wheel speeds it may drive to (beyond the paper)."""
 
 from __future__ import annotations
 
@@ -24,3 +24,9 @@ def limit_excitation(n: np.ndarray, Gamma: np.ndarray, nu: np.ndarray, D: np.nda
         alpha = min(alpha, (bound - b) / d)
     alpha = max(alpha, 0.0)
     return alpha * n, alpha < 1.0
+
+
+def saturate(n: np.ndarray, max_norm: float) -> np.ndarray:
+    """``n`` scaled down to ``|n| <= max_norm`` (its direction kept), as it is within it."""
+    size = float(np.linalg.norm(n))
+    return n * (max_norm / size) if size > max_norm else n

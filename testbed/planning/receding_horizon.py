@@ -20,6 +20,7 @@ from estimators.regressor import (as_covariance, as_spin_inertia, as_theta, as_w
                                   spin_inertia_scale)
 from testbed.geometry import axes_from_theta, nullspace_projector
 from testbed.planning import rh_line
+from testbed.planning.limits import saturate
 from testbed.planning.protocol import as_command
 from testbed.planning.rh_line import LineProblem
 
@@ -194,6 +195,11 @@ class RecedingHorizon:
         that exact form, as with an estimator whose samples each carry their own ``R``
         (:class:`estimators.rate_filtered_rls.RateFilteredRLS`, where the per-sample part of
         ``R`` falls as 1/k).
+    max_norm : float
+        Largest ``|n(t|t)|`` returned [rad/s^2] (inf: no limit, the paper's): the first move
+        is scaled down to it, its direction kept; the later moves of the horizon are planned
+        without it (a saturation of the command, not a constraint of the problem, so the fast
+        path stays unconstrained Newton).
 
     Attributes
     ----------
@@ -216,6 +222,7 @@ class RecedingHorizon:
         newton_tol: float = 1e-3,
         criterion: str = "trace",
         information: str = "filter",
+        max_norm: float = float("inf"),
     ):
         self.I_w = as_spin_inertia(I_w)
         I_ref, self.inertia_scale = spin_inertia_scale(self.I_w)
@@ -242,6 +249,9 @@ class RecedingHorizon:
         if information not in ("filter", "rates"):
             raise ValueError(f"information must be 'filter' or 'rates', got {information!r}")
         self.information = information
+        if not max_norm > 0:
+            raise ValueError(f"max_norm must be > 0 [rad/s^2] (inf: no limit), got {max_norm!r}")
+        self.max_norm = float(max_norm)
         self._steps = np.arange(1, self.horizon + 1)[:, None] * self.dT
         self.info_weights = I_ref**2 * self.kron.R_inv_eigvals
         self.reset()
@@ -314,7 +324,7 @@ class RecedingHorizon:
             result = self._plan_lbfgs(t, theta_hat, P, nu, D)
         self._n_seq = result.n_seq
         self.last_result_ = result
-        return result.n_seq[0].copy()
+        return saturate(result.n_seq[0].copy(), self.max_norm)
 
     def warm_start(self, n: int) -> np.ndarray | None:
         """The previous solution shifted by one step, last step repeated (Nc, n), or None."""

@@ -104,11 +104,12 @@ def make_planner(scn: Scenario, R: np.ndarray) -> Planner:
         return LocalGradient(I_w, gain=p.gain, window=p.window)
     planner = RecedingHorizon(I_w, R, horizon=p.horizon, dT=scn.control_dt,
                               rho=RhoSchedule(p.rho_start, p.rho_floor, p.rho_t_floor), criterion=p.criterion,
-                              information=p.information)
+                              information=p.information, max_norm=p.max_excitation)
     if p.dither_max_bus_rate > 0:
         n_w = scn.spacecraft.n_wheels
         return ComplementDither(planner, scn.model_J_B, I_w, scn.control_dt, lambda t: paper_nominal(t, n_w),
-                                p.dither_max_bus_rate, p.dither_period, p.dither_max_accel, p.dither_start)
+                                p.dither_max_bus_rate, p.dither_period, p.dither_max_accel, p.dither_start,
+                                p.max_excitation)
     return planner
 
 

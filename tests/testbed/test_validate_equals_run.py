@@ -136,6 +136,7 @@ FIELDS = {
     ("planner", "rho_t_floor"): number("planner.rho_t_floor", [1000.0]),
     ("planner", "criterion"): choice(["trace", "logdet", "maxeig"], ["minvar"]),
     ("planner", "information"): choice(["filter", "rates"], ["both"]),
+    ("planner", "max_excitation"): number("planner.max_excitation", [0.3, float("inf")]),
     ("planner", "dither_max_bus_rate"): number("planner.dither_max_bus_rate", [0.0, 0.019]),
     ("planner", "dither_period"): number("planner.dither_period", [1000.0, 2000.0]),
     ("planner", "dither_max_accel"): number("planner.dither_max_accel", [0.2]),
