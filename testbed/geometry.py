@@ -99,14 +99,12 @@ def nullspace_projector(G_B: np.ndarray, inertia_scale: float | np.ndarray = 1.0
     n = G_B.shape[1]
     A = G_B if np.ndim(inertia_scale) == 0 else G_B * np.asarray(inertia_scale, dtype=float)
     if n >= 4 and A.shape[0] == 3:
-        margin = PROJECTOR_CLOSED_FORM_MIN**2 * float(np.vdot(A, A)) ** 3 / 4.0
         if n == 4:
-            g = null_vector(A)
-            gg = float(g @ g)  # det(A A^T) (Cauchy-Binet)
-            if gg > margin:
-                g = g / math.sqrt(gg)
+            g = unit_null_vector(A)
+            if g is not None:
                 return np.outer(g, g)  # exactly symmetric
         else:
+            margin = _closed_form_margin(A)
             M = A @ A.T
             adj = _adjugate3(M)
             det = float(M[0] @ adj[0])
@@ -130,6 +128,19 @@ def _adjugate3(M: np.ndarray) -> np.ndarray:
     """The adjugate (3, 3) of a symmetric (3, 3) ``M``: rows ``m1 x m2, m2 x m0, m0 x m1``."""
     m0, m1, m2 = M.tolist()
     return np.array([_cross(m1, m2), _cross(m2, m0), _cross(m0, m1)])
+
+
+def _closed_form_margin(A: np.ndarray) -> float:
+    """The least ``det(A A^T)`` for which the closed forms apply (:func:`nullspace_projector`)."""
+    return PROJECTOR_CLOSED_FORM_MIN**2 * float(np.vdot(A, A)) ** 3 / 4.0
+
+
+def unit_null_vector(A: np.ndarray) -> np.ndarray | None:
+    """The unit null vector (4,) of a (3, 4) ``A`` from :func:`null_vector`, or None where ``A`` is
+    too near a lower rank for the closed form (the margin of :func:`nullspace_projector`)."""
+    g = null_vector(A)
+    gg = float(g @ g)  # det(A A^T) (Cauchy-Binet)
+    return g / math.sqrt(gg) if gg > _closed_form_margin(A) else None
 
 
 def null_vector(A: np.ndarray) -> np.ndarray:

@@ -65,11 +65,13 @@ SCENARIOS.update({s.name: s for s in (
 # along the one wheel direction null motion cannot reach, so that every combination is learned.
 SCENARIOS["case3-best"] = SCENARIOS["paper-case3"].replace(
     name="case3-best",
-    description="Case 3 problem, testbed's recommendation: rate-filtered RLS + RH-NME + complement dither "
-                "(total bus rate kept within 0.019 rad/s)",
-    estimator=dataclasses.replace(SCENARIOS["paper-case3"].estimator, kind="rls-rate-filter"),
-    planner=dataclasses.replace(SCENARIOS["paper-case3"].planner, information="rates", dither_max_bus_rate=0.019,
-                                dither_period=2000.0, dither_start=500.0),
+    description="Case 3 problem, testbed's recommendation: joint axes-and-rates EKF + RH-NME at |n| <= 0.3 "
+                "+ complement dither (total bus rate kept within 0.019 rad/s)",
+    estimator=dataclasses.replace(SCENARIOS["paper-case3"].estimator, kind="ekf-axes-rates"),
+    # rho falls to where the excitation limit, not the penalty, sets |n| (docs/calibration.md).
+    planner=dataclasses.replace(SCENARIOS["paper-case3"].planner, information="rates", rho_floor=0.001,
+                                max_excitation=0.3, dither_max_bus_rate=0.019, dither_period=2000.0,
+                                dither_start=500.0),
     physics_dt=REST_STEP, paper_figures={})
 
 

@@ -82,7 +82,7 @@ def test_case3_best_learns_all_twelve_combinations_within_the_bus_rate():
     r = run(scn)
     analysis = analyse_run(r, scn)
     assert analysis["counts"] == {"learned": 12, "weak": 0, "never": 0}
-    assert r.summary.max_bus_rate <= 0.02 and r.summary.max_excitation_norm <= 0.3
+    assert r.summary.max_bus_rate <= 0.02 and r.summary.max_excitation_norm <= 0.3 * (1 + 1e-12)
     # The paper's RLS on the same problem leaves combinations unlearned (the direction null motion misses).
     paper = get_scenario("paper-case3").replace(duration=1500.0)
     assert analyse_run(run(paper), paper)["counts"]["learned"] < 12
