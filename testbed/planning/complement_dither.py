@@ -165,6 +165,7 @@ class ComplementDither:
         self.inner.reset()
         self._gram: np.ndarray | None = None
         self.last_direction_: np.ndarray | None = None
+        self._half_period: int | None = None
         self.nu_dither_: np.ndarray | None = None
         self.last_predicted_bus_rate_: np.ndarray | None = None
         self._nominal_cache: dict[int, np.ndarray] = {}
@@ -218,8 +219,9 @@ class ComplementDither:
         Gamma = nullspace_projector(axes_from_theta(theta_hat), self.inertia_scale)
         if t < self.start:
             return Gamma @ n_inner
-        if self.last_direction_ is None:
-            self.last_direction_ = self.direction(theta_hat)
+        half_period = int((t - self.start) // (0.5 * self.period))
+        if half_period != self._half_period:  # the target passes 0: choose w anew
+            self._half_period, self.last_direction_ = half_period, self.direction(theta_hat)
         w = self.last_direction_
         a = self.acceleration(t, theta_hat, nu, w)
         self.nu_dither_ = self.nu_dither_ + a * self.dT
