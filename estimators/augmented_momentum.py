@@ -19,10 +19,10 @@ from scipy.linalg import block_diag
 
 from estimators.protocol import UpdateContext
 from estimators.regressor import as_covariance, as_theta, regressor, require_positive
-from estimators.rls import RecursiveLeastSquares
+from estimators.rls import LeadingAxesBlock, RecursiveLeastSquares
 
 
-class AugmentedMomentumRLS(RecursiveLeastSquares):
+class AugmentedMomentumRLS(LeadingAxesBlock, RecursiveLeastSquares):
     """RLS estimate of ``theta`` and the total momentum ``H_N`` (inertial frame).
 
     Parameters
@@ -64,14 +64,6 @@ class AugmentedMomentumRLS(RecursiveLeastSquares):
         self.m = theta0.size  # the first m states are theta, the last 3 H_N
         super().__init__(np.concatenate([theta0, H0_N]), block_diag(P0, require_positive("pH0", pH0) * np.eye(3)),
                          R, I_w)
-
-    @property
-    def theta_(self) -> np.ndarray:
-        return self._kf.x[: self.m, 0].copy()
-
-    @property
-    def P_(self) -> np.ndarray:
-        return self._kf.P[: self.m, : self.m].copy()
 
     @property
     def H_N_(self) -> np.ndarray:

@@ -59,10 +59,10 @@ from estimators.measurement import measurement_covariance
 from estimators.protocol import UpdateContext
 from estimators.rate_filter import _per_wheel, _vector
 from estimators.regressor import as_covariance, as_spin_inertia, as_theta, regressor
-from estimators.rls import repaired_covariance
+from estimators.rls import LeadingAxesBlock, repaired_covariance
 
 
-class AxesRatesEKF:
+class AxesRatesEKF(LeadingAxesBlock):
     """Extended Kalman filter of ``[theta; nu]`` from the momentum, the tachometers and the commands.
 
     Model and linearisation: module docstring.
@@ -121,14 +121,6 @@ class AxesRatesEKF:
         self._kf.P = P
         self._kf.B = np.vstack([np.zeros((self.m, n)), np.eye(n)])  # the command moves the rates only
         self.n_updates_ = 0
-
-    @property
-    def theta_(self) -> np.ndarray:
-        return self._kf.x[: self.m, 0].copy()
-
-    @property
-    def P_(self) -> np.ndarray:
-        return self._kf.P[: self.m, : self.m].copy()
 
     @property
     def nu_hat_(self) -> np.ndarray | None:

@@ -132,3 +132,18 @@ def repaired_covariance(P: np.ndarray, min_eigenvalue: float = 1e-15) -> np.ndar
     if not asymmetric and w.min() > floor:
         return None
     return (V * np.maximum(w, floor)) @ V.T
+
+
+class LeadingAxesBlock:
+    """``theta_`` and ``P_`` of a filter ``_kf`` whose state starts with the ``m`` axis parameters
+    and goes on with others (the total momentum, the wheel rates): their block, as copies."""
+
+    m: int
+
+    @property
+    def theta_(self) -> np.ndarray:
+        return self._kf.x[: self.m, 0].copy()
+
+    @property
+    def P_(self) -> np.ndarray:
+        return self._kf.P[: self.m, : self.m].copy()

@@ -14,20 +14,24 @@ the wheel rates along the least-visited wheel direction ``w`` (the eigenvector o
 eigenvalue of the Gram of the rates it has planned from, within the directions the bus feels):
 from ``t_0`` (``start``) on, its own wheel rates ``nu_d`` follow the target
 ``A sin(2 pi (t - t_0) / T) w`` with ``A = max_accel T / (2 pi)`` (the largest amplitude whose
-acceleration stays within ``max_accel``), as far as the **total** bus rate allows: at every
-step the predicted bus rate at the next control instant,
+acceleration stays within ``max_accel``), as far as the **total** bus rate allows: the
+predicted bus rate at the next control instants over a look-ahead of ``A / max_accel``
+(the time to take the whole amplitude back),
 
-    omega_hat+ = -J^-1 I_w G_hat (nu_hat + (D + a) dT)    (eq. 1 with H = 0),
+    omega_hat(t_j) = -J^-1 I_w G_hat (nu_hat + sum D dT + y_j w)    (eq. 1 with H = 0),
 
-with ``a`` the dither's acceleration, must stay within ``max_bus_rate``. ``D``'s own share
-comes and goes (its wheel-2 and wheel-3 sinusoids), so the dither takes what the limit leaves:
-a large amplitude where D turns the bus little, less (down to steering the bus rate back along
-its direction) where D is near the limit. The inner planner's part stays in the null space
-and does not enter the prediction. The prediction uses the model's inertia and the estimated
-axes, which is consistent by construction: the estimator fits ``I_w G_hat`` to the momentum
-measured through the model's ``J`` (eq. 8), so ``J^-1 I_w G_hat`` is what the measurements
-say maps wheel rates to bus rate, whatever error ``J`` has. Its error is the estimate's; the
-margin between ``max_bus_rate`` and a hard limit covers it.
+must stay within ``max_bus_rate`` along some path ``y_j`` of the dither's coordinate that
+moves at most ``max_accel dT`` per step (:func:`feasible_step`); the next move goes toward
+the target within what that allows. ``D``'s own share comes and goes (its wheel-2 and
+wheel-3 sinusoids), so the dither takes what the limit leaves, and is out of the way in time
+because it looks ahead. ``w`` is chosen at ``t_0`` and anew at each zero of the target (every
+``T / 2``): fixed in between, so that the coordinate keeps its meaning, and following the
+estimated null space as it settles. The inner planner's part stays in the null space and does
+not enter the prediction. The prediction uses the model's inertia and the estimated axes,
+which is consistent by construction: the estimator fits ``I_w G_hat`` to the momentum measured
+through the model's ``J`` (eq. 8), so ``J^-1 I_w G_hat`` is what the measurements say maps
+wheel rates to bus rate, whatever error ``J`` has. Its error is the estimate's; the margin
+between ``max_bus_rate`` and a hard limit covers it.
 
 The total momentum must be zero (a spacecraft that starts at rest, as in every paper case):
 the prediction has no other term. The dither starts at ``t_0``, once the null-motion
