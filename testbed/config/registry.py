@@ -68,9 +68,9 @@ SCENARIOS["case3-best"] = SCENARIOS["paper-case3"].replace(
     description="Case 3 problem, testbed's recommendation: joint axes-and-rates EKF + RH-NME at |n| <= 0.3 "
                 "+ complement dither (total bus rate kept within 0.019 rad/s)",
     estimator=dataclasses.replace(SCENARIOS["paper-case3"].estimator, kind="ekf-axes-rates"),
-    # rho falls to where the excitation limit, not the penalty, sets |n| (docs/calibration.md).
-    planner=dataclasses.replace(SCENARIOS["paper-case3"].planner, information="rates", rho_floor=0.001,
-                                max_excitation=0.3, dither_max_bus_rate=0.019, dither_period=2000.0,
+    # rho so small that the excitation limit, not the penalty, sets |n| (docs/calibration.md).
+    planner=dataclasses.replace(SCENARIOS["paper-case3"].planner, information="rates", rho_start=1e-5,
+                                rho_floor=1e-5, max_excitation=0.3, dither_max_bus_rate=0.019, dither_period=2000.0,
                                 dither_start=500.0),
     physics_dt=REST_STEP, paper_figures={})
 
