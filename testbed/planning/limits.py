@@ -28,5 +28,7 @@ def limit_excitation(n: np.ndarray, Gamma: np.ndarray, nu: np.ndarray, D: np.nda
 
 def saturate(n: np.ndarray, max_norm: float) -> np.ndarray:
     """``n`` scaled down to ``|n| <= max_norm`` (its direction kept), as it is within it."""
+    if max_norm == float("inf"):  # no limit: not even the norm's cost
+        return n
     size = float(np.linalg.norm(n))
     return n * (max_norm / size) if size > max_norm else n

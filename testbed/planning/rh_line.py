@@ -52,7 +52,6 @@ import warnings
 import numpy as np
 from scipy.linalg import lapack
 
-from testbed.geometry import unit_null_vector
 from testbed.planning import _rh_line_numpy
 
 #: The environment variable that chooses the kernel: "c" or "numpy" (unset: C where built).
@@ -102,24 +101,13 @@ def _c_array(x) -> np.ndarray:
 
 
 def null_line_basis(theta_hat: np.ndarray) -> tuple[np.ndarray, bool]:
-    """Orthonormal basis ``[V, g]`` (4, 4) of wheel space, ``g`` spanning the null space of the
-    four estimated axes ``theta_hat`` (12,), and whether they have rank 3 (``g g^T`` is then
-    :func:`testbed.geometry.nullspace_projector`); False for NaN or inf.
+    """Orthonormal basis ``[V, g]`` (4, 4) of wheel space from the SVD of the four estimated
+    axes ``theta_hat`` (12,), and whether they have rank 3 (numpy.linalg.pinv's cutoff, so
+    ``g g^T`` is :func:`testbed.geometry.nullspace_projector`); False for NaN or inf.
 
-    ``g`` comes from the closed form :func:`testbed.geometry.unit_null_vector` and ``V`` from
-    the Householder reflection that maps ``e_4`` to ``-/+ g`` (the problem depends on ``V``
-    only through its span); near a lower rank the SVD decides, with numpy.linalg.pinv's cutoff.
-    """
-    G_B = np.reshape(theta_hat, (4, 3)).T
-    g = unit_null_vector(G_B) if np.isfinite(G_B).all() else None
-    if g is not None:
-        side = 1.0 if g[3] >= 0 else -1.0
-        v = g.copy()
-        v[3] += side  # v . v = 2 (1 + |g_4|), never 0
-        basis = np.eye(4) - np.outer(v, v / (1.0 + abs(g[3])))
-        basis[:, 3] = g  # the reflection's last column is -side g
-        return basis, True
-    u, sv, _, info = lapack.dgesvd(G_B.T, full_matrices=1)  # G_B^T = u diag(sv) vt
+    LAPACK's SVD of the 4 x 3 matrix (4 us) costs less than the closed-form null vector with a
+    reflection built around it in NumPy (11 us, measured)."""
+    u, sv, _, info = lapack.dgesvd(np.reshape(theta_hat, (4, 3)), full_matrices=1)  # G_B^T = u diag(sv) vt
     return u, not info and bool(sv[2] > 4 * _EPS * sv[0])
 
 

@@ -3,7 +3,6 @@
 
 import numpy as np
 import pytest
-from scipy.linalg import lapack
 
 from estimators.covariance import KronInformation, criterion_horizon_kron, predict_covariance_joseph
 from estimators.measurement import measurement_covariance
@@ -137,26 +136,6 @@ def test_null_line_basis_spans_the_projectors_null_space():
     assert not null_line_basis(coplanar)[1]
     assert not null_line_basis(np.full(12, np.nan))[1]
     assert not null_line_basis(np.full(12, np.inf))[1]
-
-
-@pytest.mark.parametrize("seed", range(20))
-def test_closed_form_basis_spans_what_the_svd_spans_and_plans_the_same(seed):
-    """The Householder basis against the SVD's: the same null line and complement (1e-12), and
-    the same planned excitation (1e-9 relative), which depends on the complement's span only."""
-    rng = np.random.default_rng(seed)
-    theta = THETA0 + 0.3 * rng.normal(size=12)
-    basis, is_line = null_line_basis(theta)
-    u = lapack.dgesvd(theta.reshape(4, 3), full_matrices=1)[0]
-    assert is_line
-    np.testing.assert_allclose(basis.T @ basis, np.eye(4), atol=1e-12)
-    np.testing.assert_allclose(basis[:, :3] @ basis[:, :3].T, u[:, :3] @ u[:, :3].T, atol=1e-12)
-    R = measurement_covariance(np.diag([20.0, 30.0, 25.0]), 1e-4, 2.0, 0.01)
-    c, G0 = 50.0, np.diag([4e3, 1e3, 2e2, 50.0])
-    info = 1e-4 * np.linalg.eigvalsh(np.linalg.inv(R))
-    nu, D = rng.normal(0, 20, 4), rng.normal(0, 1, 4)
-    plans = [rh_line.plan(c, G0, info, b, nu, D, 1.0, 0.1, 1.0, None, 10, 1e-12, 200)[0] for b in (basis, u)]
-    n = [np.asarray(s_k)[:, None] * b[:, 3] for s_k, b in zip(plans, (basis, u))]
-    np.testing.assert_allclose(n[0], n[1], rtol=1e-9, atol=1e-9 * np.abs(n[1]).max())
 
 
 def test_compiled_plan_equals_its_pieces():
