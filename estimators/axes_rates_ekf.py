@@ -57,7 +57,7 @@ from filterpy.kalman import ExtendedKalmanFilter
 
 from estimators.measurement import measurement_covariance
 from estimators.protocol import UpdateContext
-from estimators.rate_filter import _per_wheel, _vector
+from estimators.rate_filter import finite_vector, per_wheel_values
 from estimators.regressor import as_covariance, as_spin_inertia, as_theta, regressor
 from estimators.rls import LeadingAxesBlock, repaired_covariance
 
@@ -108,8 +108,8 @@ class AxesRatesEKF(LeadingAxesBlock):
         self.m = theta0.size  # the first m states are theta, the last n the rates
         self.n_wheels = n = self.m // 3
         self.I_w = as_spin_inertia(I_w, n)
-        self.sigma_wheel = _per_wheel("sigma_wheel", sigma_wheel, n, positive=True)
-        self.sigma_drive = _per_wheel("sigma_drive", sigma_drive, n, positive=False)
+        self.sigma_wheel = per_wheel_values("sigma_wheel", sigma_wheel, n, positive=True)
+        self.sigma_drive = per_wheel_values("sigma_drive", sigma_drive, n, positive=False)
         self.R_y = measurement_covariance(J_B, sigma_gyro, 0.0, I_w)  # the gyro term of eq. (8)
         self._R_joint = np.zeros((3 + n, 3 + n))
         self._R_joint[:3, :3] = self.R_y
@@ -169,7 +169,7 @@ class AxesRatesEKF(LeadingAxesBlock):
         accelerations since the previous absorbed sample, over ``context.elapsed_s`` [s]; both
         are required after the first sample. ``dt`` is not used.
         """
-        nu_meas = _vector("nu", nu, self.n_wheels, "rad/s")
+        nu_meas = finite_vector("nu", nu, self.n_wheels, "rad/s")
         y = np.asarray(y, dtype=float)
         if y.shape != (3,) or not np.all(np.isfinite(y)):
             raise ValueError(f"y must be a finite (3,) measurement [N m s], got {y!r}")
@@ -177,7 +177,7 @@ class AxesRatesEKF(LeadingAxesBlock):
         if self.n_updates_:
             if context is None or context.nu_cmd_change is None or not context.elapsed_s:
                 raise ValueError("context.nu_cmd_change and context.elapsed_s are required after the first sample")
-            dnu_cmd = _vector("context.nu_cmd_change", context.nu_cmd_change, self.n_wheels, "rad/s")
+            dnu_cmd = finite_vector("context.nu_cmd_change", context.nu_cmd_change, self.n_wheels, "rad/s")
             kf.Q = np.zeros_like(kf.P)
             kf.Q[self.m:, self.m:] = np.diag((self.sigma_drive * context.elapsed_s) ** 2)
             kf.predict(u=dnu_cmd.reshape(-1, 1))

@@ -61,7 +61,7 @@ from filterpy.kalman import KalmanFilter
 from estimators.regressor import as_covariance, require_positive
 
 
-def _per_wheel(name: str, value: float | np.ndarray, n: int, positive: bool) -> np.ndarray:
+def per_wheel_values(name: str, value: float | np.ndarray, n: int, positive: bool) -> np.ndarray:
     """``value`` (scalar or (n,)) as an (n,) float array; ValueError unless finite and > 0 (or >= 0)."""
     array = np.asarray(value, dtype=float)
     rule = "> 0" if positive else ">= 0"
@@ -71,7 +71,7 @@ def _per_wheel(name: str, value: float | np.ndarray, n: int, positive: bool) -> 
     return np.broadcast_to(array, (n,)).copy()
 
 
-def _vector(name: str, value: np.ndarray, n: int, unit: str) -> np.ndarray:
+def finite_vector(name: str, value: np.ndarray, n: int, unit: str) -> np.ndarray:
     """``value`` as a finite (n,) float array, or ValueError naming ``name``."""
     array = np.asarray(value, dtype=float)
     if array.shape != (n,) or not np.isfinite(array).all():
@@ -116,8 +116,8 @@ class WheelRateFilter:
         if isinstance(n_wheels, bool) or not isinstance(n_wheels, (int, np.integer)) or n_wheels < 1:
             raise ValueError(f"n_wheels must be an integer >= 1, got {n_wheels!r}")
         self.n_wheels = int(n_wheels)
-        self.sigma_wheel = _per_wheel("sigma_wheel", sigma_wheel, self.n_wheels, positive=True)
-        self.sigma_drive = _per_wheel("sigma_drive", sigma_drive, self.n_wheels, positive=False)
+        self.sigma_wheel = per_wheel_values("sigma_wheel", sigma_wheel, self.n_wheels, positive=True)
+        self.sigma_drive = per_wheel_values("sigma_drive", sigma_drive, self.n_wheels, positive=False)
         if (nu0 is None) != (P0 is None):
             raise ValueError(f"nu0 and P0 must be given together or not at all, got nu0={nu0!r}, P0={P0!r}")
         self._kf = KalmanFilter(dim_x=self.n_wheels, dim_z=self.n_wheels)
@@ -126,7 +126,7 @@ class WheelRateFilter:
         self._kf.R = np.diag(self.sigma_wheel**2)
         self._initialized = nu0 is not None
         if self._initialized:
-            self._kf.x = _vector("nu0", nu0, self.n_wheels, "rad/s").reshape(-1, 1).copy()
+            self._kf.x = finite_vector("nu0", nu0, self.n_wheels, "rad/s").reshape(-1, 1).copy()
             self._kf.P = as_covariance(P0, self.n_wheels, "P0").copy()
         self.n_updates_ = 0
 
@@ -148,7 +148,7 @@ class WheelRateFilter:
         dt : float
             Duration of the command [s], > 0.
         """
-        u = _vector("u", u, self.n_wheels, "rad/s^2")
+        u = finite_vector("u", u, self.n_wheels, "rad/s^2")
         dt = require_positive("dt", dt)
         if not self._initialized:
             return  # a flat prior stays flat
@@ -156,7 +156,7 @@ class WheelRateFilter:
 
     def update(self, nu_meas: np.ndarray) -> None:
         """Correct with one tachometer sample ``nu_meas = nu + v`` (n,) [rad/s]."""
-        nu_meas = _vector("nu_meas", nu_meas, self.n_wheels, "rad/s")
+        nu_meas = finite_vector("nu_meas", nu_meas, self.n_wheels, "rad/s")
         if self._initialized:
             self._kf.update(nu_meas.reshape(-1, 1))
         else:
