@@ -120,3 +120,44 @@ def test_dither_refuses_a_spacecraft_with_momentum():
         build_parts(scn)
     off = scn.replace(planner=dataclasses.replace(scn.planner, dither_max_bus_rate=0.0))
     build_parts(off)  # the same state without the dither is a valid run
+
+
+class ConstantNullMotion:
+    """An inner planner that always asks for the same excitation."""
+
+    in_null_space = True
+
+    def __init__(self, n):
+        self.n = np.asarray(n, dtype=float)
+
+    def reset(self):
+        pass
+
+    def excitation_weight(self, t):
+        return None
+
+    def plan(self, t, theta_hat, P, nu, D):
+        return self.n
+
+
+def test_max_norm_scales_the_null_part_and_leaves_the_dither_alone():
+    scn = get_scenario("case3-best")
+    theta = np.array(scn.spacecraft.spin_axes_B, dtype=float).ravel()
+    G = axes_from_theta(theta)
+    Gamma = nullspace_projector(G)
+    J = np.array(scn.spacecraft.J_B, dtype=float)
+    inner = ConstantNullMotion(2.0 * Gamma[:, 0] / np.linalg.norm(Gamma[:, 0]))  # |n| = 2, in the null space
+    dither = ComplementDither(inner, J, scn.spacecraft.I_w, 1.0, lambda t: paper_nominal(t), max_bus_rate=0.019,
+                              start=0.0, max_norm=0.3)
+    nu, before = np.zeros(4), np.zeros(4)
+    for k in range(200):
+        out = dither.plan(float(k), theta, None, nu, paper_nominal(float(k)))
+        a = dither.nu_dither_ - before  # the dither's own move over the 1 s step
+        before = dither.nu_dither_.copy()
+        null = out + a  # what is left of the inner planner's excitation
+        assert np.linalg.norm(out) <= 0.3 * (1 + 1e-12)
+        assert np.linalg.norm(null) < 2.0 and abs(null @ inner.n) == pytest.approx(2.0 * np.linalg.norm(null), rel=1e-9)
+        nu = nu + paper_nominal(float(k)) - out
+    assert np.linalg.norm(a) > 0.01  # the dither was moving throughout
+    with pytest.raises(ValueError, match="max_norm must exceed max_accel"):
+        ComplementDither(inner, J, scn.spacecraft.I_w, 1.0, paper_nominal, max_accel=0.2, max_norm=0.2)

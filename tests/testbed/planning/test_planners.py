@@ -317,3 +317,16 @@ def test_rh_needs_a_covariance_and_reset_forgets():
 def test_bad_planner_settings_are_refused(make, match):
     with pytest.raises(ValueError, match=match):
         make()
+
+
+def test_rh_saturates_its_first_move_to_max_norm_keeping_its_direction():
+    P, nu = paper_state()
+    free = RecedingHorizon(I_W, R, rho=constant_rho(1e-5)).plan(30.0, THETA0, P, nu, D)
+    limit = 0.5 * np.linalg.norm(free)
+    limited = RecedingHorizon(I_W, R, rho=constant_rho(1e-5), max_norm=limit).plan(30.0, THETA0, P, nu, D)
+    assert np.linalg.norm(limited) == pytest.approx(limit, rel=1e-12)
+    np.testing.assert_allclose(limited, free * limit / np.linalg.norm(free), rtol=1e-12)
+    loose = RecedingHorizon(I_W, R, rho=constant_rho(1e-5), max_norm=4 * limit).plan(30.0, THETA0, P, nu, D)
+    np.testing.assert_array_equal(loose, free)  # within the limit: untouched
+    with pytest.raises(ValueError, match="max_norm"):
+        RecedingHorizon(I_W, R, max_norm=0.0)
