@@ -17,6 +17,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.linalg import block_diag
 
+from estimators.measurement import as_measurement
 from estimators.protocol import UpdateContext
 from estimators.regressor import as_covariance, as_theta, regressor, require_positive
 from estimators.rls import LeadingAxesBlock, RecursiveLeastSquares
@@ -89,9 +90,7 @@ class AugmentedMomentumRLS(LeadingAxesBlock, RecursiveLeastSquares):
             ``context.C_BN``, ``C(q_BN)`` bus to inertial (``v_N = C_BN v_B``) at the sample,
             is required; ``context.R`` replaces ``R`` for this sample.
         """
-        y = np.asarray(y, dtype=float)
-        if y.shape != (3,) or not np.all(np.isfinite(y)):
-            raise ValueError(f"y must be a finite (3,) measurement [N m s], got {y!r}")
+        y = as_measurement(y)
         C_BN = None if context is None or context.C_BN is None else np.asarray(context.C_BN, dtype=float)
         if C_BN is None or C_BN.shape != (3, 3) or not np.all(np.isfinite(C_BN)):
             raise ValueError("C_BN must be the finite (3, 3) attitude matrix C(q_BN) of the sample")

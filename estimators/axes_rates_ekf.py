@@ -55,7 +55,7 @@ from __future__ import annotations
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 
-from estimators.measurement import measurement_covariance
+from estimators.measurement import as_measurement, measurement_covariance
 from estimators.protocol import UpdateContext
 from estimators.rate_filter import finite_vector, per_wheel_values
 from estimators.regressor import as_covariance, as_spin_inertia, as_theta, regressor
@@ -170,9 +170,7 @@ class AxesRatesEKF(LeadingAxesBlock):
         are required after the first sample. ``dt`` is not used.
         """
         nu_meas = finite_vector("nu", nu, self.n_wheels, "rad/s")
-        y = np.asarray(y, dtype=float)
-        if y.shape != (3,) or not np.all(np.isfinite(y)):
-            raise ValueError(f"y must be a finite (3,) measurement [N m s], got {y!r}")
+        y = as_measurement(y)
         kf = self._kf
         if self.n_updates_:
             if context is None or context.nu_cmd_change is None or not context.elapsed_s:

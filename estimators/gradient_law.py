@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from estimators.measurement import as_measurement
 from estimators.protocol import UpdateContext
 from estimators.regressor import as_spin_inertia, as_theta, regressor, regressor_gain, require_positive
 
@@ -61,9 +62,7 @@ class GradientAdaptation:
 
         ``context`` is accepted for the common call; the law uses none of it (it has no ``R``).
         """
-        y = np.asarray(y, dtype=float)
-        if y.shape != (3,) or not np.all(np.isfinite(y)):
-            raise ValueError(f"y must be a finite (3,) measurement [N m s], got {y!r}")
+        y = as_measurement(y)
         dt = require_positive("dt", dt)
         Y1 = regressor(nu, self.I_w)
         if Y1.shape[1] != self.theta_.size:

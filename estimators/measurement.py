@@ -15,6 +15,14 @@ def as_inertia(J_B: np.ndarray) -> np.ndarray:
     return J_B
 
 
+def as_measurement(y: np.ndarray) -> np.ndarray:
+    """Return ``y`` (eq. 8) as a finite (3,) float array [N m s], or raise ValueError."""
+    y = np.asarray(y, dtype=float)
+    if y.shape != (3,) or not np.isfinite(y).all():
+        raise ValueError(f"y must be a finite (3,) measurement [N m s], got {y!r}")
+    return y
+
+
 def measurement(H_B: np.ndarray, J_B: np.ndarray, omega_meas_B: np.ndarray) -> np.ndarray:
     """Measured wheel momentum ``y = H_B - J omega`` [N m s] (eq. 8).
 

@@ -6,6 +6,7 @@ import numpy as np
 from filterpy.kalman import KalmanFilter
 from scipy.linalg import lapack
 
+from estimators.measurement import as_measurement
 from estimators.protocol import UpdateContext
 from estimators.regressor import as_covariance, as_spin_inertia, as_theta, regressor
 
@@ -82,9 +83,7 @@ class RecursiveLeastSquares:
             ``context.R`` replaces the constructor's ``R`` for this sample, e.g.
             :func:`estimators.measurement.rate_aware_covariance` for estimated rates.
         """
-        y = np.asarray(y, dtype=float)
-        if y.shape != (3,) or not np.isfinite(y).all():
-            raise ValueError(f"y must be a finite (3,) measurement [N m s], got {y!r}")
+        y = as_measurement(y)
         Y1 = regressor(nu, self.I_w)
         if Y1.shape[1] != self._kf.dim_x:
             raise ValueError(f"nu has {Y1.shape[1] // 3} wheel rates; the estimate has {self._kf.dim_x // 3} wheels")
