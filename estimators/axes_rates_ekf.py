@@ -59,7 +59,7 @@ from estimators.measurement import as_measurement, measurement_covariance
 from estimators.protocol import UpdateContext
 from estimators.rate_filter import finite_vector, per_wheel_values
 from estimators.regressor import as_covariance, as_spin_inertia, as_theta, regressor
-from estimators.rls import LeadingAxesBlock, repaired_covariance
+from estimators.rls import LeadingAxesBlock, repair_filter_covariance
 
 
 class AxesRatesEKF(LeadingAxesBlock):
@@ -195,8 +195,4 @@ class AxesRatesEKF(LeadingAxesBlock):
     def repair_covariance(self) -> bool:
         """Restore a symmetric positive-definite joint covariance after round-off (see
         :func:`estimators.rls.repaired_covariance`); returns whether anything had to change."""
-        P = repaired_covariance(self._kf.P)
-        if P is None:
-            return False
-        self._kf.P = P
-        return True
+        return repair_filter_covariance(self._kf)

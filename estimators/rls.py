@@ -95,11 +95,17 @@ class RecursiveLeastSquares:
     def repair_covariance(self, min_eigenvalue: float = 1e-15) -> bool:
         """Restore a symmetric positive-definite ``P`` if round-off has broken it
         (:func:`repaired_covariance`); returns whether anything had to change."""
-        P = repaired_covariance(self._kf.P, min_eigenvalue)
-        if P is None:
-            return False
-        self._kf.P = P
-        return True
+        return repair_filter_covariance(self._kf, min_eigenvalue)
+
+
+def repair_filter_covariance(kf, min_eigenvalue: float = 1e-15) -> bool:
+    """Replace the covariance ``kf.P`` of a filterpy filter by :func:`repaired_covariance` where
+    that repairs it; returns whether it did."""
+    P = repaired_covariance(kf.P, min_eigenvalue)
+    if P is None:
+        return False
+    kf.P = P
+    return True
 
 
 def repaired_covariance(P: np.ndarray, min_eigenvalue: float = 1e-15) -> np.ndarray | None:
