@@ -172,17 +172,20 @@ class ComplementDither:
         self._half_period: int | None = None
         self.nu_dither_: np.ndarray | None = None
         self.last_predicted_bus_rate_: np.ndarray | None = None
-        self._nominal_cache: dict[int, np.ndarray] = {}
+        self._ahead: np.ndarray | None = None  # D over the look-ahead from instant _ahead_k0
+        self._ahead_k0 = 0
 
     def _nominal_ahead(self, t: float) -> np.ndarray:
-        """D at the next ``lookahead_steps`` control instants from ``t`` (m, n), each evaluated once."""
+        """D at the next ``lookahead_steps`` control instants from ``t`` (m, n): kept from the
+        last call, moved on by one instant (one new evaluation of D) when ``t`` has moved on by one."""
         k0 = int(round(t / self.dT))
-        cache = self._nominal_cache
-        for k in [k for k in cache if k < k0]:
-            del cache[k]
-        ks = range(k0, k0 + self.lookahead_steps)
-        return np.array([cache[k] if k in cache else cache.setdefault(k, np.asarray(self.nominal(k * self.dT), float))
-                         for k in ks])
+        m = self.lookahead_steps
+        if self._ahead is not None and k0 == self._ahead_k0 + 1:
+            self._ahead = np.vstack([self._ahead[1:], np.asarray(self.nominal((k0 + m - 1) * self.dT), float)])
+        elif self._ahead is None or k0 != self._ahead_k0:
+            self._ahead = np.array([np.asarray(self.nominal(k * self.dT), float) for k in range(k0, k0 + m)])
+        self._ahead_k0 = k0
+        return self._ahead
 
     def excitation_weight(self, t: float) -> float | None:
         return self.inner.excitation_weight(t)
