@@ -114,10 +114,8 @@ def run(scenario: Scenario, *, plant: Plant | None = None, estimator: Estimator 
     status, k_done = "completed", 0
     faults = {"planner_fallbacks": 0, "covariance_repairs": 0, "dropouts": 0, "excitation_limited": 0}
     last_valid = None
-    # Per-step constants and the series' arrays, bound once (the loop runs N times).
+    # Per-step constants, bound once (the loop runs N times).
     in_null_space, speed_limited = planner.in_null_space, bool(np.isfinite(sc.max_wheel_speed))
-    S_t, S_omega, S_nu, S_theta, S_q, S_n = S["t"], S["omega_BN_B"], S["nu"], S["theta_hat"], S["q_BN"], S["n"]
-    S_rho, S_drive, S_nu_reg = S["rho"], S["drive_error"], S["nu_regressor"]
     try:
         for k in range(N + 1):
             meas = sensors.measure(state)
@@ -130,14 +128,15 @@ def run(scenario: Scenario, *, plant: Plant | None = None, estimator: Estimator 
                 estimator.update(nu_reg, y, dt, UpdateContext(C_BN=C_BN, nu_cmd_change=nu_cmd_change,
                                                               elapsed_s=elapsed_s))
                 nu_cmd_change, elapsed_s = np.zeros(n_w), 0.0
-                S_nu_reg[k] = nu_reg if estimator.nu_hat_ is None else estimator.nu_hat_
+                S["nu_regressor"][k] = nu_reg if estimator.nu_hat_ is None else estimator.nu_hat_
                 if estimator.repair_covariance():
                     faults["covariance_repairs"] += 1
                     S["covariance_repaired"][k] = True
             last_valid = meas if meas.valid else last_valid
             theta_hat, P = estimator.theta_, estimator.P_
-            S_t[k] = k * dt
-            S_omega[k], S_nu[k], S_theta[k], S_q[k] = state.omega_BN_B, state.nu, theta_hat, state.q_BN
+            S["t"][k] = k * dt
+            S["omega_BN_B"][k], S["nu"][k], S["theta_hat"][k] = state.omega_BN_B, state.nu, theta_hat
+            S["q_BN"][k] = state.q_BN
             if estimates_H:
                 S["H_N_hat"][k] = estimator.H_N_
             if P is not None:
@@ -167,14 +166,14 @@ def run(scenario: Scenario, *, plant: Plant | None = None, estimator: Estimator 
             if speed_limited:  # the speed limit as a constraint on the excitation
                 n, limited = limit_excitation(n, Gamma, nu_meas, D, dt, sc.max_wheel_speed)
                 faults["excitation_limited"] += limited
-            S_n[k] = n
+            S["n"][k] = n
             weight = planner.excitation_weight(t)
             if weight is not None:
-                S_rho[k] = weight
+                S["rho"][k] = weight
             nu_dot_cmd = D - Gamma @ n
             state = plant.step(nu_dot_cmd, dt)
             nu_cmd_change, elapsed_s = nu_cmd_change + nu_dot_cmd * dt, elapsed_s + dt
-            S_drive[k] = plant.last_drive_error_
+            S["drive_error"][k] = plant.last_drive_error_
             if progress is not None:
                 progress(k + 1, N)
     except KeyboardInterrupt:
