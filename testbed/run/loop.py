@@ -34,11 +34,10 @@ from estimators.regressor import spin_inertia_scale
 from estimators.unit_axes import project_unit_axes
 from testbed.config import Scenario
 from testbed.geometry import axes_from_theta, axis_angles_deg, nullspace_projector, quat_to_dcm, theta_from_axes
-from testbed.physics.nominal import paper_nominal
 from testbed.physics.plant import Plant, PlantInstability
 from testbed.physics.sensors import Sensors
 from testbed.planning import Planner, limit_excitation
-from testbed.run.parts import build_parts, noise_covariance
+from testbed.run.parts import build_parts, noise_covariance, nominal_command
 from testbed.run.results import RunResult, RunSeries, RunSummary
 
 # What a planner may fail with numerically; anything else is a bug and propagates.
@@ -114,6 +113,7 @@ def run(scenario: Scenario, *, plant: Plant | None = None, estimator: Estimator 
     status, k_done = "completed", 0
     faults = {"planner_fallbacks": 0, "covariance_repairs": 0, "dropouts": 0, "excitation_limited": 0}
     last_valid = None
+    nominal = nominal_command(scn)
     # Per-step constants, bound once (the loop runs N times).
     in_null_space, speed_limited = planner.in_null_space, bool(np.isfinite(sc.max_wheel_speed))
     try:
@@ -147,7 +147,7 @@ def run(scenario: Scenario, *, plant: Plant | None = None, estimator: Estimator 
             if k == N:
                 break
             t = k * dt
-            D = paper_nominal(t, n_w)
+            D = nominal(t)
             # Plan from the estimator's own rates where it has them, else from the last sample that
             # arrived (the nominal rates before any did).
             nu_meas = last_valid.nu if last_valid is not None else np.zeros(n_w)

@@ -12,6 +12,7 @@ before it simulates is refused there (``testbed validate`` and ``testbed run`` b
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 
@@ -96,6 +97,13 @@ def make_estimator(scn: Scenario, R: np.ndarray) -> Estimator:
     return GradientAdaptation(theta0, I_w, gamma=e.gamma)
 
 
+def nominal_command(scn: Scenario) -> Callable[[float], np.ndarray]:
+    """``D(t)`` of ``scn``'s run (n,) [rad/s^2]: what the loop commands beside the excitation,
+    and what the complement dither looks ahead at."""
+    n_w = scn.spacecraft.n_wheels
+    return lambda t: paper_nominal(t, n_w)
+
+
 def make_planner(scn: Scenario, R: np.ndarray) -> Planner:
     p, I_w = scn.planner, scn.model_I_w
     if p.kind == "none":
@@ -106,8 +114,7 @@ def make_planner(scn: Scenario, R: np.ndarray) -> Planner:
                               rho=RhoSchedule(p.rho_start, p.rho_floor, p.rho_t_floor), criterion=p.criterion,
                               information=p.information, max_norm=p.max_excitation)
     if p.dither_max_bus_rate > 0:
-        n_w = scn.spacecraft.n_wheels
-        return ComplementDither(planner, scn.model_J_B, I_w, scn.control_dt, lambda t: paper_nominal(t, n_w),
+        return ComplementDither(planner, scn.model_J_B, I_w, scn.control_dt, nominal_command(scn),
                                 p.dither_max_bus_rate, p.dither_period, p.dither_max_accel, p.dither_start,
                                 p.max_excitation)
     return planner
