@@ -55,12 +55,6 @@ def test_feasible_step_keeps_the_later_instants_when_one_cannot_be_met():
     assert (low, high) == pytest.approx((0.0, 1.0))
 
 
-def paper_dither(I_w=0.01, **kwargs):
-    scn = get_scenario("case3-best")
-    J = np.array(scn.spacecraft.J_B, dtype=float)
-    return ComplementDither(NoExcitation(), J, I_w, 1.0, lambda t: paper_nominal(t), **kwargs), J
-
-
 def test_dither_keeps_the_bus_rate_within_its_limit_in_closed_loop():
     """Exact axes, H = 0: the bus rate is -J^-1 I_w G nu (momentum conservation), independent
     of the dither's own prediction. D scaled so that it alone comes within 5 % of the limit."""
@@ -68,10 +62,11 @@ def test_dither_keeps_the_bus_rate_within_its_limit_in_closed_loop():
     theta = np.array(scn.spacecraft.spin_axes_B, dtype=float).ravel()
     G = axes_from_theta(theta)
     I_w = scn.spacecraft.I_w
+    J = np.array(scn.spacecraft.J_B, dtype=float)
     limit = 0.019
-    dither, J = paper_dither(I_w, max_bus_rate=limit, period=2000.0, max_accel=0.2, start=100.0)
     scale = 1.07  # D(t) of the paper turns this bus at up to 0.0170 rad/s over 3000 s
-    dither.nominal = lambda t: scale * paper_nominal(t)
+    dither = ComplementDither(NoExcitation(), J, I_w, 1.0, lambda t: scale * paper_nominal(t), max_bus_rate=limit,
+                              period=2000.0, max_accel=0.2, start=100.0)
     bus_rate = lambda nu: -np.linalg.solve(J, I_w * G @ nu)
     nu, worst, worst_D_only, coordinate = np.zeros(4), 0.0, 0.0, []
     nu_D = np.zeros(4)
