@@ -299,14 +299,23 @@ class KronInformation:
         G.ravel()[:: n + 1] -= c * self._trW / self._W2
         return (float(c), G) if self._accepts(P, c, G) else None
 
+    @property
+    def W(self) -> np.ndarray:
+        """``I_w^2 R^-1`` (3, 3), the block the fit's ``G`` multiplies."""
+        return self._W
+
     def _accepts(self, P: np.ndarray, c: float, G: np.ndarray) -> bool:
-        """``|P (c I + I_w^2 G kron R^-1) - I|_F <= rtol`` (False for NaN)."""
-        m = P.shape[0]
-        Lam_fit = (G[:, None, :, None] * self._W[:, None, :]).reshape(m, m)
-        Lam_fit.ravel()[:: m + 1] += c
-        resid = P @ Lam_fit
-        resid.ravel()[:: m + 1] -= 1.0
-        return bool(np.vdot(resid, resid) <= self.rtol**2)
+        return kron_form_accepts(P, c, G, self._W, self.rtol)
+
+
+def kron_form_accepts(P: np.ndarray, c: float, G: np.ndarray, W: np.ndarray, rtol: float) -> bool:
+    """``|P (c I + G kron W) - I|_F <= rtol`` (False for NaN): the acceptance test of :class:`KronInformation`."""
+    m = P.shape[0]
+    Lam_fit = (G[:, None, :, None] * W[:, None, :]).reshape(m, m)
+    Lam_fit.ravel()[:: m + 1] += c
+    resid = P @ Lam_fit
+    resid.ravel()[:: m + 1] -= 1.0
+    return bool(np.vdot(resid, resid) <= rtol**2)
 
 
 def criterion_horizon_fn(P: np.ndarray, kron: KronInformation, criterion: str = "trace") -> CriterionHorizon:

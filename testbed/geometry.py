@@ -130,17 +130,19 @@ def _adjugate3(M: np.ndarray) -> np.ndarray:
     return np.array([_cross(m1, m2), _cross(m2, m0), _cross(m0, m1)])
 
 
-def _closed_form_margin(A: np.ndarray) -> float:
-    """The least ``det(A A^T)`` for which the closed forms apply (:func:`nullspace_projector`)."""
-    return PROJECTOR_CLOSED_FORM_MIN**2 * float(np.vdot(A, A)) ** 3 / 4.0
+def _closed_form_margin(A: np.ndarray, minimum: float = PROJECTOR_CLOSED_FORM_MIN) -> float:
+    """The least ``det(A A^T)`` for which the closed forms apply (:func:`nullspace_projector`):
+    the one that guarantees ``s_3 / s_1 >= minimum``."""
+    return minimum**2 * float(np.vdot(A, A)) ** 3 / 4.0
 
 
-def unit_null_vector(A: np.ndarray) -> np.ndarray | None:
+def unit_null_vector(A: np.ndarray, minimum: float = PROJECTOR_CLOSED_FORM_MIN) -> np.ndarray | None:
     """The unit null vector (4,) of a (3, 4) ``A`` from :func:`null_vector`, or None where ``A`` is
-    too near a lower rank for the closed form (the margin of :func:`nullspace_projector`)."""
+    too near a lower rank for the closed form (the margin of :func:`nullspace_projector`, for
+    ``s_3 / s_1 >= minimum``)."""
     g = null_vector(A)
     gg = float(g @ g)  # det(A A^T) (Cauchy-Binet)
-    return g / math.sqrt(gg) if gg > _closed_form_margin(A) else None
+    return g / math.sqrt(gg) if gg > _closed_form_margin(A, minimum) else None
 
 
 def null_vector(A: np.ndarray) -> np.ndarray:

@@ -5,6 +5,8 @@
  *   evaluate(c, G0, a, basis, b, e0, gD, dT, rho, trace_P0, E, J, grad, hess, derivatives)  (hess dense)
  *   solve(c, G0, a, basis, b, e0, gD, dT, rho, trace_P0, starts, tol, max_iter, e_out) -> (J, n_iter, converged)
  *   plan(c, G0, a, basis, nu, D, dT, rho, trace_P0, warm, has_warm, tol, max_iter, s_out) -> (converged, J, n_iter)
+ *   step(theta_hat, P, nu, D, c, G, fit_mode, previous, has_previous, has_basis, a, W, rtol, margin_min, dT, rho,
+ *        tol, max_iter, basis, G_out, n_seq) -> (status, J, n_iter)
  *
  * Arrays are C-contiguous float64 buffers (the Python side makes them so); outputs are
  * written into the buffers given. Index layout: p[3k+i], M[(k L + l) 9 + 3i + j],
@@ -441,7 +443,7 @@ static int get_array(PyObject *obj, Py_ssize_t *n, int writable, const char *nam
     return 0;
 }
 
-#define MAX_BUFFERS 8
+#define MAX_BUFFERS 12
 typedef struct {
     Py_buffer views[MAX_BUFFERS];
     int held;
@@ -554,17 +556,54 @@ done:
     return result;
 }
 
+/* One receding-horizon plan on the line (nu, D: 4; warm: N x 4 or NULL), excitation into s (N):
+ * the converged flag, or -1 without memory; the cost and the Hessian evaluations into *J, *n_iter. */
+static int plan_core(int N, int L, double c, const double *G0, const double *a, const double *basis, const double *nu,
+                     const double *D, double dT, double rho, double trace_P0, const double *warm, double tol,
+                     int max_iter, double *s, double *J, int *n_iter) {
+    Line ln = {.mem = NULL};
+    double *mem = malloc(sizeof(double) * (size_t)(7 * N));
+    int converged = -1, n_cold = 0;
+    if (!mem) return -1;
+    double *b = mem, *starts = b + 4 * N, *e_best = starts + 2 * N, e0 = 0.0, gD = 0.0;
+    for (int r = 0; r < 4; r++) {
+        e0 += basis[4 * r + 3] * nu[r];
+        gD += basis[4 * r + 3] * D[r];
+    }
+    for (int k = 0; k < N; k++)
+        for (int r = 0; r < 4; r++) b[4 * k + r] = nu[r] + (double)(k + 1) * dT * D[r];
+    if (line_init(&ln, N, L, c, G0, a, basis, b, e0, gD, dT, rho, trace_P0) < 0) goto done;
+    if (warm) { /* the previous solution, shifted, projected on g */
+        for (int k = 0; k < N; k++) {
+            s[k] = 0.0;
+            for (int r = 0; r < 4; r++) s[k] += warm[4 * k + r] * basis[4 * r + 3];
+        }
+    } else { /* a cold solve from zero excitation gives the start */
+        memcpy(starts, ln.e_nominal, sizeof(double) * (size_t)N);
+        if (solve(&ln, 1, starts, tol, max_iter, e_best, J, &n_cold) < 0) goto done;
+        excitation(&ln, e_best, s);
+    }
+    mirrored_rates(&ln, s, starts);
+    converged = solve(&ln, 2, starts, tol, max_iter, e_best, J, n_iter);
+    if (converged >= 0) {
+        excitation(&ln, e_best, s);
+        *n_iter += n_cold;
+    }
+done:
+    free(mem);
+    line_free(&ln);
+    return converged;
+}
+
 static PyObject *py_plan(PyObject *self, PyObject *args) {
-    double c, dT, rho, trace_P0, tol;
-    int has_warm, max_iter;
+    double c, dT, rho, trace_P0, tol, J;
+    int has_warm, max_iter, n_iter = 0;
     PyObject *oG0, *oa, *obasis, *onu, *oD, *owarm, *os;
     if (!PyArg_ParseTuple(args, "dOOOOOdddOpdiO", &c, &oG0, &oa, &obasis, &onu, &oD, &dT, &rho, &trace_P0, &owarm,
                           &has_warm, &tol, &max_iter, &os))
         return NULL;
     Buffers bs = {.held = 0};
-    Line ln = {.mem = NULL};
     PyObject *result = NULL;
-    double *mem = NULL;
     Py_ssize_t N = -1, n4 = 4, n4b = 4, n16 = 16, L = -1;
     double *s = take(&bs, os, &N, 1, "s_out"), *nu, *D, *basis, *warm, *G0, *a;
     if (!s || !(nu = take(&bs, onu, &n4, 0, "nu")) || !(D = take(&bs, oD, &n4b, 0, "D"))) goto done;
@@ -576,47 +615,118 @@ static PyObject *py_plan(PyObject *self, PyObject *args) {
         PyErr_Format(PyExc_ValueError, "need a horizon >= 1, 1..%d blocks a and max_iter >= 1", MAX_L);
         goto done;
     }
-    if (!(mem = malloc(sizeof(double) * (size_t)(7 * N)))) {
+    int converged = plan_core((int)N, (int)L, c, G0, a, basis, nu, D, dT, rho, trace_P0, has_warm ? warm : NULL, tol,
+                              max_iter, s, &J, &n_iter);
+    if (converged < 0)
+        PyErr_NoMemory();
+    else
+        result = Py_BuildValue("(Odi)", converged ? Py_True : Py_False, J, n_iter);
+done:
+    release(&bs);
+    return result;
+}
+
+/* Orthonormal [V, g] (basis[4r + c]) from the four estimated axes (theta: a_i = theta[3i .. 3i+2]):
+ * g the unit null vector of A = [a_1 .. a_4] from its signed 3 x 3 minors m (A m = 0, |m|^2 =
+ * det(A A^T)), V the other columns of the Householder reflection that maps e_4 to g. 0 (and
+ * basis untouched) where |m|^2 <= margin_min^2 |A|_F^6 / 4 or is not finite: the margin of
+ * testbed.geometry.nullspace_projector, which guarantees s_3 / s_1 >= margin_min. */
+static int closed_form_basis(const double *theta, double margin_min, double *basis) {
+    const double *a0 = theta, *a1 = theta + 3, *a2 = theta + 6, *a3 = theta + 9;
+    double c23[3] = {a2[1] * a3[2] - a2[2] * a3[1], a2[2] * a3[0] - a2[0] * a3[2], a2[0] * a3[1] - a2[1] * a3[0]};
+    double c01[3] = {a0[1] * a1[2] - a0[2] * a1[1], a0[2] * a1[0] - a0[0] * a1[2], a0[0] * a1[1] - a0[1] * a1[0]};
+    double m[4] = {a1[0] * c23[0] + a1[1] * c23[1] + a1[2] * c23[2], -(a0[0] * c23[0] + a0[1] * c23[1] + a0[2] * c23[2]),
+                   c01[0] * a3[0] + c01[1] * a3[1] + c01[2] * a3[2], -(c01[0] * a2[0] + c01[1] * a2[1] + c01[2] * a2[2])};
+    double mm = 0.0, AA = 0.0;
+    for (int r = 0; r < 4; r++) mm += m[r] * m[r];
+    for (int i = 0; i < 12; i++) AA += theta[i] * theta[i];
+    if (!(mm > margin_min * margin_min * AA * AA * AA / 4.0) || !isfinite(mm)) return 0;
+    /* v = sign(g_4) g + e_4 (no cancellation); H = I - 2 v v^T / |v|^2, |v|^2 = 2 v_4, H e_4 = -sign(g_4) g */
+    double inv = (m[3] >= 0.0 ? 1.0 : -1.0) / sqrt(mm), v[4];
+    for (int r = 0; r < 4; r++) v[r] = m[r] * inv;
+    v[3] += 1.0;
+    for (int r = 0; r < 4; r++)
+        for (int col = 0; col < 4; col++) basis[4 * r + col] = (r == col) - v[r] * v[col] / v[3];
+    return 1;
+}
+
+/* |P (c I + G kron W) - I|_F <= rtol for P (12 x 12), G (4 x 4), W (3 x 3): the acceptance test
+ * of estimators.covariance.KronInformation (0 for NaN). */
+static int kron_accepts(const double *P, double c, const double *G, const double *W, double rtol) {
+    double Lam[144], ss = 0.0;
+    for (int ab = 0; ab < 16; ab++)
+        for (int ij = 0; ij < 9; ij++) {
+            int a = ab / 4, b = ab % 4, i = ij / 3, j = ij % 3;
+            Lam[12 * (3 * a + i) + 3 * b + j] = G[ab] * W[ij];
+        }
+    for (int i = 0; i < 12; i++) Lam[13 * i] += c;
+    for (int r = 0; r < 12; r++)
+        for (int col = 0; col < 12; col++) {
+            double x = -(double)(r == col);
+            for (int k = 0; k < 12; k++) x += P[12 * r + k] * Lam[12 * k + col];
+            ss += x * x;
+        }
+    return ss <= rtol * rtol;
+}
+
+enum { PLANNED, NOT_CONVERGED, NEEDS_FIT, NO_CLOSED_FORM };
+enum { FIT_GIVEN, FIT_PREVIOUS, FIT_NONE };
+
+static PyObject *py_step(PyObject *self, PyObject *args) {
+    double c, rtol, margin_min, dT, rho, tol, J = NAN;
+    int fit_mode, has_previous, has_basis, max_iter, n_iter = 0, status = NEEDS_FIT;
+    PyObject *otheta, *oP, *onu, *oD, *oG, *oprevious, *oa, *oW, *obasis, *oG_out, *on_seq;
+    if (!PyArg_ParseTuple(args, "OOOOdOiOppOOdddddiOOO", &otheta, &oP, &onu, &oD, &c, &oG, &fit_mode, &oprevious,
+                          &has_previous, &has_basis, &oa, &oW, &rtol, &margin_min, &dT, &rho, &tol, &max_iter, &obasis,
+                          &oG_out, &on_seq))
+        return NULL;
+    Buffers bs = {.held = 0};
+    PyObject *result = NULL;
+    Py_ssize_t n12 = 12, n144 = 144, n4 = 4, n4b = 4, n16 = 16, n16b = 16, n16c = 16, n9 = 9, L = -1, NS = -1;
+    double *theta, *P, *nu, *D, *G, *previous, *a, *W, *basis, *G_out, *n_seq;
+    if (!(theta = take(&bs, otheta, &n12, 0, "theta_hat")) || !(P = take(&bs, oP, &n144, 0, "P")) ||
+        !(nu = take(&bs, onu, &n4, 0, "nu")) || !(D = take(&bs, oD, &n4b, 0, "D")) ||
+        !(G = take(&bs, oG, &n16, 0, "G")) || !(a = take(&bs, oa, &L, 0, "a")) || !(W = take(&bs, oW, &n9, 0, "W")) ||
+        !(basis = take(&bs, obasis, &n16b, 1, "basis")) || !(G_out = take(&bs, oG_out, &n16c, 1, "G_out")) ||
+        !(n_seq = take(&bs, on_seq, &NS, 1, "n_seq")))
+        goto done;
+    Py_ssize_t n_previous = NS, N = NS / 4;
+    if (!(previous = take(&bs, oprevious, &n_previous, 0, "previous"))) goto done;
+    if (N < 1 || NS % 4 || L < 1 || L > MAX_L || max_iter < 1 || fit_mode < FIT_GIVEN || fit_mode > FIT_NONE) {
+        PyErr_Format(PyExc_ValueError, "need n_seq of shape (N >= 1, 4), 1..%d blocks a, max_iter >= 1 and a fit mode "
+                     "0..2", MAX_L);
+        goto done;
+    }
+    if (!has_basis && !closed_form_basis(theta, margin_min, basis)) {
+        status = NO_CLOSED_FORM;
+        goto report;
+    }
+    if (fit_mode == FIT_NONE) goto report;
+    for (int i = 0; i < 4; i++)
+        for (int j = 0; j < 4; j++) G_out[4 * i + j] = G[4 * i + j] + (fit_mode == FIT_PREVIOUS ? nu[i] * nu[j] : 0.0);
+    if (fit_mode == FIT_PREVIOUS && !kron_accepts(P, c, G_out, W, rtol)) goto report;
+    double trace_P0 = 0.0, *s = malloc(sizeof(double) * (size_t)(5 * N)), *shifted = s + N;
+    if (!s) {
         PyErr_NoMemory();
         goto done;
     }
-    double *b = mem, *starts = b + 4 * N, *e_best = starts + 2 * N, e0 = 0.0, gD = 0.0;
-    for (int r = 0; r < 4; r++) {
-        e0 += basis[4 * r + 3] * nu[r];
-        gD += basis[4 * r + 3] * D[r];
-    }
-    for (Py_ssize_t k = 0; k < N; k++)
-        for (int r = 0; r < 4; r++) b[4 * k + r] = nu[r] + (double)(k + 1) * dT * D[r];
-    if (line_init(&ln, (int)N, (int)L, c, G0, a, basis, b, e0, gD, dT, rho, trace_P0) < 0) {
-        PyErr_NoMemory();
-        goto done;
-    }
-    double J;
-    int n_cold = 0, n_iter, converged;
-    if (has_warm) { /* the previous solution, shifted, projected on g */
-        for (Py_ssize_t k = 0; k < N; k++) {
-            s[k] = 0.0;
-            for (int r = 0; r < 4; r++) s[k] += warm[4 * k + r] * basis[4 * r + 3];
-        }
-    } else { /* a cold solve from zero excitation gives the start */
-        memcpy(starts, ln.e_nominal, sizeof(double) * (size_t)N);
-        if (solve(&ln, 1, starts, tol, max_iter, e_best, &J, &n_cold) < 0) {
-            PyErr_NoMemory();
-            goto done;
-        }
-        excitation(&ln, e_best, s);
-    }
-    mirrored_rates(&ln, s, starts);
-    converged = solve(&ln, 2, starts, tol, max_iter, e_best, &J, &n_iter);
+    for (int i = 0; i < 12; i++) trace_P0 += P[13 * i];
+    /* The warm start: the previous solution shifted by one step, its last step repeated. */
+    for (Py_ssize_t k = 0; k < N; k++) memcpy(shifted + 4 * k, previous + 4 * (k + 1 < N ? k + 1 : N - 1), 4 * sizeof(double));
+    int converged = plan_core((int)N, (int)L, c, G_out, a, basis, nu, D, dT, rho, trace_P0, has_previous ? shifted : NULL,
+                              tol, max_iter, s, &J, &n_iter);
+    if (converged >= 0)
+        for (Py_ssize_t k = 0; k < N; k++)
+            for (int r = 0; r < 4; r++) n_seq[4 * k + r] = s[k] * basis[4 * r + 3];
+    free(s);
     if (converged < 0) {
         PyErr_NoMemory();
         goto done;
     }
-    excitation(&ln, e_best, s);
-    result = Py_BuildValue("(Odi)", converged ? Py_True : Py_False, J, n_cold + n_iter);
+    status = converged ? PLANNED : NOT_CONVERGED;
+report:
+    result = Py_BuildValue("(idi)", status, J, n_iter);
 done:
-    free(mem);
-    line_free(&ln);
     release(&bs);
     return result;
 }
@@ -631,6 +741,10 @@ static PyMethodDef methods[] = {
     {"plan", py_plan, METH_VARARGS,
      "plan(c, G0, a, basis, nu, D, dT, rho, trace_P0, warm, has_warm, tol, max_iter, s_out) -> (converged, J, "
      "n_iter): one receding-horizon plan on the line, excitation s into s_out."},
+    {"step", py_step, METH_VARARGS,
+     "step(theta_hat, P, nu, D, c, G, fit_mode, previous, has_previous, has_basis, a, W, rtol, margin_min, dT, rho, tol, "
+     "max_iter, basis, G_out, n_seq) -> (status, J, n_iter): the planner's whole Newton-path call (see "
+     "testbed.planning.rh_line.step)."},
     {NULL, NULL, 0, NULL}};
 
 static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_rh_line",

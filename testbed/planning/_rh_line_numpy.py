@@ -1,7 +1,7 @@
 """The RH-NME line kernel in NumPy: the mathematics of ``_rh_line.c``, for an install without it.
 
-The same three calls as the compiled module (``evaluate``, ``solve``, ``plan``, writing into the
-arrays given), the same cost (7), exact gradient and Hessian, damped Newton with the same
+The same four calls as the compiled module (``evaluate``, ``solve``, ``plan``, ``step``, writing
+into the arrays given), the same cost (7), exact gradient and Hessian, damped Newton with the same
 decrement tests, merging of candidates, Armijo backtracking and diagonal shift
 (:mod:`testbed.planning.rh_line` holds the derivation). Two things differ in form only: the
 per-step sums run over arrays instead of loops, and the Newton step factorises the dense
@@ -16,11 +16,16 @@ from __future__ import annotations
 import numpy as np
 from scipy.linalg import LinAlgError, cho_factor, cho_solve
 
+from estimators.covariance import kron_form_accepts
+from testbed.geometry import axes_from_theta, unit_null_vector
+
 MERGE_RTOL = 0.1  # Newton points closer than this (relative) share a basin
 DECREMENT_FLOOR = 1e-14  # relative decrement at which the cost changes by round-off only
 ARMIJO = 1e-4  # sufficient decrease of the backtracking line search
 MIN_STEP = 1e-10  # smallest step fraction of the line search
 MAX_L = 8  # blocks of R^-1, as the compiled kernel allows
+PLANNED, NOT_CONVERGED, NEEDS_FIT, NO_CLOSED_FORM = range(4)  # outcomes of step
+FIT_GIVEN, FIT_PREVIOUS, FIT_NONE = range(3)  # what step's (c, G) is
 
 
 class _Line:
@@ -226,3 +231,37 @@ def plan(c, G0, a, basis, nu, D, dT, rho, trace_P0, warm, has_warm, tol, max_ite
     e_best, J, n_iter, converged = _solve(ln, _mirrored_rates(ln, s), tol, max_iter)
     s_out[:] = ln.excitation(e_best)
     return converged, J, n_cold + n_iter
+
+
+def closed_form_basis(theta_hat: np.ndarray, margin_min: float) -> np.ndarray | None:
+    """Orthonormal ``[V, g]`` (4, 4) from the four estimated axes: ``g`` the closed-form unit null
+    vector (:func:`testbed.geometry.unit_null_vector`), ``V`` the other columns of the Householder
+    reflection that maps ``e_4`` to ``g``; None below the closed form's margin."""
+    m = unit_null_vector(axes_from_theta(theta_hat), margin_min)
+    if m is None:
+        return None
+    v = m * (1.0 if m[3] >= 0.0 else -1.0)  # v = sign(g_4) g + e_4: no cancellation
+    v[3] += 1.0
+    return np.eye(4) - np.outer(v, v) / v[3]  # |v|^2 = 2 v_4; the last column is -sign(g_4) g
+
+
+def step(theta_hat, P, nu, D, c, G, fit_mode, previous, has_previous, has_basis, a, W, rtol, margin_min, dT, rho, tol,
+         max_iter, basis, G_out, n_seq):
+    """The planner's Newton-path call (:func:`testbed.planning.rh_line.step`): ``(status, J, n_iter)``."""
+    N = n_seq.shape[0]
+    if not has_basis:
+        closed = closed_form_basis(theta_hat, margin_min)
+        if closed is None:
+            return NO_CLOSED_FORM, np.nan, 0
+        basis[:] = closed
+    if fit_mode == FIT_NONE:
+        return NEEDS_FIT, np.nan, 0
+    G_out[:] = G + np.outer(nu, nu) if fit_mode == FIT_PREVIOUS else G
+    if fit_mode == FIT_PREVIOUS and not kron_form_accepts(P, c, G_out, W, rtol):
+        return NEEDS_FIT, np.nan, 0
+    s = np.empty(N)
+    warm = np.concatenate([previous[1:], previous[-1:]])  # shifted by one step, the last repeated
+    converged, J, n_iter = plan(c, G_out, a, basis, nu, D, dT, rho, float(np.trace(P)), warm, has_previous, tol,
+                                max_iter, s)
+    n_seq[:] = np.outer(s, basis[:, 3])
+    return (PLANNED if converged else NOT_CONVERGED), J, n_iter

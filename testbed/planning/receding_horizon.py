@@ -18,7 +18,7 @@ from estimators.covariance import (
 )
 from estimators.regressor import (as_covariance, as_spin_inertia, as_theta, as_wheel_rates, require_positive,
                                   spin_inertia_scale)
-from testbed.geometry import axes_from_theta, nullspace_projector
+from testbed.geometry import PROJECTOR_CLOSED_FORM_MIN, axes_from_theta, nullspace_projector
 from testbed.planning import rh_line
 from testbed.planning.limits import saturate
 from testbed.planning.protocol import as_command
@@ -145,7 +145,7 @@ class RecedingHorizon:
       RLS run with ``P(0) = p0 I``, see :class:`~estimators.covariance.KronInformation`). The
       problem is then :class:`~testbed.planning.rh_line.LineProblem`, ``Nc`` scalars with an exact
       gradient and Hessian, solved by :func:`~testbed.planning.rh_line.solve_newton` from both starts,
-      all in one compiled call (:func:`testbed.planning.rh_line.plan`). From the warm start one Newton
+      all in one compiled call (:func:`testbed.planning.rh_line.step`). From the warm start one Newton
       step usually meets the decrement test. This path checks shapes only: the fit of ``P`` is its
       test (a ``P`` that is not symmetric positive definite fails it), and any NaN or inf
       makes the fit, the SVD or the cost fail; then the L-BFGS-B path, which checks every
@@ -226,6 +226,7 @@ class RecedingHorizon:
     ):
         self.I_w = as_spin_inertia(I_w)
         I_ref, self.inertia_scale = spin_inertia_scale(self.I_w)
+        self._per_wheel = bool(np.ndim(self.inertia_scale))
         self.R = as_covariance(R, 3, "R")
         self.kron = KronInformation(self.R, I_ref)
         if not isinstance(horizon, (int, np.integer)) or horizon < 1:
@@ -318,7 +319,7 @@ class RecedingHorizon:
 
     def plan(self, t: float, theta_hat: np.ndarray, P: np.ndarray | None, nu: np.ndarray, D: np.ndarray) -> np.ndarray:
         """Solve (6)-(7) and return ``n(t|t)`` (n,) [rad/s^2]."""
-        newton = self.solver == "newton" and self.criterion == "trace" and np.ndim(self.inertia_scale) == 0
+        newton = self.solver == "newton" and self.criterion == "trace" and not self._per_wheel
         result = self._plan_newton(t, theta_hat, P, nu, D) if newton else None
         if result is None:
             result = self._plan_lbfgs(t, theta_hat, P, nu, D)
@@ -333,30 +334,51 @@ class RecedingHorizon:
         return np.concatenate([self._n_seq[1:], self._n_seq[-1:]])
 
     def _plan_newton(self, t, theta_hat, P, nu, D) -> PlanResult | None:
-        """:func:`testbed.planning.rh_line.plan` where it applies. The fit of ``P`` first tests the guess
-        that the filter's ``P`` is the last fit plus one update at ``nu`` (``G0 + nu nu^T``).
+        """:func:`testbed.planning.rh_line.step` where it applies: the null direction in closed form
+        (the SVD where that form's margin fails), and the fit of ``P`` tested first as the last
+        fit plus one update at ``nu`` (``G0 + nu nu^T``), fitted anew where that fails.
 
         Only shapes are checked here: a NaN or inf anywhere makes the fit, the SVD or the
         cost fail, and the L-BFGS-B path, which checks every argument, takes over.
         """
-        theta_hat, P, nu, D = np.asarray(theta_hat, dtype=float), np.asarray(P, dtype=float), \
-            np.asarray(nu, dtype=float), np.asarray(D, dtype=float)
-        fit = None
-        if nu.shape == (4,) and theta_hat.shape == (12,) and D.shape == (4,) and P.shape == (12, 12):
-            basis, is_line = rh_line.null_line_basis(theta_hat)
-            guess = None if self._fit is None else (self._fit[0], self._fit[1] + nu[:, None] * nu)
-            fit = self.kron.fit(P, guess) if is_line else None
-            if fit is None and is_line and guess is not None and self.information == "rates":
-                fit = guess
-        self._fit = fit
-        if fit is None:
+        theta_hat, P, nu, D = np.ascontiguousarray(theta_hat, dtype=float), np.ascontiguousarray(P, dtype=float), \
+            np.ascontiguousarray(nu, dtype=float), np.ascontiguousarray(D, dtype=float)
+        if not (nu.shape == (4,) and theta_hat.shape == (12,) and D.shape == (4,) and P.shape == (12, 12)):
+            self._fit = None
             return None
-        s, cost, n_iter, converged = rh_line.plan(*fit, self.info_weights, basis, nu, D, self.dT, self.rho(t), P.trace(),
-                                                  self.warm_start(4), self.horizon, self.newton_tol, self.max_iter)
-        if not converged:
+        basis, G, n_seq = np.empty((4, 4)), np.empty((4, 4)), np.empty((self.horizon, 4))
+        previous = self._n_seq
+        has_previous = previous is not None and previous.shape == n_seq.shape
+        if self._fit is None:
+            fit_mode, c, G0 = rh_line.FIT_NONE, 0.0, G
+        else:
+            fit_mode, (c, G0) = rh_line.FIT_PREVIOUS, self._fit
+        has_basis, rho = False, self.rho(t)
+        while True:
+            status, cost, n_iter = rh_line.step(
+                theta_hat, P, nu, D, c, G0, fit_mode, previous if has_previous else n_seq, has_previous, has_basis,
+                self.info_weights, self.kron.W, self.kron.rtol, PROJECTOR_CLOSED_FORM_MIN, self.dT, rho,
+                self.newton_tol, self.max_iter, basis, G, n_seq)
+            if status == rh_line.NO_CLOSED_FORM:  # nearly coplanar axes, NaN or inf: the SVD decides
+                svd_basis, is_line = rh_line.null_line_basis(theta_hat)
+                if not is_line:
+                    self._fit = None
+                    return None
+                basis[:], has_basis = svd_basis, True
+            elif status == rh_line.NEEDS_FIT:
+                fit = self.kron.fit(P)
+                if fit is None and fit_mode == rh_line.FIT_PREVIOUS and self.information == "rates":
+                    fit = (c, G.copy())  # the rejected guess: the last fit plus this update
+                if fit is None:
+                    self._fit = None
+                    return None
+                fit_mode, (c, G0), has_basis = rh_line.FIT_GIVEN, fit, True
+            else:
+                break
+        self._fit = (c, G)
+        if status != rh_line.PLANNED:
             return None
-        return PlanResult(cost=cost, n_iter=n_iter, success=True, kron_path=True, solver="newton",
-                          n_seq=np.outer(s, basis[:, 3]))
+        return PlanResult(cost=cost, n_iter=n_iter, success=True, kron_path=True, solver="newton", n_seq=n_seq)
 
     def _plan_lbfgs(self, t, theta_hat, P, nu, D) -> PlanResult:
         problem = self.problem(t, theta_hat, P, nu, D)

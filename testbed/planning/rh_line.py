@@ -53,6 +53,7 @@ import numpy as np
 from scipy.linalg import lapack
 
 from testbed.planning import _rh_line_numpy
+from testbed.planning._rh_line_numpy import FIT_GIVEN, FIT_NONE, FIT_PREVIOUS, NEEDS_FIT, NO_CLOSED_FORM, PLANNED
 
 #: The environment variable that chooses the kernel: "c" or "numpy" (unset: C where built).
 KERNEL_ENV = "TESTBED_RH_KERNEL"
@@ -248,3 +249,30 @@ def plan(c: float, G0: np.ndarray, a: np.ndarray, basis: np.ndarray, nu: np.ndar
                                             _c_array(warm) if has_warm else np.zeros((horizon, 4)), has_warm,
                                             float(tol), int(max_iter), s)
     return s, cost, n_iter, converged
+
+
+def step(theta_hat: np.ndarray, P: np.ndarray, nu: np.ndarray, D: np.ndarray, c: float, G: np.ndarray, fit_mode: int,
+         previous: np.ndarray, has_previous: bool, has_basis: bool, a: np.ndarray, W: np.ndarray, rtol: float,
+         margin_min: float, dT: float, rho: float, tol: float, max_iter: int, basis: np.ndarray, G_out: np.ndarray,
+         n_seq: np.ndarray) -> tuple[int, float, int]:
+    """The receding-horizon planner's whole Newton-path call, in one compiled call (every array
+    C-contiguous float64; the outputs are written into ``basis``, ``G_out`` and ``n_seq``):
+
+    1. the basis ``[V, g]`` (4, 4): given in ``basis`` (``has_basis``), or from the closed-form
+       null vector of the four estimated axes ``theta_hat`` (12,) with a Householder complement,
+       where the margin ``margin_min`` of :func:`testbed.geometry.nullspace_projector` holds
+       (else ``NO_CLOSED_FORM``: the caller takes :func:`null_line_basis`);
+    2. the Kronecker form ``(c, G)`` of ``P^-1`` (``P`` (12, 12)): ``fit_mode`` ``FIT_GIVEN`` takes
+       ``(c, G)`` as it is; ``FIT_PREVIOUS`` takes the last fit plus one update at ``nu``,
+       ``G + nu nu^T``, if :func:`estimators.covariance.kron_form_accepts` passes it with ``W``
+       (``I_w^2 R^-1``) and ``rtol``; ``FIT_NONE`` has none. Without one: ``NEEDS_FIT`` (the
+       caller fits, :meth:`estimators.covariance.KronInformation.fit`). ``G_out`` gets the ``G``
+       used (or the rejected guess);
+    3. :func:`plan` from ``previous`` (Nc, 4), the last solution, shifted by one step with its
+       last step repeated (``has_previous``; else a cold start), into ``n_seq`` (Nc, 4) ``= s g^T``.
+
+    Returns ``(status, cost, n_iter)``: status ``PLANNED`` or ``NOT_CONVERGED`` after a plan,
+    ``NEEDS_FIT`` or ``NO_CLOSED_FORM`` before one (cost NaN, no iterations).
+    """
+    return kernel.step(theta_hat, P, nu, D, c, G, fit_mode, previous, has_previous, has_basis, a, W, rtol, margin_min,
+                       dT, rho, tol, max_iter, basis, G_out, n_seq)
