@@ -59,7 +59,7 @@ def main() -> None:
     if args.breakdown:
         b = out["breakdown"]
         rows += [(f"{key[:-3]} us", f"{b[key]:.1f}", "median, one warm state") for key in
-                 ("plan_us", "svd_us", "kron_guess_test_us", "kernel_us")]
+                 ("plan_us", "kernel_step_us")]
         rows += [(f"hessian_evals[{N}]", f"{h['median']:.0f} / {h['mean']:.2f}", "median / mean per plan")
                  for N, h in b["hessian_evaluations"].items()]
     for name, value, note in rows:

@@ -43,11 +43,15 @@ def normalised_axes(theta: np.ndarray) -> np.ndarray:
 
 
 def _tangent_bases(A: np.ndarray) -> np.ndarray:
-    """(n, 3, 2): orthonormal bases of the planes normal to the unit rows of ``A``."""
-    T = np.empty((A.shape[0], 3, 2))
-    for i, a in enumerate(A):
-        # The last two right-singular vectors of a (1 x 3) span its normal plane.
-        T[i] = np.linalg.svd(a[None, :])[2][1:].T
+    """(n, 3, 2): orthonormal bases of the planes normal to the unit rows ``a`` of ``A``: the
+    first two columns of the Householder reflection ``I - v v^T / v_3``, ``v = sign(a_3) a + e_3``
+    (``|v|^2 = 2 v_3``, no cancellation), which maps ``e_3`` to ``-sign(a_3) a`` (a closed form
+    where an SVD per axis costs several times the whole step)."""
+    v = A * np.where(A[:, 2:] >= 0.0, 1.0, -1.0)
+    v[:, 2] += 1.0
+    T = -v[:, :, None] * (v[:, None, :2] / v[:, 2, None, None])
+    T[:, 0, 0] += 1.0
+    T[:, 1, 1] += 1.0
     return T
 
 

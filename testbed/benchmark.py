@@ -29,7 +29,7 @@ import numpy as np
 
 from testbed.config import Scenario, get_scenario
 from testbed.config.spacecraft import REALIZABLE
-from testbed.geometry import axes_from_theta, nullspace_projector
+from testbed.geometry import PROJECTOR_CLOSED_FORM_MIN, axes_from_theta, nullspace_projector
 from testbed.physics.mujoco_plant import MujocoPlant
 from testbed.physics.nominal import paper_nominal
 from testbed.physics.plant import EngineUnavailable
@@ -123,10 +123,10 @@ def planner_benchmark(duration: float = 200.0, naive_states: int = 20, passes: i
 
 def plan_breakdown(states: list, passes: int = 2000) -> dict:
     """Where one plan's time goes [us], medians over ``passes`` repeats of one state halfway
-    through ``states`` (the planner warm, as in a run): the whole ``plan`` call, the SVD for the
-    null direction, the test of the guessed Kronecker form of ``P``, and the compiled
-    :func:`testbed.planning.rh_line.plan` (wrapper included); the rest is the planner's Python.
-    Also the Hessian evaluations per plan over ``states`` for each horizon in :data:`HORIZONS`."""
+    through ``states`` (the planner warm, as in a run): the whole ``plan`` call and the
+    compiled :func:`testbed.planning.rh_line.step` in it (wrapper included); the rest is the
+    planner's Python. Also the Hessian evaluations per plan over ``states`` for each horizon
+    in :data:`HORIZONS`."""
     def median_us(fn):
         times = np.empty(passes)
         for i in range(passes):
@@ -141,19 +141,18 @@ def plan_breakdown(states: list, passes: int = 2000) -> dict:
         planner.plan(*state)
     t, theta_hat, P, nu, D = states[k]
     memory = planner.memory()
-    fit = memory[0]
+    (c, G0), previous = memory
 
     def whole():
         planner.restore(memory)
         planner.plan(t, theta_hat, P, nu, D)
 
-    basis, _ = rh_line.null_line_basis(theta_hat)
-    guess = (fit[0], fit[1] + np.outer(nu, nu))
-    warm = planner.warm_start(4)  # n_seq shifted, as the timed plan call uses it
-    out = {"plan_us": median_us(whole), "svd_us": median_us(lambda: rh_line.null_line_basis(theta_hat)),
-           "kron_guess_test_us": median_us(lambda: planner.kron.fit(P, guess)),
-           "kernel_us": median_us(lambda: rh_line.plan(*guess, planner.info_weights, basis, nu, D, planner.dT, planner.rho(t),
-                                                       np.trace(P), warm, 10, planner.newton_tol, planner.max_iter))}
+    basis, G, n_seq = np.empty((4, 4)), np.empty((4, 4)), np.empty((10, 4))
+    args = (np.ascontiguousarray(theta_hat), np.ascontiguousarray(P), np.ascontiguousarray(nu),
+            np.ascontiguousarray(D), c, G0, rh_line.FIT_PREVIOUS, previous, True, False, planner.info_weights,
+            planner.kron.W, planner.kron.rtol, PROJECTOR_CLOSED_FORM_MIN, planner.dT, planner.rho(t),
+            planner.newton_tol, planner.max_iter, basis, G, n_seq)
+    out = {"plan_us": median_us(whole), "kernel_step_us": median_us(lambda: rh_line.step(*args))}
     hessian_evaluations = {}
     for N in HORIZONS:
         planner = make_case3_planner(N)

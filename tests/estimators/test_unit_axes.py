@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 from scipy.optimize import minimize
 
-from estimators.unit_axes import normalised_axes, project_unit_axes
+from estimators.unit_axes import _tangent_bases, normalised_axes, project_unit_axes
 
 
 def anisotropic_problem(seed):
@@ -14,6 +14,17 @@ def anisotropic_problem(seed):
     Q = np.linalg.qr(rng.normal(size=(12, 12)))[0]
     P = (Q * np.logspace(-5, 0, 12)) @ Q.T
     return theta_hat, 0.5 * (P + P.T)
+
+
+def test_tangent_bases_are_orthonormal_and_normal_to_each_axis():
+    """Every sign of the third component, the poles included (where a reflection built on the
+    wrong side would cancel)."""
+    A = np.random.default_rng(3).normal(size=(50, 3))
+    A[:4] = [[0.0, 0.0, 1.0], [0.0, 0.0, -1.0], [1.0, 0.0, 0.0], [0.0, -1.0, 1e-300]]
+    A /= np.linalg.norm(A, axis=1)[:, None]
+    T = _tangent_bases(A)
+    assert np.abs(np.einsum("nri,nrj->nij", T, T) - np.eye(2)).max() < 1e-15
+    assert np.abs(np.einsum("nr,nri->ni", A, T)).max() < 1e-15
 
 
 def test_normalised_axes_keep_directions():

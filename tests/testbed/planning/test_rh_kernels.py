@@ -12,7 +12,7 @@ from testbed.config import get_scenario
 from testbed.planning import _rh_line_numpy, rh_line
 from testbed.planning.rh_line import solve_newton
 from testbed.run import run
-from tests.testbed.planning.test_rh_line import A, KRON, line_case, rel
+from tests.testbed.planning.test_rh_line import A, KRON, call_step, line_case, rel, step_case
 
 try:
     from testbed.planning import _rh_line as compiled
@@ -48,6 +48,26 @@ def test_numpy_kernel_equals_the_compiled_one(seed):
     assert sol_n[2:] == sol_c[2:]  # iterations, converged
     for (s_c, J_c, it_c, ok_c), (s_n, J_n, it_n, ok_n) in ((warm_c, warm_n), (cold_c, cold_n)):
         assert rel(s_n, s_c) <= 1e-9 and J_n == pytest.approx(J_c, rel=1e-12) and (it_n, ok_n) == (it_c, ok_c)
+
+
+@needs_compiled
+@pytest.mark.parametrize("seed", [40, 41])
+def test_both_kernels_take_the_same_step(seed):
+    """rh_line.step: the same outcome for each fit mode, the same basis to 1e-14 and plan to 1e-9 relative."""
+    P, (c, G), theta, nu, D, previous = step_case(seed)
+    cases = ((c, G, rh_line.FIT_GIVEN, previous), (c, G - np.outer(nu, nu), rh_line.FIT_PREVIOUS, previous),
+             (c, 0.5 * G, rh_line.FIT_PREVIOUS, previous), (c, G, rh_line.FIT_GIVEN, None))
+    for case in cases:
+        out = {}
+        for name, module in KERNELS.items():
+            rh_line.kernel = module
+            out[name] = call_step(theta, P, nu, D, *case)
+        (status_c, J_c, it_c, basis_c, G_c, n_c), (status_n, J_n, it_n, basis_n, G_n, n_n) = out["c"], out["numpy"]
+        assert (status_c, it_c) == (status_n, it_n)
+        np.testing.assert_allclose(basis_n, basis_c, atol=1e-14)
+        np.testing.assert_allclose(G_n, G_c, rtol=1e-14)
+        if status_c == rh_line.PLANNED:
+            assert rel(n_n, n_c) <= 1e-9 and J_n == pytest.approx(J_c, rel=1e-12)
 
 
 @needs_compiled

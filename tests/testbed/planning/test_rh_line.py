@@ -181,3 +181,76 @@ def test_line_problem_is_for_four_wheels():
     with pytest.raises(ValueError, match="four wheels"):
         LineProblem(3.0, np.eye(5), A, np.eye(5), np.ones((10, 5)), 0.0, 0.0, 1.0, 0.1, 1.0)
 
+
+
+def step_case(seed):
+    """A filter's P after 20 updates, its fit, a perturbed estimate, rates, command and a previous solution."""
+    rng = np.random.default_rng(seed)
+    nus = rng.normal(0.0, 30.0, (21, 4))
+    P = predict_covariance_joseph(P0, nus, R, I_W)[-1]
+    theta = THETA0 + rng.normal(0.0, 0.05, 12)
+    return P, KRON.fit(P), theta, nus[-1], np.array([0.0, 1.0, 0.7, 0.0]), rng.normal(0.0, 0.5, (10, 4))
+
+
+def call_step(theta, P, nu, D, c, G, fit_mode, previous, has_basis=False, basis=None):
+    basis = np.zeros((4, 4)) if basis is None else basis
+    G_out, n_seq = np.zeros((4, 4)), np.zeros((10, 4))
+    has_previous = previous is not None
+    previous = previous if has_previous else n_seq  # any array of the shape: not read
+    status, J, n_iter = rh_line.step(theta, P, nu, D, c, G, fit_mode, previous, has_previous, has_basis, A, KRON.W,
+                                     KRON.rtol, 1e-2, 1.0, 0.2, 1e-3, 200, basis, G_out, n_seq)
+    return status, J, n_iter, basis, G_out, n_seq
+
+
+@pytest.mark.parametrize("seed", [31, 32])
+def test_step_is_the_closed_form_basis_the_fit_and_the_plan(seed):
+    """rh_line.step: its basis is orthonormal with g g^T the null-space projector; with the fit
+    given, it is rh_line.plan on that basis from the previous solution shifted by one step
+    (last step repeated), and n_seq = s g^T."""
+    P, (c, G), theta, nu, D, previous = step_case(seed)
+    status, J, n_iter, basis, G_out, n_seq = call_step(theta, P, nu, D, c, G, rh_line.FIT_GIVEN, previous)
+    assert status == rh_line.PLANNED and n_iter >= 1
+    np.testing.assert_allclose(basis.T @ basis, np.eye(4), atol=1e-14)
+    g = basis[:, 3]
+    np.testing.assert_allclose(np.outer(g, g), nullspace_projector(axes_from_theta(theta)), atol=1e-14)
+    np.testing.assert_array_equal(G_out, G)
+    shifted = np.concatenate([previous[1:], previous[-1:]])
+    s, cost, iters, converged = rh_line.plan(c, G, A, basis, nu, D, 1.0, 0.2, np.trace(P), shifted, 10, 1e-3, 200)
+    assert converged and iters == n_iter and J == pytest.approx(cost, rel=1e-13)
+    np.testing.assert_allclose(n_seq, np.outer(s, g), rtol=1e-13, atol=1e-15)
+
+
+def test_step_tests_the_guess_and_asks_for_a_fit_where_it_fails():
+    P, (c, G), theta, nu, D, previous = step_case(33)
+    given = call_step(theta, P, nu, D, c, G, rh_line.FIT_GIVEN, previous)
+    # The last fit one update before: accepted, the same plan.
+    guessed = call_step(theta, P, nu, D, c, G - np.outer(nu, nu), rh_line.FIT_PREVIOUS, previous)
+    assert guessed[0] == rh_line.PLANNED
+    np.testing.assert_allclose(guessed[4], G, rtol=1e-12)
+    np.testing.assert_allclose(guessed[5], given[5], rtol=1e-9, atol=1e-15)
+    # A guess that is not P's form: rejected, nothing planned, G_out the guess.
+    status, J, n_iter, basis, G_out, n_seq = call_step(theta, P, nu, D, c, 0.5 * G, rh_line.FIT_PREVIOUS, previous)
+    assert (status, n_iter) == (rh_line.NEEDS_FIT, 0) and np.isnan(J) and not n_seq.any()
+    np.testing.assert_array_equal(G_out, 0.5 * G + np.outer(nu, nu))
+    assert call_step(theta, P, nu, D, c, G, rh_line.FIT_NONE, previous)[0] == rh_line.NEEDS_FIT
+    # No previous solution: the cold start of rh_line.plan.
+    cold = call_step(theta, P, nu, D, c, G, rh_line.FIT_GIVEN, None)
+    s, cost, iters, _ = rh_line.plan(c, G, A, cold[3], nu, D, 1.0, 0.2, np.trace(P), None, 10, 1e-3, 200)
+    assert cold[0] == rh_line.PLANNED and cold[2] == iters
+    np.testing.assert_allclose(cold[5], np.outer(s, cold[3][:, 3]), rtol=1e-13, atol=1e-15)
+
+
+def test_step_leaves_nearly_coplanar_or_non_finite_axes_to_the_svd():
+    P, (c, G), theta, nu, D, previous = step_case(34)
+    coplanar = theta.copy()
+    coplanar[2::3] = 1e-4  # s_3 / s_1 ~ 1e-4, below the closed form's margin
+    for bad in (coplanar, np.full(12, np.nan), np.full(12, np.inf)):
+        status, J, n_iter, basis, _, _ = call_step(bad, P, nu, D, c, G, rh_line.FIT_GIVEN, previous)
+        assert (status, n_iter) == (rh_line.NO_CLOSED_FORM, 0) and not basis.any()
+    # Given a basis (the SVD's), it plans on it.
+    svd_basis = null_line_basis(coplanar)[0]
+    status, _, _, basis, _, n_seq = call_step(coplanar, P, nu, D, c, G, rh_line.FIT_GIVEN, previous, True,
+                                              svd_basis.copy())
+    assert status == rh_line.PLANNED
+    np.testing.assert_array_equal(basis, svd_basis)
+    assert np.abs(n_seq @ null_line_basis(coplanar)[0][:, :3]).max() < 1e-12 * np.abs(n_seq).max()
