@@ -4,13 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from estimators.regressor import SYMMETRY_RTOL, as_spin_inertia
+from estimators.regressor import SYMMETRY_RTOL, all_finite, as_spin_inertia
 
 
 def as_inertia(J_B: np.ndarray) -> np.ndarray:
     """Return ``J_B`` as a finite (3, 3) float array, or raise ValueError."""
     J_B = np.asarray(J_B, dtype=float)
-    if J_B.shape != (3, 3) or not np.isfinite(J_B).all():
+    if J_B.shape != (3, 3) or not all_finite(J_B):
         raise ValueError(f"J_B must be a finite (3, 3) inertia matrix [kg m^2], got shape {J_B.shape}")
     return J_B
 
@@ -18,7 +18,7 @@ def as_inertia(J_B: np.ndarray) -> np.ndarray:
 def as_measurement(y: np.ndarray) -> np.ndarray:
     """Return ``y`` (eq. 8) as a finite (3,) float array [N m s], or raise ValueError."""
     y = np.asarray(y, dtype=float)
-    if y.shape != (3,) or not np.isfinite(y).all():
+    if y.shape != (3,) or not all_finite(y):
         raise ValueError(f"y must be a finite (3,) measurement [N m s], got {y!r}")
     return y
 

@@ -24,6 +24,14 @@ import numpy as np
 SYMMETRY_RTOL = 1e-10  # asymmetry allowed in a covariance, relative to its largest entry
 
 
+def all_finite(x: np.ndarray) -> bool:
+    """Whether every entry of the float array ``x`` is finite. A finite ``x . x`` proves it (a
+    NaN or inf entry makes it NaN or inf, and BLAS raises no floating-point warning); only where
+    it is not (or overflowed, entries beyond ~1e154) does the entrywise test decide, which
+    costs twice as much on the small arrays checked every control step."""
+    return math.isfinite(np.vdot(x, x)) or bool(np.isfinite(x).all())
+
+
 def require_positive(name: str, value: float) -> float:
     """Return ``value`` as a float, or raise ValueError unless it is finite and > 0."""
     if type(value) is float and 0.0 < value < math.inf:  # the common case, in ~0.1 us (NaN fails it)
@@ -42,7 +50,7 @@ def as_wheel_rates(nu: np.ndarray, name: str = "nu") -> np.ndarray:
     nu = np.asarray(nu, dtype=float)
     if nu.ndim != 1 or nu.size == 0:
         raise ValueError(f"{name} must be a 1-D array of n >= 1 wheel rates [rad/s], got shape {nu.shape}")
-    if not np.isfinite(nu).all():
+    if not all_finite(nu):
         raise ValueError(f"{name} contains NaN or inf: {nu}")
     return nu
 
@@ -56,7 +64,7 @@ def as_theta(theta: np.ndarray, n_wheels: int | None = None, name: str = "theta"
     n = theta.size // 3 if n_wheels is None else n_wheels
     if theta.shape != (3 * n,) or n == 0:
         raise ValueError(f"{name} must have shape (3n,) for n >= 1 wheels (n = {n}), got shape {theta.shape}")
-    if not np.isfinite(theta).all():
+    if not all_finite(theta):
         raise ValueError(f"{name} contains NaN or inf")
     return theta
 
@@ -67,7 +75,7 @@ def as_spin_inertia(I_w, n_wheels: int | None = None) -> float | np.ndarray:
     Every entry must be finite and > 0 [kg m^2]; with ``n_wheels`` given, an array must have
     that many entries. Raise ValueError otherwise.
     """
-    if np.ndim(I_w) == 0:
+    if type(I_w) is float or np.ndim(I_w) == 0:  # the first test is the fast one
         return require_positive("I_w", I_w)
     try:
         a = np.array(I_w, dtype=float)

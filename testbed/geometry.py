@@ -97,12 +97,13 @@ def nullspace_projector(G_B: np.ndarray, inertia_scale: float | np.ndarray = 1.0
     """
     G_B = np.asarray(G_B, dtype=float)
     n = G_B.shape[1]
-    A = G_B if np.ndim(inertia_scale) == 0 else G_B * np.asarray(inertia_scale, dtype=float)
+    scalar = isinstance(inertia_scale, (float, int)) or np.ndim(inertia_scale) == 0  # the first test is the fast one
+    A = G_B if scalar else G_B * np.asarray(inertia_scale, dtype=float)
     if n >= 4 and A.shape[0] == 3:
         if n == 4:
             g = unit_null_vector(A)
             if g is not None:
-                return np.outer(g, g)  # exactly symmetric
+                return g[:, None] * g  # exactly symmetric
         else:
             margin = _closed_form_margin(A)
             M = A @ A.T
@@ -139,19 +140,28 @@ def _closed_form_margin(A: np.ndarray, minimum: float = PROJECTOR_CLOSED_FORM_MI
 def unit_null_vector(A: np.ndarray, minimum: float = PROJECTOR_CLOSED_FORM_MIN) -> np.ndarray | None:
     """The unit null vector (4,) of a (3, 4) ``A`` from :func:`null_vector`, or None where ``A`` is
     too near a lower rank for the closed form (the margin of :func:`nullspace_projector`, for
-    ``s_3 / s_1 >= minimum``)."""
-    g = null_vector(A)
-    gg = float(g @ g)  # det(A A^T) (Cauchy-Binet)
-    return g / math.sqrt(gg) if gg > _closed_form_margin(A, minimum) else None
+    ``s_3 / s_1 >= minimum``). In scalar arithmetic: it runs once per control step."""
+    columns = np.asarray(A, dtype=float).T.tolist()
+    g = _minors(*columns)
+    gg = _dot(g[:3], g[:3]) + g[3] * g[3]  # det(A A^T) (Cauchy-Binet)
+    AA = sum(_dot(a, a) for a in columns)  # |A|_F^2
+    if not gg > minimum**2 * AA**3 / 4.0:  # the margin of _closed_form_margin; False for NaN
+        return None
+    norm = math.sqrt(gg)
+    return np.array([g[0] / norm, g[1] / norm, g[2] / norm, g[3] / norm])
 
 
 def null_vector(A: np.ndarray) -> np.ndarray:
     """The signed 3 x 3 minors ``g`` (4,) of a (3, 4) ``A``, ``g_i = (-1)^i det(A without column i)``:
     the generalised cross product, ``A g = 0`` (Cramer's rule) and ``|g|^2 = det(A A^T)``
     (Cauchy-Binet), so ``g`` spans the null space of a rank-3 ``A`` and is 0 for a lower rank."""
-    a0, a1, a2, a3 = np.asarray(A, dtype=float).T.tolist()
+    return np.array(_minors(*np.asarray(A, dtype=float).T.tolist()))
+
+
+def _minors(a0, a1, a2, a3) -> tuple[float, float, float, float]:
+    """:func:`null_vector` of the columns ``a0 .. a3`` (3-sequences of floats)."""
     c23, c01 = _cross(a2, a3), _cross(a0, a1)
-    return np.array([_dot(a1, c23), -_dot(a0, c23), _dot(c01, a3), -_dot(c01, a2)])
+    return _dot(a1, c23), -_dot(a0, c23), _dot(c01, a3), -_dot(c01, a2)
 
 
 def principal_moments(J: np.ndarray) -> np.ndarray:

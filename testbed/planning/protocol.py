@@ -17,6 +17,8 @@ from typing import Protocol
 
 import numpy as np
 
+from estimators.regressor import all_finite
+
 
 class Planner(Protocol):
     """What the loop calls: see the module docstring."""
@@ -32,7 +34,7 @@ class Planner(Protocol):
 
 def as_command(D: np.ndarray, n_wheels: int) -> np.ndarray:
     D = np.asarray(D, dtype=float)
-    if D.shape != (n_wheels,) or not np.all(np.isfinite(D)):
+    if D.shape != (n_wheels,) or not all_finite(D):
         raise ValueError(f"D must be a finite ({n_wheels},) wheel acceleration command [rad/s^2], got shape {D.shape}")
     return D
 

@@ -30,7 +30,7 @@ from estimators.consistency import nees
 from estimators.identifiability import cumulative_gram, weakest_information
 from estimators.measurement import measurement
 from estimators.protocol import Estimator, UpdateContext
-from estimators.regressor import spin_inertia_scale
+from estimators.regressor import all_finite, spin_inertia_scale
 from estimators.unit_axes import project_unit_axes
 from testbed.config import Scenario
 from testbed.geometry import axes_from_theta, axis_angles_deg, nullspace_projector, quat_to_dcm, theta_from_axes
@@ -46,13 +46,13 @@ NUMERICAL_FAILURES = (ArithmeticError, np.linalg.LinAlgError)
 
 def _plan_or_reason(planner: Planner, t, theta_hat, P, nu, D) -> tuple[np.ndarray | None, str]:
     """The planner's excitation, or None and why, when it failed numerically or returned something non-finite."""
-    if not (np.isfinite(theta_hat).all() and (P is None or np.isfinite(P).all())):
+    if not (all_finite(theta_hat) and (P is None or all_finite(P))):
         return None, "the estimate or its covariance is not finite"
     try:
         n = np.asarray(planner.plan(t, theta_hat, P, nu, D), dtype=float)
     except NUMERICAL_FAILURES as e:
         return None, f"raised {type(e).__name__}: {e}"
-    if n.shape == nu.shape and np.isfinite(n).all():
+    if n.shape == nu.shape and all_finite(n):
         return n, ""
     return None, f"returned {n!r}"
 

@@ -1,7 +1,9 @@
+import warnings
+
 import numpy as np
 import pytest
 
-from estimators.regressor import as_covariance, momentum_from_theta, regressor, require_positive
+from estimators.regressor import all_finite, as_covariance, momentum_from_theta, regressor, require_positive
 
 I_W = 1e-3  # the paper's wheel spin inertia [kg m^2]
 
@@ -47,3 +49,14 @@ def test_momentum_is_sum_of_wheel_momenta_along_axes():
 def test_bad_arguments_are_refused_by_name(call, match):
     with pytest.raises(ValueError, match=match):
         call()
+
+
+def test_all_finite_is_the_entrywise_test_without_warnings():
+    """Including the entries whose square overflows, where the fast test cannot decide."""
+    cases = [[1.0, 2.0], [1.0, np.nan], [np.inf, -np.inf], [1e308, 1e308], [1e308, np.inf], [1e200, 1.0],
+             [-np.inf], np.eye(3), np.full((2, 2), np.nan)]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        for case in cases:
+            x = np.array(case, dtype=float)
+            assert all_finite(x) == bool(np.isfinite(x).all()), case

@@ -1,3 +1,4 @@
+import re
 from pathlib import Path
 
 import mujoco
@@ -54,21 +55,37 @@ def test_variants_from_configuration(n, seed):
     assert np.abs(composite_inertia_from_bodies(model) - J).max() <= REL * moments.max()
 
 
+NUMBER = re.compile(r"-?\d+(?:\.\d*)?(?:[eE][-+]?\d+)?")
+
+
+def same_mjcf(a: str, b: str, rtol: float = 1e-13) -> bool:
+    """The same MJCF text, its numbers equal to ``rtol`` relative: the body frames come from an
+    eigendecomposition of the configured inertia, whose last bits differ between LAPACK builds
+    and CPUs (the shipped file was written on one machine, the test may run on another)."""
+    text_a, text_b = NUMBER.split(a), NUMBER.split(b)
+    if text_a != text_b:
+        return False
+    x, y = (np.array([float(v) for v in NUMBER.findall(t)]) for t in (a, b))
+    return x.shape == y.shape and bool(np.all(np.abs(x - y) <= rtol * np.maximum(np.abs(y), 1.0)))
+
+
 @pytest.mark.parametrize("name", list(PRESETS))
 def test_shipped_mjcf_is_current_full_precision_and_steps_without_warnings(name, tmp_path):
     shipped = MODELS_DIR / f"{name}_spacecraft.xml"
     fresh = tmp_path / "fresh.xml"
     export_model(PRESETS[name], fresh)
-    assert shipped.read_text() == fresh.read_text(), "regenerate with: testbed export-model NAME models/NAME_spacecraft.xml"
+    assert same_mjcf(shipped.read_text(), fresh.read_text()), \
+        "regenerate with: testbed export-model NAME models/NAME_spacecraft.xml"
     model = compile_mjcf(shipped)
     # Full precision: the file's J is the configuration's to round-off (6 digits would give ~1e-6).
     J = PRESETS[name].J_B_array
     assert np.abs(locked_inertia(model) - J).max() <= REL * np.abs(J).max()
     assert np.abs(composite_inertia_from_bodies(model) - J).max() <= REL * np.abs(J).max()
-    # The truth compiled from the file is the one built from the configuration, bit for bit.
-    built = build_model(PRESETS[name])
+    # The truth compiled from a file exported here is the one built from the configuration, bit for bit.
+    built, exported = build_model(PRESETS[name]), compile_mjcf(fresh)
     for field in ("body_pos", "body_quat", "body_ipos", "body_iquat", "body_inertia", "body_mass", "jnt_axis"):
-        assert np.array_equal(getattr(model, field), getattr(built, field)), field
+        assert np.array_equal(getattr(exported, field), getattr(built, field)), field
+        np.testing.assert_allclose(getattr(model, field), getattr(built, field), rtol=1e-13, atol=1e-15)
     data = mujoco.MjData(model)
     data.qvel[6:] = [50.0, -80.0, 120.0, 10.0]
     data.ctrl[:] = [0.01, -0.02, 0.005, 0.0]
