@@ -126,10 +126,13 @@ def repaired_covariance(P: np.ndarray, min_eigenvalue: float = 1e-15) -> np.ndar
     """
     m = P.shape[0]
     skew_max = float((P - P.T).max())  # P - P^T is antisymmetric: its max is its largest |entry|
-    asymmetric = skew_max > 1e-12 * float(np.abs(P).max())
+    # The largest |entry| of a positive semi-definite P is on its diagonal; a P that is not
+    # (a diagonal below its largest entry, even negative) is repaired whichever branch it takes.
+    diagonal = P.diagonal()
+    asymmetric = skew_max > 1e-12 * float(diagonal.max())
     if not asymmetric:
         shifted = P.copy()
-        shifted.ravel()[:: m + 1] -= max(min_eigenvalue, PD_MARGIN) * float(P.trace()) + 0.5 * m * skew_max
+        shifted.ravel()[:: m + 1] -= max(min_eigenvalue, PD_MARGIN) * float(diagonal.sum()) + 0.5 * m * skew_max
         if not lapack.dpotrf(shifted.T, overwrite_a=1)[1]:  # the transpose: Fortran order, no copy
             return None
     w, V = np.linalg.eigh(0.5 * (P + P.T))
