@@ -141,10 +141,10 @@ def unit_null_vector(A: np.ndarray, minimum: float = PROJECTOR_CLOSED_FORM_MIN) 
     """The unit null vector (4,) of a (3, 4) ``A`` from :func:`null_vector`, or None where ``A`` is
     too near a lower rank for the closed form (the margin of :func:`nullspace_projector`, for
     ``s_3 / s_1 >= minimum``). In scalar arithmetic: it runs once per control step."""
-    columns = np.asarray(A, dtype=float).T.tolist()
-    g = _minors(*columns)
-    gg = _dot(g[:3], g[:3]) + g[3] * g[3]  # det(A A^T) (Cauchy-Binet)
-    AA = sum(_dot(a, a) for a in columns)  # |A|_F^2
+    a0, a1, a2, a3 = np.asarray(A, dtype=float).T.tolist()
+    g = _minors(a0, a1, a2, a3)
+    gg = _dot(g, g) + g[3] * g[3]  # det(A A^T) (Cauchy-Binet); _dot takes the first three
+    AA = _dot(a0, a0) + _dot(a1, a1) + _dot(a2, a2) + _dot(a3, a3)  # |A|_F^2
     if not gg > minimum**2 * AA**3 / 4.0:  # the margin of _closed_form_margin; False for NaN
         return None
     norm = math.sqrt(gg)

@@ -5,7 +5,9 @@ With four wheels the estimated null space is one direction ``g``, the optimal ex
 (:class:`LineProblem`). The plan is then ``Nc`` scalars, solved by damped Newton
 (:func:`solve_newton`) on an exact gradient and Hessian. Cost, derivatives and the solver are
 C (``testbed/planning/_rh_line.c``, built by ``pip install``): the arithmetic is a few dozen
-numbers per step, so in NumPy the per-call overhead of many small calls dominates. Where the
+numbers per step, so in NumPy the per-call overhead of many small calls dominates. So is the
+planner's whole call on this path (:func:`step`: the null direction, the test of the
+covariance's form, the warm start and the plan). Where the
 kernel could not be built (no C compiler or Python headers at install time) the same
 mathematics runs in NumPy (``testbed/planning/_rh_line_numpy.py``), with a warning on first use;
 ``TESTBED_RH_KERNEL=numpy`` forces that path, ``TESTBED_RH_KERNEL=c`` insists on the kernel.
