@@ -71,8 +71,8 @@ class _Fallback:
     def __getattr__(self, name):
         if not self._warned:
             self._warned = True
-            warnings.warn(f"{self._reason}: RH-NME plans in NumPy, about 15 times slower per plan "
-                          f"(~0.5 ms instead of ~0.03 ms); `pip install -e .` with a C compiler builds it",
+            warnings.warn(f"{self._reason}: RH-NME plans in NumPy, about 60 times slower per plan "
+                          f"(~0.9 ms instead of ~0.015 ms); `pip install -e .` with a C compiler builds it",
                           RuntimeWarning, stacklevel=3)
         return getattr(_rh_line_numpy, name)
 
