@@ -141,7 +141,7 @@ def plan_breakdown(states: list, passes: int = 2000) -> dict:
         planner.plan(*state)
     t, theta_hat, P, nu, D = states[k]
     memory = planner.memory()
-    (c, G0), previous = memory
+    (c, G0), previous, _ = memory
 
     def whole():
         planner.restore(memory)

@@ -190,9 +190,11 @@ class RecedingHorizon:
     information : {"filter", "rates"}
         Where the Newton path takes the information ``P^-1 = c I + I_w^2 G kron R^-1`` from:
         ``"filter"`` (the paper's: fitted to the filter's ``P`` every call, L-BFGS-B where it
-        does not fit) or ``"rates"``: fitted once, then kept up to date from the rates the
-        planner is given (``G += nu nu^T`` per call) where the filter's ``P`` no longer has
-        that exact form, as with an estimator whose samples each carry their own ``R``
+        does not fit) or ``"rates"``: fitted to the filter's ``P`` while it has that form,
+        then, from the first call where it does not, kept up to date from the rates the
+        planner is given (``G += nu nu^T`` per call, no more fits: the form, once lost, does
+        not come back where samples carry their own ``R``), as with an estimator whose samples
+        each carry their own ``R``
         (:class:`estimators.rate_filtered_rls.RateFilteredRLS`, where the per-sample part of
         ``R`` falls as 1/k).
     max_norm : float
@@ -262,15 +264,16 @@ class RecedingHorizon:
 
     def memory(self) -> tuple:
         """What the planner carries from one call to the next (last fit of P, last solution)."""
-        return self._fit, self._n_seq
+        return self._fit, self._n_seq, self._form_lost
 
     def restore(self, memory: tuple) -> None:
         """Return to a :meth:`memory`, to replay one call exactly (benchmarks)."""
-        self._fit, self._n_seq = memory
+        self._fit, self._n_seq, self._form_lost = memory
 
     def reset(self) -> None:
         self._n_seq: np.ndarray | None = None
         self._fit: tuple[float, np.ndarray] | None = None  # (c, G0) of the last Newton-path call
+        self._form_lost = False  # information "rates": the filter's P has lost the Kronecker form
         self.last_result_: PlanResult | None = None
 
     def check_arguments(self, theta_hat, P, nu, D) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -344,13 +347,15 @@ class RecedingHorizon:
         theta_hat, P, nu, D = np.ascontiguousarray(theta_hat, dtype=float), np.ascontiguousarray(P, dtype=float), \
             np.ascontiguousarray(nu, dtype=float), np.ascontiguousarray(D, dtype=float)
         if not (nu.shape == (4,) and theta_hat.shape == (12,) and D.shape == (4,) and P.shape == (12, 12)):
-            self._fit = None
+            self._fit, self._form_lost = None, False
             return None
         basis, G, n_seq = np.empty((4, 4)), np.empty((4, 4)), np.empty((self.horizon, 4))
         previous = self._n_seq
         has_previous = previous is not None and previous.shape == n_seq.shape
         if self._fit is None:
             fit_mode, c, G0 = rh_line.FIT_NONE, 0.0, G
+        elif self._form_lost:  # kept up to date from the rates alone
+            fit_mode, c, G0 = rh_line.FIT_GIVEN, self._fit[0], self._fit[1] + nu[:, None] * nu
         else:
             fit_mode, (c, G0) = rh_line.FIT_PREVIOUS, self._fit
         has_basis, rho = False, self.rho(t)
@@ -362,15 +367,15 @@ class RecedingHorizon:
             if status == rh_line.NO_CLOSED_FORM:  # nearly coplanar axes, NaN or inf: the SVD decides
                 svd_basis, is_line = rh_line.null_line_basis(theta_hat)
                 if not is_line:
-                    self._fit = None
+                    self._fit, self._form_lost = None, False
                     return None
                 basis[:], has_basis = svd_basis, True
             elif status == rh_line.NEEDS_FIT:
                 fit = self.kron.fit(P)
                 if fit is None and fit_mode == rh_line.FIT_PREVIOUS and self.information == "rates":
-                    fit = (c, G.copy())  # the rejected guess: the last fit plus this update
+                    fit, self._form_lost = (c, G.copy()), True  # the rejected guess: the last fit plus this update
                 if fit is None:
-                    self._fit = None
+                    self._fit, self._form_lost = None, False
                     return None
                 fit_mode, (c, G0), has_basis = rh_line.FIT_GIVEN, fit, True
             else:

@@ -330,3 +330,33 @@ def test_rh_saturates_its_first_move_to_max_norm_keeping_its_direction():
     np.testing.assert_array_equal(loose, free)  # within the limit: untouched
     with pytest.raises(ValueError, match="max_norm"):
         RecedingHorizon(I_W, R, max_norm=0.0)
+
+
+def test_rates_information_fits_while_the_form_holds_then_follows_the_rates(monkeypatch):
+    """information="rates": the filter's P is fitted (and the guess G + nu nu^T tested) while it
+    has the Kronecker form; from the first call where it has not, no more fits, and G is the
+    last fit plus the rates given since. information="filter" leaves those calls to L-BFGS-B."""
+    from estimators.covariance import KronInformation
+
+    fits = []
+    fit = KronInformation.fit
+    monkeypatch.setattr(KronInformation, "fit", lambda self, *a: fits.append(1) or fit(self, *a))
+    P, nu = paper_state()
+    broken = P.copy()
+    broken[:3, :3] *= 1.1  # still a covariance, no longer c I + I_w^2 G kron R^-1
+    rates = [nu + k * D for k in range(1, 5)]
+    for information, expected in (("rates", "newton"), ("filter", "lbfgs")):
+        planner = RecedingHorizon(I_W, R, horizon=5, information=information)
+        planner.plan(0.0, THETA0, P, nu, D)
+        (c, G0), fits[:] = planner.memory()[0], []
+        planner.plan(1.0, THETA0, P + 0.0, rates[0], D)  # P has not moved: G0 + nu nu^T is rejected, refitted
+        assert len(fits) == 1 and planner.last_result_.solver == "newton"
+        np.testing.assert_allclose(planner.memory()[0][1], G0, rtol=1e-9)
+        for k, rate in enumerate(rates[1:], start=2):
+            planner.plan(float(k), THETA0, broken, rate, D)
+            assert planner.last_result_.solver == expected
+        if information == "rates":
+            assert len(fits) == 2  # the one that found the form lost, none after
+            c_end, G_end = planner.memory()[0]
+            assert c_end == c
+            np.testing.assert_allclose(G_end, G0 + sum(np.outer(r, r) for r in rates[1:]), rtol=1e-12)
