@@ -327,7 +327,7 @@ def benchmark(duration: float = 5000.0, repeat: int = 1, crosscheck_duration: fl
     return out
 
 
-TARGETS = {  # the performance targets: (key, limit, "<=" or ">=")
+TARGETS = {  # the performance targets: key -> (limit, "<=" or ">=")
     "rh_step_ms": (0.1, "<="), "rh_speedup": (50.0, ">="), "rh_cost_rel_diff": (1e-6, "<="),
     "case3_over_floor": (2.0, "<="), "case3_peak_rss_mb": (500.0, "<="), "case3_over_basilisk": (0.3, "<="),
     "loop_overhead_ms": (0.15, "<="),

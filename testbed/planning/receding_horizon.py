@@ -192,11 +192,11 @@ class RecedingHorizon:
         ``"filter"`` (the paper's: fitted to the filter's ``P`` every call, L-BFGS-B where it
         does not fit) or ``"rates"``: fitted to the filter's ``P`` while it has that form,
         then, from the first call where it does not, kept up to date from the rates the
-        planner is given (``G += nu nu^T`` per call, no more fits: the form, once lost, does
-        not come back where samples carry their own ``R``), as with an estimator whose samples
-        each carry their own ``R``
+        planner is given (``G += nu nu^T`` per call, with no more fits), for an estimator
+        whose ``P`` loses the form for good: one whose samples each carry their own ``R``
         (:class:`estimators.rate_filtered_rls.RateFilteredRLS`, where the per-sample part of
-        ``R`` falls as 1/k).
+        ``R`` falls as 1/k) or the joint filter of the axes and the rates
+        (:class:`estimators.axes_rates_ekf.AxesRatesEKF`).
     max_norm : float
         Largest ``|n(t|t)|`` returned [rad/s^2] (inf: no limit, the paper's): the first move
         is scaled down to it, its direction kept; the later moves of the horizon are planned
