@@ -254,20 +254,27 @@ def replay_truth(scn: Scenario, commands: list, final: RunResult) -> tuple[float
     return wall, exact
 
 
-def loop_overhead(name: str = CASE3, duration: float = 5000.0) -> dict:
+def loop_overhead(name: str = CASE3, duration: float = 5000.0, repeat: int = 1) -> dict:
     """The loop's own time per control step [ms]: a whole run of scenario ``name`` (no recording)
-    minus the same run's truth alone (:func:`replay_truth`), over its ``N`` control steps.
+    minus the same run's truth alone (:func:`replay_truth`), over its ``N`` control steps; with
+    ``repeat`` runs, the run and the truth of the median one (the list of all in
+    ``loop_overhead_all_ms``).
 
     What remains is the sensors, the estimator, the planner, the series, the summary and the
     Python around them (and the recorder's copy of each command, about a microsecond).
     """
     scn = get_scenario(name).replace(duration=duration)
-    plant = CommandRecorder(make_plant(scn))  # built outside the run: its build is not in the run's time
-    result = run(scn, plant=plant)
-    truth_s, exact = replay_truth(scn, plant.commands, result)
-    wall = result.summary.wall_s
-    return {"loop_scenario": name, "loop_wall_s": wall, "loop_truth_s": truth_s, "loop_replay_exact": exact,
-            "loop_overhead_ms": 1e3 * (wall - truth_s) / scn.control_steps}
+    measured = []
+    for _ in range(repeat):
+        plant = CommandRecorder(make_plant(scn))  # built outside the run: its build is not in the run's time
+        result = run(scn, plant=plant)
+        truth_s, exact = replay_truth(scn, plant.commands, result)
+        wall = result.summary.wall_s
+        measured.append((1e3 * (wall - truth_s) / scn.control_steps, wall, truth_s, exact))
+    ms, wall, truth_s, _ = sorted(measured)[(len(measured) - 1) // 2]
+    return {"loop_scenario": name, "loop_wall_s": wall, "loop_truth_s": truth_s,
+            "loop_replay_exact": all(m[3] for m in measured), "loop_overhead_ms": ms,
+            "loop_overhead_all_ms": [m[0] for m in measured]}
 
 
 def end_to_end(name: str, duration: float, repeat: int, workdir: Path) -> dict:
@@ -318,7 +325,7 @@ def benchmark(duration: float = 5000.0, repeat: int = 1, crosscheck_duration: fl
                physics_floor_s=e2e["floor_s"], case3_over_floor=e2e["ratio"], case3_peak_rss_mb=e2e["peak_rss_mb"],
                case3_duration_s=duration, paper_case3_wall_s=paper["wall_s"], paper_case3_floor_s=paper["floor_s"],
                paper_case3_over_floor=paper["ratio"])
-    out.update(loop_overhead(CASE3, duration))
+    out.update(loop_overhead(CASE3, duration, repeat))
     out["basilisk_truth_s"] = basilisk_truth_seconds(duration)
     out["mujoco_truth_s"] = mujoco_truth_seconds(duration)
     out["case3_over_basilisk"] = None if out["basilisk_truth_s"] is None else out["case3_wall_s"] / out["basilisk_truth_s"]

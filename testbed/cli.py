@@ -742,7 +742,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     b = command("bench", "performance benchmark: RH-NME planner, case-3 run vs the physics floor, scaling", _cmd_bench)
     b.add_argument("--json", action="store_true", help="print one JSON object on stdout")
-    b.add_argument("--repeat", type=_count, default=1, help="end-to-end case-3 runs (median), default 1")
+    b.add_argument("--repeat", type=_count, default=1,
+                   help="end-to-end case-3 runs and loop-overhead runs (median of each), default 1")
     b.add_argument("--quick", action="store_true", help="short durations: checks the benchmark runs, numbers not quotable")
 
     e = command("export-model", "write a spacecraft preset as MJCF", _cmd_export_model)

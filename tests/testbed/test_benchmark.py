@@ -24,10 +24,11 @@ def test_meets_compares_against_each_target_in_its_direction():
 
 
 def test_loop_overhead_is_the_run_less_its_own_truth():
-    out = loop_overhead(CASE3, 40.0)
+    out = loop_overhead(CASE3, 40.0, repeat=3)
     assert out["loop_replay_exact"]  # the replayed truth ends where the run's did, bit for bit
     assert 0.0 < out["loop_truth_s"] < out["loop_wall_s"]
     assert out["loop_overhead_ms"] == pytest.approx(1e3 * (out["loop_wall_s"] - out["loop_truth_s"]) / 40)
+    assert len(out["loop_overhead_all_ms"]) == 3 and out["loop_overhead_ms"] == sorted(out["loop_overhead_all_ms"])[1]
     assert make_plant(get_scenario(CASE3)).dt > make_plant(get_scenario("paper-case3")).dt
 
 
