@@ -105,7 +105,7 @@ def nullspace_projector(G_B: np.ndarray, inertia_scale: float | np.ndarray = 1.0
             if g is not None:
                 return g[:, None] * g  # exactly symmetric
         else:
-            margin = _closed_form_margin(A)
+            margin = _closed_form_margin(float(np.vdot(A, A)))
             M = A @ A.T
             adj = _adjugate3(M)
             det = float(M[0] @ adj[0])
@@ -131,10 +131,10 @@ def _adjugate3(M: np.ndarray) -> np.ndarray:
     return np.array([_cross(m1, m2), _cross(m2, m0), _cross(m0, m1)])
 
 
-def _closed_form_margin(A: np.ndarray, minimum: float = PROJECTOR_CLOSED_FORM_MIN) -> float:
-    """The least ``det(A A^T)`` for which the closed forms apply (:func:`nullspace_projector`):
-    the one that guarantees ``s_3 / s_1 >= minimum``."""
-    return minimum**2 * float(np.vdot(A, A)) ** 3 / 4.0
+def _closed_form_margin(frobenius2: float, minimum: float = PROJECTOR_CLOSED_FORM_MIN) -> float:
+    """The least ``det(A A^T)`` for which the closed forms apply (:func:`nullspace_projector`),
+    from ``|A|_F^2``: the one that guarantees ``s_3 / s_1 >= minimum``."""
+    return minimum**2 * frobenius2**3 / 4.0
 
 
 def unit_null_vector(A: np.ndarray, minimum: float = PROJECTOR_CLOSED_FORM_MIN) -> np.ndarray | None:
@@ -143,9 +143,9 @@ def unit_null_vector(A: np.ndarray, minimum: float = PROJECTOR_CLOSED_FORM_MIN) 
     ``s_3 / s_1 >= minimum``). In scalar arithmetic: it runs once per control step."""
     a0, a1, a2, a3 = np.asarray(A, dtype=float).T.tolist()
     g = _minors(a0, a1, a2, a3)
-    gg = _dot(g, g) + g[3] * g[3]  # det(A A^T) (Cauchy-Binet); _dot takes the first three
-    AA = _dot(a0, a0) + _dot(a1, a1) + _dot(a2, a2) + _dot(a3, a3)  # |A|_F^2
-    if not gg > minimum**2 * AA**3 / 4.0:  # the margin of _closed_form_margin; False for NaN
+    gg = g[0] * g[0] + g[1] * g[1] + g[2] * g[2] + g[3] * g[3]  # det(A A^T) (Cauchy-Binet)
+    frobenius2 = _dot(a0, a0) + _dot(a1, a1) + _dot(a2, a2) + _dot(a3, a3)
+    if not gg > _closed_form_margin(frobenius2, minimum):  # False for NaN
         return None
     norm = math.sqrt(gg)
     return np.array([g[0] / norm, g[1] / norm, g[2] / norm, g[3] / norm])

@@ -86,7 +86,7 @@ def feasible_step(b: np.ndarray, c: np.ndarray, max_change: float, limit: float)
     half = np.sqrt(np.maximum(limit**2 - miss, 0.0) / cc)
     lows, highs = (centre - half).tolist(), (centre + half).tolist()
     low, high = lows[-1], highs[-1]
-    # Python floats and conditional expressions: max() and min() calls would double the cost.
+    # Python floats and plain comparisons: calls of max() and min() would double the cost.
     for j in range(len(lows) - 2, -1, -1):
         lo_j, hi_j = lows[j], highs[j]
         low, high = low - max_change, high + max_change
