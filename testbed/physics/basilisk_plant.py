@@ -75,8 +75,8 @@ def basilisk_problem(cfg: SpacecraftConfig) -> str | None:
     why = triangle_problem(cfg.J_B_array)
     if why is not None:
         return (f"J_B of '{cfg.name}': {why}; Basilisk refuses such a hub inertia "
-                "('not a valid inertia tensor'); use the 'realizable' preset "
-                "(testbed.config.spacecraft.REALIZABLE) or another physical J_B")
+                "('not a valid inertia tensor'); use the 'realizable' spacecraft preset or another "
+                "physical J_B")
     if cfg.wheel_coulomb_friction != 0.0 or cfg.wheel_viscous_friction != 0.0:
         return (f"wheel friction (wheel_coulomb_friction = {cfg.wheel_coulomb_friction}, "
                 f"wheel_viscous_friction = {cfg.wheel_viscous_friction}) must be 0: "
