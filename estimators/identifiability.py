@@ -53,7 +53,18 @@ def wheel_gram(nus: np.ndarray) -> np.ndarray:
 
 
 def cumulative_gram(nus: np.ndarray) -> np.ndarray:
-    """Running Gram matrices ``G_k = sum_{j <= k} nu_j nu_j^T`` for k = 1..K, shape (K, n, n)."""
+    """Running Gram matrices ``G_k = sum_{j <= k} nu_j nu_j^T`` of a rate history.
+
+    Parameters
+    ----------
+    nus : (K, n) array
+        Wheel rates of the samples absorbed [rad/s].
+
+    Returns
+    -------
+    G : (K, n, n) array
+        ``G_k`` for k = 1..K [rad^2/s^2].
+    """
     nus = as_rate_history(nus)
     return np.cumsum(nus[:, :, None] * nus[:, None, :], axis=0)
 
@@ -163,6 +174,11 @@ def information_eigen(G: np.ndarray, R: np.ndarray, I_w: float, prior_precision:
         Wheel spin inertia [kg m^2].
     prior_precision : float
         ``c`` with ``P(0) = I / c`` (the paper: 3), >= 0.
+
+    Returns
+    -------
+    eigen : InformationEigen
+        Eigenvalues ascending, each paired with its wheel direction and bus axis.
     """
     G = _as_gram(G)
     if not np.isfinite(prior_precision) or prior_precision < 0:

@@ -44,8 +44,8 @@ the commands plus the mean offset of the tachometers from it,
 information-weighted with it). Its covariance then keeps shrinking, so any persistent drive
 error eventually exceeds it.
 
-Use with RLS: pass ``nu_`` as the regressor's rates and
-:func:`estimators.measurement.rate_aware_covariance` with ``P_`` as the sample's ``R`` to
+Use with RLS: pass ``nu_hat_`` as the regressor's rates and
+:func:`estimators.measurement.rate_aware_covariance` with ``P_nu_`` as the sample's ``R`` to
 :meth:`estimators.rls.RecursiveLeastSquares.update`. The rate errors of successive samples are
 correlated (the error of the tachometer average that fixes the level of the rates is shared by
 every later sample), which a per-sample ``R`` cannot express: RLS's covariance is then somewhat
@@ -103,10 +103,10 @@ class WheelRateFilter:
 
     Attributes
     ----------
-    nu_ : (n,) array or None
+    nu_hat_ : (n,) array or None
         Current rate estimate [rad/s] (a copy); None before the first sample without a prior.
-    P_ : (n, n) array or None
-        Its error covariance [(rad/s)^2] (a copy); None like ``nu_``.
+    P_nu_ : (n, n) array or None
+        Its error covariance [(rad/s)^2] (a copy); None like ``nu_hat_``.
     n_updates_ : int
         Number of tachometer samples absorbed.
     """
@@ -131,11 +131,11 @@ class WheelRateFilter:
         self.n_updates_ = 0
 
     @property
-    def nu_(self) -> np.ndarray | None:
+    def nu_hat_(self) -> np.ndarray | None:
         return self._kf.x[:, 0].copy() if self._initialized else None
 
     @property
-    def P_(self) -> np.ndarray | None:
+    def P_nu_(self) -> np.ndarray | None:
         return self._kf.P.copy() if self._initialized else None
 
     def predict(self, u: np.ndarray, dt: float) -> None:

@@ -51,7 +51,10 @@ class RateFilteredRLS:
 
     Attributes
     ----------
-    theta_, P_ : the RLS estimate and covariance (copies)
+    theta_ : (3n,) array
+        The RLS estimate of the axes (a copy).
+    P_ : (3n, 3n) array
+        Its covariance (a copy).
     nu_hat_ : (n,) array or None
         The filtered wheel rates after the last update [rad/s] (None before the first).
     P_nu_ : (n, n) array or None
@@ -81,11 +84,11 @@ class RateFilteredRLS:
 
     @property
     def nu_hat_(self) -> np.ndarray | None:
-        return self._rates.nu_
+        return self._rates.nu_hat_
 
     @property
     def P_nu_(self) -> np.ndarray | None:
-        return self._rates.P_
+        return self._rates.P_nu_
 
     def update(self, nu: np.ndarray, y: np.ndarray, dt: float | None = None,
                context: UpdateContext | None = None) -> None:
@@ -95,15 +98,17 @@ class RateFilteredRLS:
         accelerations since the previous absorbed sample, over ``context.elapsed_s`` [s]; both
         are required after the first sample.
         """
-        if self._rates.nu_ is not None:
+        if self._rates.nu_hat_ is not None:
             if context is None or context.nu_cmd_change is None or not context.elapsed_s:
                 raise ValueError("context.nu_cmd_change and context.elapsed_s are required after the first sample")
             self._rates.predict(np.asarray(context.nu_cmd_change, dtype=float) / context.elapsed_s,
                                 context.elapsed_s)
         self._rates.update(nu)
         G_hat = self._rls.theta_.reshape(-1, 3).T
-        R_k = rate_aware_covariance(self.J_B, self.sigma_gyro, self.I_w, G_hat, self._rates.P_)
-        self._rls.update(self._rates.nu_, y, dt, UpdateContext(R=R_k))
+        R_k = rate_aware_covariance(self.J_B, self.sigma_gyro, self.I_w, G_hat, self._rates.P_nu_)
+        self._rls.update(self._rates.nu_hat_, y, dt, UpdateContext(R=R_k))
 
     def repair_covariance(self) -> bool:
+        """Restore a symmetric positive-definite ``P_`` of the RLS after round-off (see
+        :func:`estimators.rls.repaired_covariance`); returns whether anything had to change."""
         return self._rls.repair_covariance()

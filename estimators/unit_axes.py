@@ -34,7 +34,18 @@ PROJECTION_MAX_ITER = 100
 
 
 def normalised_axes(theta: np.ndarray) -> np.ndarray:
-    """``theta`` (3n,) with each axis ``a_i`` scaled to unit length; refuses a zero-length axis."""
+    """Each axis of an estimate scaled to unit length (its direction kept).
+
+    Parameters
+    ----------
+    theta : (3n,) array
+        Stacked axes ``[a_1; ...; a_n]``; none of zero length (ValueError).
+
+    Returns
+    -------
+    theta_unit : (3n,) array
+        ``[a_1 / |a_1|; ...; a_n / |a_n|]``.
+    """
     A = as_theta(theta).reshape(-1, 3)
     norms = np.linalg.norm(A, axis=1)
     if np.any(norms == 0):

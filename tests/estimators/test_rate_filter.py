@@ -23,7 +23,7 @@ def wheel_history(rng, k, dt, drive_error, nu0):
 
 
 def run_filter(f, u, nu_meas, dt, keep=None):
-    """Tachometer sample j then command j, for every j: lists of the k+1 estimates ``nu_`` and ``P_``.
+    """Tachometer sample j then command j, for every j: lists of the k+1 estimates ``nu_hat_`` and ``P_nu_``.
 
     ``keep`` (k+1,) bool: which samples reach the filter (False: a dropout).
     """
@@ -31,8 +31,8 @@ def run_filter(f, u, nu_meas, dt, keep=None):
     for j in range(len(nu_meas)):
         if keep is None or keep[j]:
             f.update(nu_meas[j])
-        nus.append(f.nu_)
-        Ps.append(f.P_)
+        nus.append(f.nu_hat_)
+        Ps.append(f.P_nu_)
         if j < len(u):
             f.predict(u[j], dt[j])
     return nus, Ps
@@ -157,13 +157,13 @@ def test_friction_needs_sigma_drive_from_the_persistent_error_rule(rule, consist
 
 def test_state_is_not_aliased():
     f = WheelRateFilter(2, 1.0, 0.1, np.zeros(2), np.eye(2))
-    f.nu_[:] = 5.0
-    f.P_[:] = 5.0
-    np.testing.assert_array_equal(f.nu_, np.zeros(2))
-    np.testing.assert_array_equal(f.P_, np.eye(2))
+    f.nu_hat_[:] = 5.0
+    f.P_nu_[:] = 5.0
+    np.testing.assert_array_equal(f.nu_hat_, np.zeros(2))
+    np.testing.assert_array_equal(f.P_nu_, np.eye(2))
     f.predict([1.0, 2.0], 0.5)
-    np.testing.assert_allclose(f.nu_, [0.5, 1.0], rtol=0, atol=1e-15)
-    np.testing.assert_allclose(f.P_, (1.0 + 0.05**2) * np.eye(2), rtol=0, atol=1e-15)
+    np.testing.assert_allclose(f.nu_hat_, [0.5, 1.0], rtol=0, atol=1e-15)
+    np.testing.assert_allclose(f.P_nu_, (1.0 + 0.05**2) * np.eye(2), rtol=0, atol=1e-15)
     assert f.n_updates_ == 0
 
 

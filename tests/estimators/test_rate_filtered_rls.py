@@ -62,10 +62,10 @@ def run_seed(seed):
     P_nu_diag = []
     for k in range(K + 1):
         rate_filter.update(nu_meas[k])
-        P_nu = rate_filter.P_
+        P_nu = rate_filter.P_nu_
         P_nu_diag.append(np.diag(P_nu))
         R_k = rate_aware_covariance(J_B, SIGMA_GYRO, I_W, rls.theta_.reshape(4, 3).T, P_nu)
-        rls.update(rate_filter.nu_, ys[k], context=UpdateContext(R=R_k))
+        rls.update(rate_filter.nu_hat_, ys[k], context=UpdateContext(R=R_k))
         if k < K:
             rate_filter.predict(U_CMD[k], DT)
     return nu, nu_meas, ys, rls, np.array(P_nu_diag)
