@@ -44,6 +44,10 @@ class Posterior:
         The estimator's own wheel-rate estimate after the last sample [rad/s], where it has one.
     H_N_hat : (3,) array or None
         The estimated total momentum [N m s] (inertial frame), for an estimator of it.
+    regressor_gram : (n, n) array
+        ``sum nu_reg nu_reg^T`` over the absorbed samples [rad^2/s^2], ``nu_reg`` the rates
+        in the regressor (the estimator's own ``nu_hat_`` where it has one): what the log could
+        teach (:mod:`estimators.identifiability`).
     """
 
     theta_hat: np.ndarray
@@ -53,6 +57,7 @@ class Posterior:
     covariance_repairs: int
     nu_hat: np.ndarray | None
     H_N_hat: np.ndarray | None
+    regressor_gram: np.ndarray
 
     def nees(self, theta_true: np.ndarray) -> float:
         """Normalized estimation error squared of ``theta_hat`` against the true axes.
@@ -119,6 +124,7 @@ class LogIdentification:
         self._absorbed = self._lost = self._repairs = 0
         self._pending_change: np.ndarray | None = None  # carried over lost rows, as a run carries it
         self._pending_s = 0.0
+        self._gram: np.ndarray | None = None
         self.history_rows_: list[int] = []
         self.history_theta_: list[np.ndarray] = []
         self.history_P_diag_: list[np.ndarray] = []
@@ -176,6 +182,8 @@ class LogIdentification:
                        UpdateContext(C_BN=None if C_BN is None else C_BN[j], nu_cmd_change=self._pending_change,
                                      elapsed_s=self._pending_s))
             self._pending_change, self._pending_s = None, 0.0
+            nu_reg = nu[j] if est.nu_hat_ is None else est.nu_hat_
+            self._gram = np.outer(nu_reg, nu_reg) if self._gram is None else self._gram + np.outer(nu_reg, nu_reg)
             self._repairs += bool(est.repair_covariance())
             self._absorbed += 1
             if self.record_every and self._absorbed % self.record_every == 0:
@@ -198,9 +206,11 @@ class LogIdentification:
         """
         est = self.estimator
         nu_hat = est.nu_hat_
+        n = est.theta_.size // 3
         return Posterior(theta_hat=est.theta_, P=est.P_, n_absorbed=self._absorbed, n_lost=self._lost,
                          covariance_repairs=self._repairs, nu_hat=None if nu_hat is None else np.array(nu_hat),
-                         H_N_hat=est.H_N_ if est.estimates_momentum else None)
+                         H_N_hat=est.H_N_ if est.estimates_momentum else None,
+                         regressor_gram=np.zeros((n, n)) if self._gram is None else self._gram.copy())
 
 
 def identify_log(estimator: Estimator, nu: np.ndarray, y: np.ndarray, dt: float | np.ndarray, *,

@@ -16,12 +16,14 @@ ROOT = Path(__file__).resolve().parents[1]
 LAYERS = [
     {"testbed.geometry", "testbed.outputs"},
     {"testbed.config"},
+    {"testbed.telemetry"},
     {"testbed.physics"},
     {"testbed.planning"},
     {"testbed.run"},
     {"testbed.recording"},
     {"testbed.analysis"},
     {"testbed.campaign"},
+    {"testbed.api"},
     {"testbed.cli", "testbed.benchmark", "testbed.__main__"},
 ]
 

@@ -29,6 +29,7 @@ from estimators.identifiability import (excitation_threshold, excited_directions
 from estimators.measurement import measurement_covariance
 from estimators.regressor import spin_inertia_scale
 from testbed.geometry import axes_from_rows, unit_axes
+from testbed.recording.read import flight_model
 from testbed.run.parts import noise_covariance
 
 LEARNED_DATA_TO_PRIOR = 10.0  # data information / prior information for "learned"
@@ -75,10 +76,19 @@ def analyse(nus_true: np.ndarray, nus_regressor: np.ndarray | None, R: np.ndarra
     """
     k = int(np.shape(nus_true)[0])
     G = wheel_gram(nus_true)
+    G_reg = None if nus_regressor is None else wheel_gram(nus_regressor)
+    return analyse_gram(G, G_reg, k, R, I_w, prior_precision, sigma_regressor)
+
+
+def analyse_gram(G: np.ndarray, G_reg: np.ndarray | None, k: int, R: np.ndarray, I_w: float,
+                 prior_precision: float, sigma_regressor: float) -> dict:
+    """:func:`analyse` from the Gram matrices of k samples (n, n) [rad^2/s^2]: ``G`` of the true
+    rates (or its best estimate), ``G_reg`` of the regressor's (None: the expected
+    ``G + k sigma^2 I``); a log streamed in blocks keeps only these."""
     floor, spread = noise_floor(k, sigma_regressor), noise_spread(k, sigma_regressor)
     threshold = excitation_threshold(k, sigma_regressor)
-    expected = nus_regressor is None
-    G_reg = G + floor * np.eye(G.shape[0]) if expected else wheel_gram(nus_regressor)
+    expected = G_reg is None
+    G_reg = G + floor * np.eye(G.shape[0]) if expected else G_reg
     eig = information_eigen(G, R, I_w, prior_precision)
     U, r = eig.wheel_directions, eig.noise_values
     g = np.maximum(eig.gram_values, 0.0)  # a Gram matrix is semi-definite: below 0 is round-off
@@ -131,13 +141,12 @@ def analyse_recording(rec) -> dict:
         raise ValueError(f"{rec.path} is not a run recording (no telemetry/nu and scenario); "
                          "record one with `testbed run`")
     scn = rec.properties["scenario"]
-    sc, se, est = scn["spacecraft"], scn["sensors"], scn["estimator"]
-    # The filter's model where the scenario set one, else the truth's values.
-    model = {k: v for k, v in scn.get("model", {}).items() if v is not None}
-    J_B, I_w = model.get("J_B", sc["J_B"]), model.get("I_w", sc["I_w"])
+    se, est = scn["sensors"], scn["estimator"]
+    model = flight_model(scn)
+    I_w = model["I_w"]
     G_R = None if est["R_wheel_model"] == "paper" else unit_axes(axes_from_rows(est["theta0"]))
-    R = measurement_covariance(np.array(J_B, dtype=float), model.get("sigma_gyro", se["sigma_gyro"]),
-                               model.get("sigma_wheel", se["sigma_wheel"]), I_w, G_B=G_R)
+    R = measurement_covariance(np.array(model["J_B"], dtype=float), model["sigma_gyro"], model["sigma_wheel"], I_w,
+                               G_B=G_R)
     sigma = se["sigma_wheel"] if est.get("regressor_rates", "measured") == "measured" else 0.0
     t_s, nus = rec.scalars["telemetry/nu"]
     I_ref, s = spin_inertia_scale(I_w)

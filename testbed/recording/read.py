@@ -165,6 +165,16 @@ def _time_range(column: pa.ListArray) -> dict:
     return {"start": boundary(struct.field("start")), "end": boundary(struct.field("end"))}
 
 
+def flight_model(scenario: dict) -> dict:
+    """The filter's model of a recorded run's scenario (its ``scenario`` property): ``J_B``, ``I_w``,
+    ``sigma_gyro``, ``sigma_wheel``, the ``[model]``'s values where it set them, else the truth's."""
+    sc, se = scenario["spacecraft"], scenario["sensors"]
+    model = {k: v for k, v in scenario.get("model", {}).items() if v is not None}
+    return {"J_B": model.get("J_B", sc["J_B"]), "I_w": model.get("I_w", sc["I_w"]),
+            "sigma_gyro": model.get("sigma_gyro", se["sigma_gyro"]),
+            "sigma_wheel": model.get("sigma_wheel", se["sigma_wheel"])}
+
+
 def describe(rec: Recording) -> str:
     """A few lines about a recording for ``testbed info``."""
     size_mib = rec.path.stat().st_size / 2**20

@@ -35,6 +35,12 @@ Run recording (application ``testbed-run``)
 ``health/drive_accel_error``    |achieved - commanded| wheel acceleration per command [rad/s^2]
 ``health/planner_fallback``     1 where the planner failed and n = 0 was used
 ``health/covariance_repaired``  1 where P had lost symmetry or definiteness and was repaired
+``sensors/omega_BN_B``          what the flight computer saw (``testbed export`` reads these, no
+``sensors/nu``                  view shows them): the measured bus rate and wheel rates
+``sensors/q_BN``                [rad/s], the measured attitude (wxyz), NaN where lost;
+``sensors/lost``                1 where the sample was lost;
+``commands/nu_dot_cmd``         the commanded relative wheel accelerations [rad/s^2], held
+                                on [t_k, t_k+1)
 ``run/metadata``                the markdown document: configuration, seed, versions,
                                 git revision, reproducing command, final summary
 
@@ -177,9 +183,23 @@ def run_recording_bytes(result, scn, command: str) -> bytes:
                               [f"{label} (1 m = {1 / scale:g} N m s)"])
     for entity, times, values, names, colors, step in plots:
         send_scalars(rec, entity, times, values, names, colors=colors, step=step)
+    for entity, times, values, names in sensor_telemetry(S, n_w):
+        if len(times):
+            send_scalars(rec, entity, times, values, names)
     rec.log("run/metadata", rr.TextDocument(run_document(result, scn, command), media_type=rr.MediaType.MARKDOWN),
             static=True)
     return close_stream(rec, stream)
+
+
+def sensor_telemetry(S, n_w: int) -> list[tuple]:
+    """(entity, times [s], values, names) of the flight computer's view of a run's series ``S``:
+    the measured samples, the lost flags and the commands (the module docstring)."""
+    wheels = [f"{i + 1}" for i in range(n_w)]
+    return [("sensors/omega_BN_B", S.t, S.omega_meas_B, ["ω̃_x", "ω̃_y", "ω̃_z"]),
+            ("sensors/nu", S.t, S.nu_meas, [f"ν̃_{w}" for w in wheels]),
+            ("sensors/q_BN", S.t, S.q_meas_BN, ["q̃_w", "q̃_x", "q̃_y", "q̃_z"]),
+            ("sensors/lost", S.t, S.sample_lost.astype(float), ["lost"]),
+            ("commands/nu_dot_cmd", S.t[: len(S.nu_dot_cmd)], S.nu_dot_cmd, [f"ν̇_cmd,{w}" for w in wheels])]
 
 
 def _send_labelled_arrows(rec, entity: str, time_cols: list, vectors: np.ndarray, color, labels: list[str]) -> None:

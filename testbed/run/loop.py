@@ -105,6 +105,9 @@ def run(scenario: Scenario, *, plant: Plant | None = None, estimator: Estimator 
         "drive_error": np.zeros(N), "planner_fallback": np.zeros(N, dtype=bool),
         "covariance_repaired": np.zeros(N + 1, dtype=bool),
         "nu_regressor": np.full((N + 1, n_w), np.nan), "H_N_hat": np.full((N + 1, 3), np.nan),
+        "omega_meas_B": np.full((N + 1, 3), np.nan), "nu_meas": np.full((N + 1, n_w), np.nan),
+        "q_meas_BN": np.full((N + 1, 4), np.nan), "sample_lost": np.zeros(N + 1, dtype=bool),
+        "nu_dot_cmd": np.zeros((N, n_w)),
     }
     P_diag = None  # (N + 1, dim P) diagonals of P: trace_P and max_sigma come from them after the loop
     # The commanded change of the wheel rates since the last absorbed sample (what the flight
@@ -121,7 +124,10 @@ def run(scenario: Scenario, *, plant: Plant | None = None, estimator: Estimator 
             meas = sensors.measure(state)
             if not meas.valid:
                 faults["dropouts"] += 1
-            elif k > 0:
+                S["sample_lost"][k] = True
+            else:
+                S["omega_meas_B"][k], S["nu_meas"][k], S["q_meas_BN"][k] = meas.omega_BN_B, meas.nu, meas.q_BN
+            if meas.valid and k > 0:
                 C_BN = quat_to_dcm(meas.q_BN)
                 y = measurement(C_BN.T @ H_N_known, J, meas.omega_BN_B)
                 nu_reg = state.nu if true_rates else meas.nu
@@ -171,6 +177,7 @@ def run(scenario: Scenario, *, plant: Plant | None = None, estimator: Estimator 
             if weight is not None:
                 S["rho"][k] = weight
             nu_dot_cmd = D - Gamma @ n
+            S["nu_dot_cmd"][k] = nu_dot_cmd
             state = plant.step(nu_dot_cmd, dt)
             nu_cmd_change, elapsed_s = nu_cmd_change + nu_dot_cmd * dt, elapsed_s + dt
             S["drive_error"][k] = plant.last_drive_error_

@@ -92,12 +92,16 @@ class RunSeries:
     (NaN at k = 0 and at dropouts); gram_eig (., n) [rad^2/s^2] eigenvalues of the true-rate
     Gram of the absorbed samples and info_min_eig (., n) the weakest information eigenvalue of
     each of its directions (:mod:`estimators.identifiability`), both ascending; H_N_hat (., 3)
-    [N m s] (NaN unless the estimator estimates H_N); covariance_repaired (.,) flags.
+    [N m s] (NaN unless the estimator estimates H_N); covariance_repaired (.,) flags. What the
+    flight computer saw (the sensor telemetry, ``testbed export``): omega_meas_B (., 3)
+    [rad/s], nu_meas (., n) [rad/s] and q_meas_BN (., 4) wxyz, the measurements; sample_lost
+    (.,) flags of the samples that did not arrive (their measurements NaN).
 
     Per command (N rows, the interval [t_k, t_k+1)): n (., n) [rad/s^2] the applied
     excitation; rho (.,) the planner's excitation weight (NaN for a planner without one);
     drive_error (.,) [rad/s^2] |achieved - commanded| mean wheel acceleration;
-    planner_fallback (.,) flags.
+    planner_fallback (.,) flags; nu_dot_cmd (., n) [rad/s^2] the commanded relative wheel
+    accelerations ``D - Gamma n`` (eq. 5).
 
     theta_true (3n,): the truth's axes, as the engine has them.
     """
@@ -112,10 +116,15 @@ class RunSeries:
     nu_regressor: np.ndarray
     H_N_hat: np.ndarray
     covariance_repaired: np.ndarray
+    omega_meas_B: np.ndarray
+    nu_meas: np.ndarray
+    q_meas_BN: np.ndarray
+    sample_lost: np.ndarray
     n: np.ndarray
     rho: np.ndarray
     drive_error: np.ndarray
     planner_fallback: np.ndarray
+    nu_dot_cmd: np.ndarray
     theta_true: np.ndarray
     theta_error: np.ndarray
     axis_error_deg: np.ndarray
@@ -123,7 +132,7 @@ class RunSeries:
     gram_eig: np.ndarray
     info_min_eig: np.ndarray
 
-    PER_COMMAND = ("n", "rho", "drive_error", "planner_fallback")
+    PER_COMMAND = ("n", "rho", "drive_error", "planner_fallback", "nu_dot_cmd")
 
     def to_dict(self) -> dict[str, np.ndarray]:
         return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}

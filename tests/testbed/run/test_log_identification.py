@@ -88,6 +88,9 @@ def test_batch_posterior_equals_the_online_filter_with_dropouts(name, kind):
         assert posterior.nees(result.series.theta_true) == pytest.approx(result.summary.theta_nees, rel=1e-12)
     assert posterior.n_absorbed + posterior.n_lost == len(samples) - 1
     assert posterior.covariance_repairs == result.summary.covariance_repairs
+    # The Gram of the regressor's rates: what the run's own series says the estimator absorbed.
+    absorbed = result.series.nu_regressor[~np.isnan(result.series.nu_regressor[:, 0])]
+    np.testing.assert_allclose(posterior.regressor_gram, absorbed.T @ absorbed, rtol=1e-12)
 
 
 def test_chunks_equal_one_call_and_lost_rows_carry_their_commands():
@@ -104,6 +107,7 @@ def test_chunks_equal_one_call_and_lost_rows_carry_their_commands():
                        C_BN=log["C_BN"][lo:hi], lost=log["lost"][lo:hi])
     np.testing.assert_array_equal(chunked.posterior().theta_hat, whole.theta_hat)
     np.testing.assert_array_equal(chunked.posterior().P, whole.P)
+    np.testing.assert_array_equal(chunked.posterior().regressor_gram, whole.regressor_gram)
     assert len(chunked.history_rows_) == whole.n_absorbed // 4
     # The same log with its lost rows removed: their commands and time moved into the next kept row.
     keep = ~log["lost"]

@@ -1,0 +1,132 @@
+"""What an identification from a telemetry log concluded, as a JSON-ready report and as text.
+
+Per wheel: the estimated axis ``a_i`` with 1-sigma per component, its norm, the most likely
+unit-norm axis under the final covariance (:func:`estimators.unit_axes.project_unit_axes`)
+and the 1-sigma of its direction in degrees (the spread of ``a_i`` normal to it); the
+identifiability of the log from the Gram of the regressor's rates
+(:func:`testbed.analysis.identifiability_report.analyse_gram`); and with a truth file the
+axis errors (raw and unit-norm), ``|theta_hat - theta|`` and the NEES against its 95 %
+chi-square band for one run.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from estimators.batch import Posterior
+from estimators.consistency import chi2_band
+from estimators.regressor import spin_inertia_scale
+from estimators.unit_axes import normalised_axes, project_unit_axes
+from testbed.analysis.identifiability_report import analyse_gram, format_analysis
+from testbed.geometry import axes_from_theta, axis_angles_deg
+
+
+def direction_sigma_deg(theta: np.ndarray, P: np.ndarray) -> np.ndarray:
+    """1-sigma [deg] of each axis's direction: ``sqrt(trace P_i - u^T P_i u) / |a_i|`` with ``P_i``
+    the (3, 3) block of axis ``a_i`` and ``u`` its unit vector (the error normal to the axis)."""
+    A = theta.reshape(-1, 3)
+    out = []
+    for i, a in enumerate(A):
+        block = P[3 * i:3 * i + 3, 3 * i:3 * i + 3]
+        u = a / np.linalg.norm(a)
+        out.append(np.degrees(np.sqrt(max(np.trace(block) - u @ block @ u, 0.0)) / np.linalg.norm(a)))
+    return np.array(out)
+
+
+def log_report(posterior: Posterior, *, label: str, estimator: str, n_rows: int, R: np.ndarray, I_w,
+               prior_precision: float, sigma_regressor: float, notes: list[str], theta_true: np.ndarray | None = None,
+               H_N_true: np.ndarray | None = None) -> dict:
+    """The report of one identification (module docstring); a dict of plain numbers and lists.
+
+    Parameters
+    ----------
+    posterior : Posterior
+        What the estimator concluded (:func:`estimators.batch.identify_log`).
+    label, estimator : str
+        The log's name and the estimator kind.
+    n_rows : int
+        Rows in the log.
+    R : (3, 3) array
+        The measurement covariance the estimator used [(N m s)^2].
+    I_w : float or (n,) array
+        Spin inertias [kg m^2].
+    prior_precision : float
+        ``c`` with ``P0 = I / c`` (the mean of an anisotropic P0's diagonal).
+    sigma_regressor : float
+        Noise of the regressor's rates [rad/s] (0 for an estimator of the rates).
+    notes : list of str
+        What the reader must know (e.g. commands absent).
+    theta_true : (3n,) array, optional
+        The true axes (a truth file).
+    H_N_true : (3,) array, optional
+        The true total momentum [N m s].
+    """
+    theta, P = posterior.theta_hat, posterior.P
+    n = theta.size // 3
+    sigma = None if P is None else np.sqrt(np.clip(P.diagonal(), 0.0, None))
+    unit = normalised_axes(theta) if P is None else project_unit_axes(theta, P)
+    wheels = []
+    direction = None if P is None else direction_sigma_deg(theta, P)
+    for i in range(n):
+        sl = slice(3 * i, 3 * i + 3)
+        wheels.append({"axis": theta[sl].tolist(), "sigma": None if sigma is None else sigma[sl].tolist(),
+                       "norm": float(np.linalg.norm(theta[sl])), "unit_axis": unit[sl].tolist(),
+                       "direction_sigma_deg": None if direction is None else float(direction[i])})
+    I_ref, scale = spin_inertia_scale(I_w)
+    k = posterior.n_absorbed
+    G_reg = posterior.regressor_gram * np.outer(scale, scale) if np.ndim(scale) else posterior.regressor_gram
+    # The measured rates' Gram holds k sigma^2 I of noise: the true one is that much smaller.
+    G_true = G_reg - k * sigma_regressor**2 * np.eye(n)
+    ident = analyse_gram(G_true, G_reg, k, R, I_ref, prior_precision, sigma_regressor)
+    report = {"log": label, "estimator": estimator, "rows": n_rows, "samples_absorbed": k,
+              "samples_lost": posterior.n_lost, "covariance_repairs": posterior.covariance_repairs, "notes": notes,
+              "theta_hat": theta.tolist(), "theta_sigma": None if sigma is None else sigma.tolist(),
+              "wheels": wheels, "H_N_hat": None if posterior.H_N_hat is None else posterior.H_N_hat.tolist(),
+              "identifiability": ident, "truth": None}
+    if theta_true is not None:
+        G_true_axes = axes_from_theta(theta_true)
+        truth = {"axis_error_deg": axis_angles_deg(axes_from_theta(theta), G_true_axes).tolist(),
+                 "axis_error_unit_deg": axis_angles_deg(axes_from_theta(unit), G_true_axes).tolist(),
+                 "param_error_norm": float(np.linalg.norm(theta - theta_true)),
+                 "theta_nees": None, "nees_band_95": None, "nees_inside_band": None, "H_N_error_norm": None}
+        if P is not None:
+            low, high = chi2_band(3 * n, 1)
+            value = posterior.nees(theta_true)
+            truth.update(theta_nees=value, nees_band_95=[low, high], nees_inside_band=bool(low <= value <= high))
+        if posterior.H_N_hat is not None and H_N_true is not None:
+            truth["H_N_error_norm"] = float(np.linalg.norm(posterior.H_N_hat - H_N_true))
+        report["truth"] = truth
+    return report
+
+
+def _vector(v, digits: int = 5) -> str:
+    return "(" + ", ".join(f"{x:+.{digits}f}" for x in v) + ")"
+
+
+def format_log_report(r: dict) -> str:
+    """Plain text of :func:`log_report`: estimate, identifiability, and the truth's scores."""
+    lines = [f"{r['log']}: {r['estimator']}, {r['samples_absorbed']} samples absorbed of {r['rows']} rows "
+             f"({r['samples_lost']} lost, {r['covariance_repairs']} covariance repairs)"]
+    lines += [f"  note: {note}" for note in r["notes"]]
+    lines.append("  axes (bus frame): estimate ± 1σ per component | norm | unit-norm axis | 1σ of its direction")
+    for i, w in enumerate(r["wheels"]):
+        sigma = "" if w["sigma"] is None else " ± " + _vector(w["sigma"], 5).replace("+", "")
+        angle = "-" if w["direction_sigma_deg"] is None else f"{w['direction_sigma_deg']:.3g} deg"
+        lines.append(f"    a{i + 1} = {_vector(w['axis'])}{sigma}  |a| = {w['norm']:.5f}  "
+                     f"unit {_vector(w['unit_axis'])}  {angle}")
+    if r["H_N_hat"] is not None:
+        lines.append(f"  estimated total momentum H_N = {_vector(r['H_N_hat'], 6)} N m s")
+    ident = dict(r["identifiability"], label="  identifiability of the log", run={})
+    lines.append(format_analysis(ident).replace("\n", "\n  "))
+    t = r["truth"]
+    if t is not None:
+        lines.append("  against the truth: axis errors [deg] " + ", ".join(f"{x:.3g}" for x in t["axis_error_deg"])
+                     + "; unit-norm " + ", ".join(f"{x:.3g}" for x in t["axis_error_unit_deg"])
+                     + f"; |θ̂ − θ| = {t['param_error_norm']:.3g}")
+        if t["theta_nees"] is not None:
+            low, high = t["nees_band_95"]
+            lines.append(f"  NEES {t['theta_nees']:.3g} ({'inside' if t['nees_inside_band'] else 'OUTSIDE'} its 95 % "
+                         f"band {low:.3g} .. {high:.3g} for {len(r['theta_hat'])} parameters)")
+        if t["H_N_error_norm"] is not None:
+            lines.append(f"  |H_N_hat − H_N| = {t['H_N_error_norm']:.3g} N m s")
+    return "\n".join(lines)

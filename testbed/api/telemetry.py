@@ -1,0 +1,277 @@
+"""Telemetry workflows: a run's sensor telemetry out (:func:`export_run`), any log identified
+(:func:`identify_log_file`) with the estimators' batch entry point (docs/telemetry.md).
+
+``testbed export`` and ``testbed identify`` are these calls. Every refusal is a ValueError of
+one line before any output is written; outputs are written atomically and together, and an
+existing one is replaced only with ``force``.
+"""
+
+from __future__ import annotations
+
+import io
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from estimators import (AugmentedMomentumRLS, AxesRatesEKF, BiasCompensatedLeastSquares, Estimator,
+                        GradientAdaptation, LogIdentification, RateFilteredRLS, RecursiveLeastSquares,
+                        measurement, measurement_covariance)
+from testbed.analysis.log_report import format_log_report, log_report
+from testbed.config.scenario import ESTIMATORS, RATE_ESTIMATORS
+from testbed.geometry import axes_from_theta, quat_to_dcm, unit_axes
+from testbed.outputs import AtomicFiles, check_not_input, check_output_file, check_output_path, strict_json, \
+    summary_path
+from testbed.recording import read_recording
+from testbed.recording.identification import HISTORY_POINTS, identification_recording_bytes
+from testbed.recording.read import flight_model
+from testbed.telemetry import (EstimatorSettings, Layout, Rows, TelemetryHeader, Truth, open_log, read_truth,
+                               sidecar_path, sidecar_text, write_log)
+
+
+def refuse_existing(paths, force: bool) -> None:
+    """Refuse (ValueError, exit 2) an output that is already there, unless ``force``."""
+    existing = [str(p) for p in paths if Path(p).exists()]
+    if existing and not force:
+        raise ValueError(f"output {existing[0]} exists; pass --force to overwrite, or write elsewhere")
+
+
+# ------------------------------------------------------------------ export
+@dataclass(frozen=True)
+class ExportedLog:
+    """The files :func:`export_run` wrote: the log (and its sidecar for CSV) and the truth."""
+
+    log: Path
+    sidecar: Path | None
+    truth: Path
+    rows: int
+
+
+def export_run(recording, fmt: str = "parquet", out=None, *, force: bool = False) -> ExportedLog:
+    """Write a run recording's sensor telemetry as a log, and its truth beside it.
+
+    The log holds what the flight computer saw (the measured samples, lost ones as NaN and
+    flagged, and the commands) with the flight model's header; the truth file
+    (``<log>.truth.toml``) holds the true axes and total momentum, for scoring only.
+
+    Parameters
+    ----------
+    recording : str or Path
+        A run recording written by ``testbed run``.
+    fmt : str
+        "parquet" or "csv" (then a sidecar ``.toml`` holds the header).
+    out : str or Path, optional
+        The log's path (default: the recording's with ``.parquet`` or ``.csv``).
+    force : bool
+        Replace existing outputs.
+    """
+    if fmt not in ("parquet", "csv"):
+        raise ValueError(f"--format must be parquet or csv, got {fmt!r}")
+    recording = Path(recording)
+    rec = read_recording(recording)
+    if rec.kind != "run" or "sensors/nu" not in rec.scalars or "scenario" not in rec.properties:
+        raise ValueError(f"{recording} holds no sensor telemetry (not a run recording of this testbed version); "
+                         "record the run again with `testbed run`")
+    log = Path(out) if out is not None else recording.with_suffix(f".{fmt}")
+    check_output_file(log, f".{fmt}")
+    truth_path = log.with_name(log.stem + ".truth.toml")
+    side = sidecar_path(log) if fmt == "csv" else None
+    targets = [p for p in (log, side, truth_path) if p is not None]
+    refuse_existing(targets, force)
+    for p in targets:
+        check_not_input(p, [recording])
+    header, rows, truth = _telemetry_of_recording(rec)
+    layout = Layout(has_attitude=True, has_commands=True, has_lost=True)
+    buffer = io.BytesIO()
+    write_log(buffer, fmt, header, layout, [rows])
+    with AtomicFiles() as files:
+        files.stage(log, buffer.getvalue())
+        if side is not None:
+            files.stage(side, sidecar_text(header, layout).encode())
+        files.stage(truth_path, truth.to_text(source=f"testbed export {recording.name}").encode())
+        files.commit()
+    return ExportedLog(log, side, truth_path, len(rows.t))
+
+
+def _telemetry_of_recording(rec) -> tuple[TelemetryHeader, Rows, Truth]:
+    scn = rec.properties["scenario"]
+    model, est, se = flight_model(scn), scn["estimator"], scn["sensors"]
+    n = len(est["theta0"])
+    t, omega = rec.scalars["sensors/omega_BN_B"]
+    nu, q, lost = (rec.scalars[f"sensors/{k}"][1] for k in ("nu", "q_BN", "lost"))
+    t_cmd, cmd = rec.scalars["commands/nu_dot_cmd"] if "commands/nu_dot_cmd" in rec.scalars else (t[:0], nu[:0])
+    commands = np.full((len(t), n), np.nan)  # the last sample has no command after it
+    commands[: len(t_cmd)] = cmd
+    H_N = rec.scalars["telemetry/H_N"][1][0]  # the total momentum at t = 0, which a run's estimator is told
+    header = TelemetryHeader(
+        n_wheels=n, J_B=np.array(model["J_B"], dtype=float),
+        I_w=np.broadcast_to(np.array(model["I_w"], dtype=float), (n,)).copy(),
+        theta0=np.array(est["theta0"], dtype=float).ravel(), P0=est["p0"] * np.eye(3 * n),
+        sigma_gyro=np.broadcast_to(np.array(model["sigma_gyro"], dtype=float), (3,)).copy(),
+        sigma_wheel=float(model["sigma_wheel"]), sigma_attitude=float(se["sigma_attitude"]), H_N=H_N,
+        estimator=EstimatorSettings(kind=est["kind"], R_wheel_model=est["R_wheel_model"], gamma=est["gamma"],
+                                    pH0=est["pH0"], sigma_drive=est["sigma_drive"]),
+        source=f"testbed run {scn['name']} seed {scn['seed']} ({rec.summary['plant']} plant)")
+    rows = Rows(first=0, t=t, omega_BN_B=omega, nu=nu, q_BN=q, nu_dot_cmd=commands, lost=lost[:, 0])
+    return header, rows, Truth(np.array(rec.summary["theta_true"], dtype=float), H_N)
+
+
+# ------------------------------------------------------------------ identify
+def _spin_inertia(header: TelemetryHeader):
+    """One number where every wheel has the same spin inertia (as a scenario gives it), else per wheel."""
+    I_w = header.I_w
+    return float(I_w[0]) if np.all(I_w == I_w[0]) else I_w
+
+
+def build_estimator(kind: str, header: TelemetryHeader) -> tuple[Estimator, np.ndarray]:
+    """The estimator ``kind`` with the log's prior and model, and its measurement covariance R (eq. 8),
+    built as a run builds it from a scenario (so a run's exported log reproduces its estimate)."""
+    e, I_w, theta0, P0 = header.estimator, _spin_inertia(header), header.theta0, header.P0
+    G = None if e.R_wheel_model == "paper" else unit_axes(axes_from_theta(theta0))
+    rates = kind in RATE_ESTIMATORS  # their own rate estimate carries the tachometer noise
+    R = measurement_covariance(header.J_B, header.sigma_gyro, 0.0 if rates else header.sigma_wheel, I_w, G_B=G)
+    if kind == "rls-bc" and not np.array_equal(P0, P0[0, 0] * np.eye(P0.shape[0])):
+        raise ValueError("--estimator rls-bc needs an isotropic P0 (one number in the header)")
+    factories: dict[str, Callable[[], Estimator]] = {
+        "rls": lambda: RecursiveLeastSquares(theta0, P0, R, I_w),
+        "rls-bc": lambda: BiasCompensatedLeastSquares(theta0, P0[0, 0], R, I_w, header.sigma_wheel),
+        "rls-rate-filter": lambda: RateFilteredRLS(theta0, P0, header.J_B, header.sigma_gyro, header.sigma_wheel,
+                                                   e.sigma_drive, I_w),
+        "ekf-axes-rates": lambda: AxesRatesEKF(theta0, P0, header.J_B, header.sigma_gyro, header.sigma_wheel,
+                                               e.sigma_drive, I_w),
+        "rls-unknown-H": lambda: AugmentedMomentumRLS(theta0, P0, R, I_w, pH0=e.pH0),
+        "gradient": lambda: GradientAdaptation(theta0, I_w, gamma=e.gamma),
+    }
+    return factories[kind](), R
+
+
+@dataclass(frozen=True)
+class Identification:
+    """What :func:`identify_log_file` concluded and wrote."""
+
+    report: dict
+    text: str
+    recording: Path
+    summary: Path
+
+
+def _check_inputs(log, kind: str, where: str) -> list[str]:
+    """Refuse what ``kind`` cannot do with this log; the notes the report carries."""
+    h, layout = log.header, log.layout
+    notes = []
+    momentum = kind == "rls-unknown-H"
+    if kind in RATE_ESTIMATORS and not layout.has_commands:
+        raise ValueError(f"{where} has no commanded accelerations (nu_dot_cmd_1 .. nu_dot_cmd_{h.n_wheels}), which "
+                         f"--estimator {kind} needs to follow the wheel rates; use rls or rls-bc")
+    if not momentum and h.H_N is None:
+        raise ValueError(f"{where}: the header has no H_N (the total momentum), which --estimator {kind} needs for "
+                         "y = C(q)^T H_N - J omega (eq. 8); add it, or use --estimator rls-unknown-H")
+    needs_attitude = momentum or bool(np.any(h.H_N))
+    if needs_attitude and not layout.has_attitude:
+        raise ValueError(f"{where} has no attitude (q_BN_w .. q_BN_z), which {'--estimator rls-unknown-H' if momentum else f'its nonzero H_N'} "
+                         "needs (the momentum is known in N, the rates are measured in B)")
+    if kind in RATE_ESTIMATORS:
+        notes.append("the commanded accelerations of the log drive the wheel-rate estimate")
+    elif not layout.has_commands:
+        notes.append(f"the log has no commanded accelerations; {kind} does not use them")
+    if momentum:
+        notes.append("the total momentum is estimated (the header's H_N, if any, is not used)")
+    return notes
+
+
+def _blocks(log, estimates_momentum: bool):
+    """The log's rows from the second on, as :meth:`estimators.LogIdentification.absorb` takes them
+    (the first row fixes the prior's time, as a run's sample at t = 0 does)."""
+    h = log.header
+    H_known = np.zeros(3) if estimates_momentum else h.H_N
+    prev_t, prev_cmd = None, None
+    for rows in log.chunks():
+        t = rows.t if prev_t is None else np.concatenate([[prev_t], rows.t])
+        cmd = rows.nu_dot_cmd
+        if cmd is not None and prev_cmd is not None:
+            cmd = np.concatenate([prev_cmd[None, :], cmd])
+        skip = 1 if prev_t is None else 0  # the file's first row is not absorbed
+        dt = np.diff(t)
+        sel = slice(skip, None)
+        omega, nu, lost = rows.omega_BN_B[sel], rows.nu[sel], rows.lost[sel] == 1.0
+        C_BN = (np.array([quat_to_dcm(q) if not bad else np.eye(3) for q, bad in zip(rows.q_BN[sel], lost)])
+                if rows.q_BN is not None else np.broadcast_to(np.eye(3), (len(nu), 3, 3)))
+        y = np.array([measurement(C.T @ H_known, h.J_B, w) if not bad else np.full(3, np.nan)
+                      for C, w, bad in zip(C_BN, omega, lost)]).reshape(-1, 3)
+        change = None if cmd is None else cmd[:-1] * dt[:, None]
+        yield rows, dict(nu=nu, y=y, dt=dt, nu_cmd_change=change, C_BN=C_BN, lost=lost)
+        prev_t = rows.t[-1]
+        prev_cmd = None if rows.nu_dot_cmd is None else rows.nu_dot_cmd[-1]
+
+
+def identify_log_file(log, *, estimator: str | None = None, truth=None, out=None, force: bool = False,
+                      command: str = "", progress: Callable[[int, int | None], None] | None = None) -> Identification:
+    """Run an estimator over a telemetry log, streamed in blocks; write the summary JSON and a
+    recording of the estimate over time.
+
+    Parameters
+    ----------
+    log : str or Path
+        A Parquet or CSV log (docs/telemetry.md).
+    estimator : str, optional
+        The estimator kind; default the header's ``estimator.kind``, else "rls".
+    truth : str or Path, optional
+        A truth file (``testbed export`` writes one): the report then scores the estimate.
+    out : str or Path, optional
+        The recording (``.rrd``; the summary ``.json`` beside it). Default ``<log>.identify.rrd``.
+    force : bool
+        Replace existing outputs.
+    command : str
+        The command that reproduces it (stored in the recording).
+    progress : callable, optional
+        ``progress(rows_done, rows_total or None)`` after each block.
+    """
+    wall0 = time.perf_counter()
+    lg = open_log(log)
+    path, h = lg.path, lg.header
+    kind = estimator or h.estimator.kind or "rls"
+    if kind not in ESTIMATORS:
+        raise ValueError(f"unknown estimator {kind!r}; choose from {', '.join(ESTIMATORS)}")
+    notes = _check_inputs(lg, kind, str(path))
+    scored = read_truth(truth, h.n_wheels) if truth is not None else None
+    rrd = Path(out) if out is not None else path.with_name(path.stem + ".identify.rrd")
+    check_output_path(rrd)
+    summary = summary_path(rrd)
+    refuse_existing([rrd, summary], force)
+    inputs = [path, sidecar_path(path)] + ([Path(truth)] if truth is not None else [])
+    for p in (rrd, summary):
+        check_not_input(p, inputs)
+    est, R = build_estimator(kind, h)
+    every = max(1, (lg.n_rows or 0) // HISTORY_POINTS)
+    run = LogIdentification(est, record_every=every)
+    times, done = [], 0
+    for rows, block in _blocks(lg, est.estimates_momentum):
+        run.absorb(**block)
+        # Absorbed row r is the file's row r + 1 (its first row is not absorbed).
+        times += [float(rows.t[r + 1 - rows.first]) for r in run.history_rows_[len(times):]]
+        done += len(rows.t)
+        if progress is not None:
+            progress(done, lg.n_rows)
+    posterior = run.posterior()
+    history, P_diag = run.history_theta_, run.history_P_diag_
+    if not times or times[-1] != rows.t[-1]:  # the final estimate, always shown
+        times, history = times + [float(rows.t[-1])], history + [posterior.theta_hat]
+        P_diag = P_diag + ([] if posterior.P is None else [posterior.P.diagonal()])
+    history, P_diag = np.array(history), (np.array(P_diag) if posterior.P is not None else None)
+    rates = kind in RATE_ESTIMATORS
+    report = log_report(posterior, label=path.name, estimator=kind, n_rows=done, R=R, I_w=_spin_inertia(h),
+                        prior_precision=float(3 * h.n_wheels / np.trace(h.P0)),
+                        sigma_regressor=0.0 if rates else h.sigma_wheel, notes=notes,
+                        theta_true=None if scored is None else scored.theta,
+                        H_N_true=None if scored is None else scored.H_N)
+    report["wall_s"] = time.perf_counter() - wall0
+    text = format_log_report(report)
+    data = identification_recording_bytes(report, np.array(times), history, P_diag,
+                                          None if scored is None else scored.theta, text, command)
+    with AtomicFiles() as files:
+        files.stage(rrd, data)
+        files.stage(summary, (strict_json(report, indent=1) + "\n").encode())
+        files.commit()
+    return Identification(report, text, rrd, summary)

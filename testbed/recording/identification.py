@@ -1,0 +1,76 @@
+"""The Rerun recording of an identification from a telemetry log (application ``testbed-identify``).
+
+``identify/theta_hat``        the estimate over time, components a1x .. anz
+``identify/sigma``            1-sigma of each component (an estimator with a covariance)
+``identify/axis_error_deg``   angle between estimated and true axis per wheel (with a truth file)
+``identify/metadata``         the report as a document, with the command that reproduces it
+
+The time is the log's own (``sim_time``, ``sim_seconds``); a long log is thinned to at most
+:data:`HISTORY_POINTS` estimates, the last always kept.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+
+from testbed.geometry import axes_from_theta, axis_angles_deg
+from testbed.recording.blueprints import series_view
+from testbed.recording.documents import table
+from testbed.recording.streams import SECONDS_TIMELINE, axis_component_colors, close_stream, open_stream, \
+    send_scalars, wheel_colors
+
+APP_IDENTIFY = "testbed-identify"
+HISTORY_POINTS = 5000
+
+
+def identification_recording_bytes(report: dict, t_s: np.ndarray, theta_hat: np.ndarray, P_diag: np.ndarray | None,
+                                   theta_true: np.ndarray | None, text: str, command: str) -> bytes:
+    """The ``.rrd`` bytes of one identification.
+
+    Parameters
+    ----------
+    report : dict
+        :func:`testbed.analysis.log_report.log_report` (stored as the summary property).
+    t_s : (T,) array
+        Times of the kept estimates [s].
+    theta_hat : (T, 3n) array
+        The kept estimates.
+    P_diag : (T, 3n) array or None
+        Diagonals of their covariances.
+    theta_true : (3n,) array or None
+        The true axes, from a truth file.
+    text : str
+        The report as plain text (the document).
+    command : str
+        The command that reproduces the identification.
+    """
+    n = theta_hat.shape[1] // 3
+    wheels = [f"{i + 1}" for i in range(n)]
+    components = [f"a{w}{c}" for w in wheels for c in "xyz"]
+    views = [series_view("identify/theta_hat", "θ̂ components")]
+    if P_diag is not None:
+        views.append(series_view("identify/sigma", "1σ per component"))
+    if theta_true is not None:
+        views.append(series_view("identify/axis_error_deg", "axis errors [deg]"))
+    blueprint = rrb.Blueprint(rrb.Horizontal(rrb.Vertical(*views),
+                                             rrb.TextDocumentView(origin="identify/metadata", name="identification"),
+                                             column_shares=[3, 2]), rrb.TimePanel(timeline=SECONDS_TIMELINE))
+    rec, stream = open_stream(APP_IDENTIFY, f"identify {report['log']} ({report['estimator']})", blueprint,
+                              kind="identify", summary=report, command=command)
+    send_scalars(rec, "identify/theta_hat", t_s, theta_hat, components, colors=axis_component_colors(n))
+    if P_diag is not None:
+        send_scalars(rec, "identify/sigma", t_s, np.sqrt(np.clip(P_diag, 0.0, None)), components,
+                     colors=axis_component_colors(n))
+    if theta_true is not None:
+        G_hat = np.swapaxes(theta_hat.reshape(len(t_s), n, 3), 1, 2)
+        send_scalars(rec, "identify/axis_error_deg", t_s, axis_angles_deg(G_hat, axes_from_theta(theta_true)),
+                     [f"a{w}" for w in wheels], colors=wheel_colors(n))
+    doc = "\n".join([f"# Identification of {report['log']}", "", "## Reproduce", "", "```sh", command, "```", "",
+                     "## Result", "", "```", text, "```", "",
+                     table(["quantity", "value"], [["estimator", report["estimator"]],
+                                                   ["samples absorbed", report["samples_absorbed"]],
+                                                   ["samples lost", report["samples_lost"]]])])
+    rec.log("identify/metadata", rr.TextDocument(doc, media_type=rr.MediaType.MARKDOWN), static=True)
+    return close_stream(rec, stream)
