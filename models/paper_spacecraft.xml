@@ -7,7 +7,7 @@
      the placeholder: a locked inertia of about diag(30, 30, 30) kg m^2 (diagonal 29.99, 30.03, 29.98),
      not diag(10, 20, 60).
      The exact bus principal moments and frame (iquat) are in <numeric name="exact_bus_inertia">.
-     The testbed applies them itself (a scenario's [spacecraft] mjcf, or the model option of testbed run).
+     The testbed applies them itself (a scenario's [spacecraft] mjcf, or the mjcf option of testbed run).
      In plain MuJoCo, one line of Python:
      import mujoco; m = mujoco.MjModel.from_xml_path("FILE.xml"); d = m.numeric("exact_bus_inertia").data; b = m.body("bus"); b.inertia[:], b.iquat[:] = d[:3], d[3:]; mujoco.mj_setConst(m, mujoco.MjData(m))
      Without that line, plain MuJoCo simulates the placeholder.-->

@@ -1,8 +1,12 @@
 """Constants and helpers shared by the tests: the paper's numbers, injectable faulty parts."""
 
+from pathlib import Path
+
 import numpy as np
 
 from estimators.measurement import measurement_covariance
+
+MODELS_DIR = Path(__file__).resolve().parents[1] / "models"  # the presets' MJCF, `testbed export-model`
 
 I_W = 1e-3  # wheel spin inertia [kg m^2]
 J_PAPER = np.diag([10.0, 20.0, 60.0])  # [kg m^2]

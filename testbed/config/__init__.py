@@ -3,8 +3,8 @@
 :mod:`~testbed.config.validation` (shared validators), :mod:`~testbed.config.spacecraft`
 (the spacecraft and its presets), :mod:`~testbed.config.scenario` (sensors, estimator,
 planner, the filter's model, the run), :mod:`~testbed.config.registry` (registered scenarios),
-:mod:`~testbed.config.files` (scenario TOML files) and :mod:`~testbed.config.mjcf_reader` (a
-spacecraft read from an MJCF file).
+:mod:`~testbed.config.files` (scenario TOML files) and :mod:`~testbed.config.mjcf` (MJCF:
+a spacecraft read from a user's file, checked, or built from a configuration).
 """
 
 from testbed.config.registry import SCENARIOS, get_scenario

@@ -23,7 +23,7 @@ key as the file spells it; unknown keys are refused with the nearest valid name.
 byte-order mark is accepted.
 
 ``[spacecraft] mjcf = "PATH.xml"`` (relative to the scenario file) makes that MJCF the truth
-(:mod:`testbed.config.mjcf_reader`); the spacecraft is then what the file says, so no other
+(:mod:`testbed.config.mjcf`); the spacecraft is then what the file says, so no other
 ``[spacecraft]`` key goes with it and ``[wheels]`` takes only ``max_speed`` (MJCF has no speed
 limit). ``[model]`` (:class:`~testbed.config.scenario.ModelConfig`) sets what the estimator and
 the planner believe where it differs from the truth.
@@ -146,7 +146,7 @@ def scenario_from_toml(path: str | Path) -> Scenario:
 
 def _spacecraft_from_mjcf(path: Path, sc_table: dict, wheels: dict) -> SpacecraftConfig:
     """The spacecraft of ``[spacecraft] mjcf`` (relative to the scenario file ``path``)."""
-    from testbed.config.mjcf_reader import read_mjcf  # compiles with MuJoCo: only when asked
+    from testbed.config.mjcf import read_mjcf  # compiles with MuJoCo: only when asked
 
     mjcf = sc_table.pop("mjcf")
     if sc_table:

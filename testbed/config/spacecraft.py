@@ -3,7 +3,7 @@
 All quantities are SI and resolved in the bus frame B; positions are relative to the system
 centre of mass. ``J_B`` is the *locked* (composite) inertia of bus plus wheels about that
 point, the ``J`` of the paper's eq. (1). A spacecraft read from an MJCF file
-(:mod:`testbed.config.mjcf_reader`) carries the file's path in ``mjcf``: its MuJoCo truth is
+(:mod:`testbed.config.mjcf`) carries the file's path in ``mjcf``: its MuJoCo truth is
 compiled from that file, and the numbers here are what was read from it.
 """
 

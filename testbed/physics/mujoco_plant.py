@@ -42,9 +42,8 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from testbed.config.mjcf_reader import spin_axes, wheel_layout
+from testbed.config.mjcf import build_model, spin_axes, wheel_layout
 from testbed.config.spacecraft import SpacecraftConfig
-from testbed.physics.mjcf import build_model
 from testbed.physics.plant import PlantInstability, PlantState, initial_state, steps_in
 
 ZERO_MOMENTUM = 1e-12  # |H| [N m s] below which the hold-torque path is exact
@@ -56,7 +55,7 @@ class MujocoPlant:
     The model is built from ``cfg``, or compiled from ``cfg.mjcf`` (a user's MJCF, with its own
     time step and integrator unless ``dt`` or ``integrator`` is given). The bus is the body with
     the free joint, the wheels its hinges, each driven by its motor (torque = gear x gain x ctrl);
-    see :mod:`testbed.config.mjcf_reader`.
+    see :mod:`testbed.config.mjcf.read`.
     """
 
     engine = "mujoco"

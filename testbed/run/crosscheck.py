@@ -8,7 +8,7 @@ tilted by about 3 degrees (:func:`crosscheck_estimate`). The commands do not dep
 state, so each engine is driven on its own and the traces are compared afterwards. Two
 starts: from rest (H = 0, the paper's case) and from a tumble with spinning wheels (H != 0);
 a scenario's own start (:func:`scenario_start`) can be given instead. Any spacecraft with
-n >= 4 wheels, an MJCF one included (``testbed crosscheck --model FILE.xml``), meets the same
+n >= 4 wheels, an MJCF one included (``testbed crosscheck --mjcf FILE.xml``), meets the same
 targets. Ctrl-C (KeyboardInterrupt) stops :func:`run_crosscheck` at the current command,
 keeping what it compared (``status`` "interrupted"; later starts are skipped).
 

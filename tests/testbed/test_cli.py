@@ -6,8 +6,10 @@ import re
 
 import pytest
 
-from testbed import cli
+from testbed import cli, cli_parser
 from testbed.analysis.figures import FORMATS
+from testbed.api.crosscheck import CROSSCHECK_ROWS
+from testbed.api.runs import seconds_tag
 from testbed.recording import read_recording
 
 
@@ -46,7 +48,7 @@ def test_default_names_carry_duration_and_plant_and_are_printed(tmp_path, monkey
             assert f"wrote runs/{name}{suffix}\n" in err
     # A shorter run no longer lands on the longer one's file.
     assert read_recording(tmp_path / "runs/paper-case1-seed0-3s.rrd").summary["duration_s"] == 3.0
-    assert [cli._seconds_tag(d) for d in (5000.0, 150.5, 1e6)] == ["5000s", "150.5s", "1000000s"]
+    assert [seconds_tag(d) for d in (5000.0, 150.5, 1e6)] == ["5000s", "150.5s", "1000000s"]
 
 
 def test_compare_names_its_output_from_its_inputs_and_refuses_to_overwrite(tmp_path, capsys):
@@ -114,7 +116,7 @@ def test_campaign_progress_advances_a_bar_and_always_reports_failures(monkeypatc
 
 
 def test_help_is_plain_text_with_examples():
-    parser = cli.build_parser()
+    parser = cli_parser.build_parser()
     subparsers = next(a for a in parser._actions if a.dest == "command").choices
     texts = {"testbed": parser.format_help(), **{name: p.format_help() for name, p in subparsers.items()}}
     assert len(texts) == 14
@@ -130,10 +132,10 @@ def test_crosscheck_text_output_is_a_table_with_units(capsys):
     assert lines[0] == "MuJoCo truth vs analytic twin over 2 s"
     assert lines[1].split() == ["quantity", "unit", "rest", "tumble", "target"]
     assert "{" not in "\n".join(lines)  # no Python dict
-    for (key, label, unit), line in zip(cli.CROSSCHECK_ROWS, lines[2:], strict=True):
+    for (key, label, unit), line in zip(CROSSCHECK_ROWS, lines[2:], strict=True):
         assert line.startswith(label) and line[30:39].strip() == unit, line
     assert "<= 1e-06" in lines[4] and lines[-1].split()[-2:] == ["True", "True"]
 
 
 def test_figure_formats_of_the_parser_are_the_library_formats():
-    assert cli.FIGURE_FORMATS == FORMATS
+    assert cli_parser.FIGURE_FORMATS == FORMATS

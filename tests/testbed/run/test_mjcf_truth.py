@@ -10,7 +10,7 @@ import pytest
 from testbed.cli import main
 from testbed.config import EstimatorConfig, ModelConfig, get_scenario
 from testbed.config.files import ScenarioFileError, scenario_from_toml
-from testbed.config.mjcf_reader import read_mjcf
+from testbed.config.mjcf import read_mjcf
 from testbed.geometry import axes_from_theta, axis_angles_deg
 from testbed.run import run
 
@@ -18,7 +18,7 @@ PYRAMID = "examples/models/pyramid_spacecraft.xml"
 
 
 def test_crosscheck_validates_a_users_mjcf_with_the_same_targets(capsys):
-    assert main(["crosscheck", "--model", PYRAMID, "--duration", "100", "--json"]) == 0
+    assert main(["crosscheck", "--mjcf", PYRAMID, "--duration", "100", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["rest"]["passes"] and out["tumble"]["passes"]
     assert out["tumble"]["H0_norm"] > 0.1 and out["rest"]["max_omega"] > 1e-4  # both starts move the bus

@@ -10,9 +10,9 @@ from scipy.spatial.transform import Rotation
 from testbed.cli import main
 from testbed.config import PRESETS, get_scenario
 from testbed.config.files import ScenarioFileError, scenario_from_toml
-from testbed.config.mjcf_reader import MjcfError, read_mjcf
-from testbed.physics.mjcf import MODELS_DIR, locked_inertia, build_model
+from testbed.config.mjcf import MjcfError, build_model, locked_inertia, read_mjcf
 from testbed.run import run
+from tests.helpers import MODELS_DIR
 
 REL = 1e-12
 PYRAMID = "examples/models/pyramid_spacecraft.xml"
@@ -135,7 +135,7 @@ def test_refusals_are_one_line_and_exit_2(tmp_path, capsys, case):
     path.write_text(model_xml(**changes))
     with pytest.raises(MjcfError, match=needle.replace("(", r"\(").replace(")", r"\)").replace("^", r"\^")):
         read_mjcf(path)
-    assert main(["crosscheck", "--model", str(path), "--duration", "1"]) == 2
+    assert main(["crosscheck", "--mjcf", str(path), "--duration", "1"]) == 2
     err = capsys.readouterr().err
     assert err.startswith("testbed: error: ") and needle in err and err.count("\n") == 1 and str(path) in err
 
@@ -174,6 +174,6 @@ def test_scenario_file_names_an_mjcf_relative_to_itself(tmp_path):
 
 
 def test_model_option_needs_an_estimate_for_as_many_wheels(capsys):
-    assert main(["run", "paper-case3", "--model", PYRAMID, "--duration", "1"]) == 2
+    assert main(["run", "paper-case3", "--mjcf", PYRAMID, "--duration", "1"]) == 2
     err = capsys.readouterr().err
-    assert "--model" in err and "[estimator] theta0 has 4 rows for 6 wheels" in err and err.count("\n") == 1
+    assert "--mjcf" in err and "[estimator] theta0 has 4 rows for 6 wheels" in err and err.count("\n") == 1

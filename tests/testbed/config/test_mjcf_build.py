@@ -1,5 +1,4 @@
 import re
-from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -7,9 +6,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from testbed.config.mjcf_reader import EXACT_BUS_INERTIA, compile_mjcf, read_mjcf, spin_axes, wheel_layout
-from testbed.physics.mjcf import MODELS_DIR, build_model, export_model, locked_inertia
+from testbed.config.mjcf import (EXACT_BUS_INERTIA, build_model, compile_mjcf, locked_inertia, model_xml, read_mjcf,
+                                 spin_axes, wheel_layout)
 from testbed.config.spacecraft import PAPER, PRESETS, SpacecraftConfig
+from tests.helpers import MODELS_DIR
 
 REL = 1e-12
 
@@ -73,7 +73,7 @@ def same_mjcf(a: str, b: str, rtol: float = 1e-13) -> bool:
 def test_shipped_mjcf_is_current_full_precision_and_steps_without_warnings(name, tmp_path):
     shipped = MODELS_DIR / f"{name}_spacecraft.xml"
     fresh = tmp_path / "fresh.xml"
-    export_model(PRESETS[name], fresh)
+    fresh.write_text(model_xml(PRESETS[name]))
     assert same_mjcf(shipped.read_text(), fresh.read_text()), \
         "regenerate with: testbed export-model NAME models/NAME_spacecraft.xml"
     model = compile_mjcf(shipped)
@@ -115,7 +115,6 @@ def test_sensors_present():
     model = build_model(PAPER)
     names = {model.sensor(i).name for i in range(model.nsensor)}
     assert {"omega_BN_B", "q_BN", "H_N", "wheel1_rate", "wheel4_rate"} <= names
-    assert Path(MODELS_DIR).is_dir()
 
 
 def test_per_wheel_configuration_round_trips_through_its_mjcf(tmp_path):
@@ -127,7 +126,7 @@ def test_per_wheel_configuration_round_trips_through_its_mjcf(tmp_path):
                            wheel_mass=tuple(rng.uniform(0.5, 2.0, 5)), wheel_positions_B=rng.uniform(-0.4, 0.4, (5, 3)).tolist())
     model = build_model(cfg)
     assert np.abs(locked_inertia(model) - cfg.J_B_array).max() <= REL * 55
-    export_model(cfg, tmp_path / "five.xml")
+    (tmp_path / "five.xml").write_text(model_xml(cfg))
     read = read_mjcf(tmp_path / "five.xml")
     assert np.abs(read.J_B_array - cfg.J_B_array).max() <= REL * 55
     assert np.abs(read.G_B - cfg.G_B).max() <= REL

@@ -2,7 +2,7 @@
 
 The file is compiled by MuJoCo and every number is read from the compiled model, so the
 truth is exactly the user's model and the analytic twin, the estimator and the planner get
-its spin axes, inertias and masses. This lives in ``config`` because a scenario file names
+its spin axes, inertias and masses. MJCF lives in ``config`` because a scenario file names
 the MJCF (``[spacecraft] mjcf``): reading it is reading configuration.
 
 What the reader looks for

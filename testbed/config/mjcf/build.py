@@ -1,4 +1,4 @@
-"""MJCF of the spacecraft: built from a configuration with MjSpec, or compiled from a user's file.
+"""MJCF of the spacecraft built from a configuration with MjSpec, or compiled from a user's file.
 
 Built (:func:`build_spec`): each wheel body is oriented with ``zaxis`` = its true spin axis,
 so its hinge axis is the body z axis and its inertia is diagonal (I_t, I_t, I_s) there. The
@@ -9,14 +9,14 @@ MuJoCo's compiler refuses principal moments that violate A + B >= C. A configura
 explicitly allows such an inertia (the paper's) is compiled with a placeholder bus inertia;
 the exact principal moments and frame go into ``<custom><numeric name="exact_bus_inertia">``
 and are written into ``model.body_inertia``/``body_iquat`` after compiling, followed by
-``mj_setConst`` (:func:`testbed.config.mjcf_reader.apply_exact_bus_inertia`; see
-NOTES-pinned-versions.md).
+``mj_setConst`` (:func:`testbed.config.mjcf.read.apply_exact_bus_inertia`).
 
 A spacecraft read from an MJCF file (``SpacecraftConfig.mjcf``) is compiled from that file
-itself, not rebuilt: the truth is exactly the user's model (:mod:`testbed.config.mjcf_reader`).
+itself, not rebuilt: the truth is exactly the user's model (:mod:`testbed.config.mjcf.read`).
 
-:func:`export_model` writes MJCF at full precision (``compiler.savecompiled = false``: every
-number as held, 17 significant digits), so loading a shipped model is running its preset.
+:func:`model_xml` is the MJCF at full precision (``compiler.savecompiled = false``: every
+number as held, 17 significant digits), so loading a shipped model is running its preset;
+``testbed export-model`` writes it (:func:`testbed.api.recordings.export_model`).
 """
 
 from __future__ import annotations
@@ -27,12 +27,10 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from testbed.config.mjcf_reader import (EXACT_BUS_INERTIA, apply_exact_bus_inertia, compile_mjcf,
-                                        spacecraft_from_model, wheel_layout)
+from testbed.config.mjcf.read import (EXACT_BUS_INERTIA, apply_exact_bus_inertia, compile_mjcf, spacecraft_from_model,
+                                     wheel_layout)
 from testbed.config.spacecraft import SpacecraftConfig
-from testbed.outputs import write_bytes_atomic
 
-MODELS_DIR = Path(__file__).resolve().parents[2] / "models"
 BUS = "bus"
 IMU_SITE = "imu"
 INTEGRATORS = {"RK4": mujoco.mjtIntegrator.mjINT_RK4, "Euler": mujoco.mjtIntegrator.mjINT_EULER}
@@ -157,12 +155,12 @@ def _require_same(cfg: SpacecraftConfig, read: SpacecraftConfig) -> None:
                              f"{cfg.mjcf}; the truth is the file: edit the file, or give the filter's model in [model]")
 
 
-def export_model(cfg: SpacecraftConfig, path: str | Path) -> None:
-    """Write ``cfg`` as MJCF at full precision (atomically), with a header saying how to load it."""
+def model_xml(cfg: SpacecraftConfig) -> str:
+    """``cfg`` as MJCF text at full precision, with a header saying how to load it."""
     spec = build_spec(cfg)
     spec.compiler.savecompiled = False  # every number as held, not 6 significant digits
     spec.comment = _header(cfg, spec)
-    write_bytes_atomic(path, spec.to_xml().encode())
+    return spec.to_xml()
 
 
 def _header(cfg: SpacecraftConfig, spec: mujoco.MjSpec) -> str:
@@ -178,7 +176,7 @@ def _header(cfg: SpacecraftConfig, spec: mujoco.MjSpec) -> str:
             f"(diagonal {', '.join(f'{x:.4g}' for x in np.diag(placeholder))}),",
             f"not diag({', '.join(f'{x:g}' for x in np.diag(cfg.J_B_array))}).",
             f'The exact bus principal moments and frame (iquat) are in <numeric name="{EXACT_BUS_INERTIA}">.',
-            "The testbed applies them itself (a scenario's [spacecraft] mjcf, or the model option of testbed run).",
+            "The testbed applies them itself (a scenario's [spacecraft] mjcf, or the mjcf option of testbed run).",
             "In plain MuJoCo, one line of Python:",
             f'import mujoco; m = mujoco.MjModel.from_xml_path("FILE.xml"); d = m.numeric("{EXACT_BUS_INERTIA}").data; '
             f'b = m.body("{BUS}"); b.inertia[:], b.iquat[:] = d[:3], d[3:]; mujoco.mj_setConst(m, mujoco.MjData(m))',

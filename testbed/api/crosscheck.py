@@ -1,0 +1,161 @@
+"""The cross-check as a report: the spacecraft it checks, its runs (:mod:`testbed.run.crosscheck`),
+tables with units and targets, pass or fail, and optionally its recording.
+
+``testbed crosscheck`` is one call of :func:`crosscheck`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from testbed.config.spacecraft import PRESETS, SpacecraftConfig
+from testbed.outputs import check_output_path, interrupts_held, strict_json
+from testbed.run.crosscheck import MARGIN, TARGETS, run_crosscheck, run_three_way, sweep
+
+#: (summary key, row label, unit) of the cross-check table of MuJoCo against the twin
+CROSSCHECK_ROWS = (
+    ("max_omega_err", "max |omega_mj - omega_an|", "rad/s"), ("max_omega", "max |omega|", "rad/s"),
+    ("max_nu_err", "max |nu_mj - nu_an|", "rad/s"), ("max_attitude_err", "max attitude error", "rad"),
+    ("momentum_drift_rel", "max |H_N - H_N(0)|, relative", "-"),
+    ("max_drive_accel_err", "max drive error", "rad/s^2"), ("mujoco_wall_s", "MuJoCo wall time", "s"),
+    ("analytic_wall_s", "analytic wall time", "s"), ("passes", "passes every target", ""),
+)
+ENGINE_NAMES = {"mujoco": ("MuJoCo", "mj"), "basilisk": ("Basilisk", "bsk"), "analytic": ("analytic", "an")}
+
+
+def _fmt(v) -> str:
+    return str(v) if isinstance(v, (bool, str)) else f"{v:.3e}"
+
+
+def crosscheck_table(summaries: dict, duration_s: float, pair: tuple[str, str] = ("mujoco", "analytic"),
+                     title: str | None = None) -> str:
+    """The cross-check's summaries (per start) of engine ``pair[0]`` against ``pair[1]`` over
+    ``duration_s`` [s] as a text table: a row per quantity with its unit and target."""
+    (name_a, a), (name_b, b) = ENGINE_NAMES[pair[0]], ENGINE_NAMES[pair[1]]
+    labels = {"max_omega_err": f"max |omega_{a} - omega_{b}|", "max_nu_err": f"max |nu_{a} - nu_{b}|",
+              "mujoco_wall_s": "MuJoCo wall time", "analytic_wall_s": "analytic wall time"}
+    rows = [(key, labels.get(key, label), unit) for key, label, unit in CROSSCHECK_ROWS if not key.endswith("_wall_s")]
+    rows[-1:-1] = [(f"{e}_wall_s", f"{ENGINE_NAMES[e][0]} wall time", "s") for e in pair]
+    targets = {"max_omega_err": f"<= {TARGETS['max_omega_err_rel']:g} x max |omega|",
+               "max_nu_err": f"<= {TARGETS['max_nu_err']:g}", "max_attitude_err": f"<= {TARGETS['max_attitude_err']:g}",
+               "momentum_drift_rel": f"<= {TARGETS['momentum_drift_rel_tumble']:g} (tumble)"}
+    lines = [title or f"{name_a} truth vs {name_b} {'twin' if pair[1] == 'analytic' else 'truth'} over {duration_s:g} s",
+             f"{'quantity':<30}{'unit':<9}" + "".join(f"{s:>12}" for s in summaries) + "  target"]
+    for key, label, unit in rows:
+        lines.append(f"{label:<30}{unit:<9}" + "".join(f"{_fmt(s[key]):>12}" for s in summaries.values())
+                     + (f"  {targets[key]}" if key in targets else ""))
+    return "\n".join(lines)
+
+
+def sweep_table(out: dict) -> str:
+    """The physics-step sweep as text: per pair and start, each error per step, the observed order
+    per interval, the margins and the largest step inside them."""
+    steps = out["steps"]
+    lines = [f"physics-step sweep over {out['duration_s']:g} s, spacecraft {out['spacecraft']!r}; order p per "
+             "interval (error ~ dt^p; RK4: 4, a fall of 16x per halving)"]
+    for pair, by_start in out["pairs"].items():
+        a, b = pair.split("_vs_")
+        for start, r in by_start.items():
+            lines += ["", f"{ENGINE_NAMES[a][0]} vs {ENGINE_NAMES[b][0]}, from {start}",
+                      f"{'dt [s]':<22}" + "".join(f"{dt:>11g}" for dt in steps)]
+            for q, errors in r["errors"].items():
+                lines.append(f"{q:<22}" + "".join(f"{e:>11.2e}" for e in errors))
+                lines.append(f"{'  order p':<22}{'':>5}" + "".join(f"{'-' if p is None else format(p, '.2f'):>11}"
+                                                                    for p in r["order"][q]))
+            lines.append(f"{'margin (x targets)':<22}" + "".join(f"{m:>11.3g}" for m in r["margin"]))
+            largest = r["largest_step"]
+            lines.append(f"largest step {MARGIN:g}x inside the targets: "
+                         + ("none" if largest is None else f"{largest:g} s"))
+    return "\n".join(lines)
+
+
+def crosscheck_spacecraft(mjcf: str | None = None, spacecraft: str | None = None,
+                          engine: str = "mujoco") -> SpacecraftConfig:
+    """The spacecraft of the cross-check: ``mjcf`` (an MJCF file), ``spacecraft`` (a preset, or the
+    spacecraft of a scenario, name or FILE.toml), else the paper's (the realizable one for
+    Basilisk, which refuses the paper's inertia). ValueError names the option."""
+    if mjcf is not None and spacecraft is not None:
+        raise ValueError("give --mjcf or --spacecraft, not both")
+    if mjcf is not None:
+        from testbed.config.mjcf import read_mjcf
+
+        return read_mjcf(mjcf)
+    if spacecraft is None:
+        return PRESETS["paper" if engine == "mujoco" else "realizable"]
+    if spacecraft in PRESETS:
+        return PRESETS[spacecraft]
+    from testbed.api.runs import load_scenario
+
+    try:
+        return load_scenario(spacecraft).spacecraft
+    except ValueError as e:
+        raise ValueError(f"--spacecraft {spacecraft!r}: not a preset ({', '.join(PRESETS)}), and as a scenario: "
+                         f"{e}") from None
+
+
+@dataclass(frozen=True)
+class CrosscheckReport:
+    """A cross-check's outcome: ``data`` (its JSON), ``text`` (its tables), ``passes`` (every
+    target met), ``completed`` (no start stopped early), ``recording`` (the .rrd written, or None)."""
+
+    data: dict
+    text: str
+    passes: bool
+    completed: bool
+    recording: Path | None
+
+    def json(self, indent: int | None = 2) -> str:
+        return strict_json(self.data, indent=indent)
+
+
+def crosscheck(duration_s: float = 5000.0, *, engine: str = "mujoco", mjcf: str | None = None,
+               spacecraft: str | None = None, dt: float | None = None, dt_sweep: bool = False,
+               out: str | Path | None = None, force: bool = False, progress=None) -> CrosscheckReport:
+    """The truth engines against the analytic twin (and each other) over ``duration_s`` [s].
+
+    ``engine`` "mujoco": MuJoCo against the twin from rest and from a tumble, optionally
+    recorded to ``out`` (``.rrd``); "basilisk": Basilisk, MuJoCo and the twin pair by pair.
+    ``dt`` [s] is the physics step (default the model's own); ``dt_sweep`` runs each step of
+    :data:`testbed.run.crosscheck.STEPS` instead. ``progress(k, N)`` follows the MuJoCo one.
+
+    Raises
+    ------
+    ValueError
+        Options that do not go together, an output that exists (without ``force``), a bad
+        spacecraft or MJCF; before anything runs.
+    """
+    from testbed.api.runs import refuse_existing
+
+    if out is not None and (engine != "mujoco" or dt_sweep):
+        raise ValueError("--out records the MuJoCo cross-check: leave out --engine basilisk and --dt-sweep")
+    if out is not None:
+        out = check_output_path(out)
+        refuse_existing([out], force)
+    cfg = crosscheck_spacecraft(mjcf, spacecraft, engine)
+    if dt_sweep:
+        result = sweep(duration_s, cfg, engine)
+        return CrosscheckReport(result, sweep_table(result), all(
+            s["passes"] for by_start in result["pairs"].values() for r in by_start.values() for s in r["summaries"]),
+            True, None)
+    if engine == "basilisk":
+        results = run_three_way(duration_s, cfg, dt)
+        step = "its own physics step" if dt is None else f"physics step {dt:g} s"
+        text = "\n".join([f"Basilisk, MuJoCo and the analytic twin over {duration_s:g} s, spacecraft {cfg.name!r}, {step}",
+                          *("\n" + crosscheck_table(summaries, duration_s, tuple(pair.split("_vs_")))
+                            for pair, summaries in results.items())])
+        return CrosscheckReport(results, text, all(s["passes"] for by_start in results.values()
+                                                   for s in by_start.values()), True, None)
+    with interrupts_held():  # the cross-check polls in its progress; the write completes
+        summaries, traces = run_crosscheck(duration_s, cfg, dt, progress=progress)
+        if out is not None:
+            from testbed.recording import shell_command, write_crosscheck_recording
+
+            options = [*([] if mjcf is None else ["--mjcf", str(mjcf)]),
+                       *([] if spacecraft is None else ["--spacecraft", spacecraft]),
+                       *([] if dt is None else ["--dt", repr(dt)])]
+            command = shell_command(["crosscheck", "--duration", repr(duration_s), *options, "--out", str(out)])
+            out = write_crosscheck_recording(summaries, traces, out, command)
+    return CrosscheckReport(summaries, crosscheck_table(summaries, duration_s),
+                            all(s["passes"] for s in summaries.values()),
+                            all(s["status"] == "completed" for s in summaries.values()), out)
