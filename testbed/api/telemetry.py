@@ -20,6 +20,7 @@ from estimators import (AugmentedMomentumRLS, AxesRatesEKF, BiasCompensatedLeast
                         GradientAdaptation, LogIdentification, RateFilteredRLS, RecursiveLeastSquares,
                         measurement, measurement_covariance)
 from testbed.analysis.log_report import format_log_report, log_report
+from testbed.api.runs import refuse_existing
 from testbed.config.scenario import ESTIMATORS, RATE_ESTIMATORS
 from testbed.geometry import axes_from_theta, quat_to_dcm, unit_axes
 from testbed.outputs import AtomicFiles, check_not_input, check_output_file, check_output_path, strict_json, \
@@ -29,13 +30,6 @@ from testbed.recording.identification import HISTORY_POINTS, identification_reco
 from testbed.recording.read import flight_model
 from testbed.telemetry import (EstimatorSettings, Layout, Rows, TelemetryHeader, Truth, open_log, read_truth,
                                sidecar_path, sidecar_text, write_log)
-
-
-def refuse_existing(paths, force: bool) -> None:
-    """Refuse (ValueError, exit 2) an output that is already there, unless ``force``."""
-    existing = [str(p) for p in paths if Path(p).exists()]
-    if existing and not force:
-        raise ValueError(f"output {existing[0]} exists; pass --force to overwrite, or write elsewhere")
 
 
 # ------------------------------------------------------------------ export
