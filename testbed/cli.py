@@ -69,6 +69,27 @@ def _cmd_crosscheck(args: argparse.Namespace) -> int:
     return 0 if report.passes else 1
 
 
+def _cmd_export(args: argparse.Namespace) -> int:
+    from testbed.api.telemetry import export_run
+
+    exported = export_run(args.path, args.format, args.out, force=args.force)
+    for path in (exported.log, exported.sidecar, exported.truth):
+        if path is not None:
+            print(f"wrote {path}", file=sys.stderr)
+    return 0
+
+
+def _cmd_identify(args: argparse.Namespace) -> int:
+    from testbed.api.telemetry import identify_log_file
+
+    with interrupts_held(), _progress(f"identify {args.path}", args.quiet, unit="row") as progress:
+        done = identify_log_file(args.path, estimator=args.estimator, truth=args.truth, out=args.out, force=args.force,
+                                 progress=progress)
+    print(f"wrote {done.recording} and {done.summary}", file=sys.stderr)
+    print(strict_json(done.report) if args.json else done.text)
+    return 0
+
+
 def _cmd_export_model(args: argparse.Namespace) -> int:
     from testbed.api import export_model
 
@@ -246,7 +267,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 COMMANDS = {"crosscheck": _cmd_crosscheck, "list": _cmd_list, "run": _cmd_run, "view": _cmd_view, "info": _cmd_info,
             "compare": _cmd_compare, "figures": _cmd_figures, "validate": _cmd_validate, "campaign": _cmd_campaign,
             "report": _cmd_report, "identifiability": _cmd_identifiability, "bench": _cmd_bench,
-            "export-model": _cmd_export_model}
+            "export-model": _cmd_export_model, "export": _cmd_export, "identify": _cmd_identify}
 
 
 def _interrupted() -> int:

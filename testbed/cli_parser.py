@@ -145,6 +145,23 @@ examples:
   testbed identifiability paper-fig18 paper-case3 --duration 1000""",
     "bench": "examples:\n  testbed bench --quick\n  testbed bench --repeat 3 --json",
     "export-model": "example:\n  testbed export-model paper models/paper.xml",
+    "export": """\
+The log (schema: docs/telemetry.md) holds what the flight computer saw: measured rates and
+attitude (NaN where a sample was lost, flagged in `lost`) and the commanded wheel
+accelerations, with the flight model in its header. The truth goes to <log>.truth.toml.
+
+examples:
+  testbed export runs/paper-case3-seed0-5000s.rrd --format parquet
+  testbed export runs/paper-case3-seed0-5000s.rrd --format csv --out logs/case3.csv""",
+    "identify": """\
+Runs the estimator over the log in blocks (any length, bounded memory) and prints the axes
+with their 1-sigma, the unit-norm axes, what the log could and could not teach, and with
+--truth the axis errors and the NEES. Writes a recording of the estimate over time (default
+<log>.identify.rrd) and the summary JSON beside it.
+
+examples:
+  testbed identify runs/paper-case3-seed0-5000s.parquet --truth runs/paper-case3-seed0-5000s.truth.toml
+  testbed identify examples/telemetry/basilisk_pyramid.parquet --estimator ekf-axes-rates""",
 }
 
 
@@ -260,6 +277,23 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--repeat", type=_count, default=1,
                    help="end-to-end case-3 runs and loop-overhead runs (median of each), default 1")
     b.add_argument("--quick", action="store_true", help="short durations: checks the benchmark runs, numbers not quotable")
+
+    x = command("export", "write a run recording's sensor telemetry as a log (Parquet or CSV), the truth apart")
+    x.add_argument("path", metavar="RUN.rrd", help="a recording written by `testbed run`")
+    x.add_argument("--format", choices=["parquet", "csv"], default="parquet", help="log format (default parquet)")
+    x.add_argument("--out", metavar="LOG", help="the log's path (default: the recording's, .parquet or .csv)")
+    outputs(x, progress=False)
+
+    y = command("identify", "identify the wheel axes from a telemetry log with an estimator of the testbed")
+    y.add_argument("path", metavar="LOG", help="a telemetry log, .parquet or .csv (docs/telemetry.md)")
+    y.add_argument("--estimator", metavar="KIND", default=None, help="an estimator.kind of a scenario file "
+                   "(docs/scenarios.md; default: the log's estimator.kind, else rls)")
+    y.add_argument("--truth", metavar="TRUTH.toml", help="the true axes (as `testbed export` writes them): "
+                   "axis errors and NEES")
+    y.add_argument("--out", metavar="PATH.rrd", help="recording of the estimate over time (default <log>.identify.rrd); "
+                   "the summary goes beside it as PATH.json")
+    y.add_argument("--json", action="store_true", help="print the summary JSON on stdout")
+    outputs(y)
 
     e = command("export-model", "write a spacecraft preset as MJCF")
     e.add_argument("preset", help="spacecraft preset name (paper, realizable)")

@@ -81,6 +81,7 @@ def log_report(posterior: Posterior, *, label: str, estimator: str, n_rows: int,
     report = {"log": label, "estimator": estimator, "rows": n_rows, "samples_absorbed": k,
               "samples_lost": posterior.n_lost, "covariance_repairs": posterior.covariance_repairs, "notes": notes,
               "theta_hat": theta.tolist(), "theta_sigma": None if sigma is None else sigma.tolist(),
+              "P": None if P is None else P.tolist(),
               "wheels": wheels, "H_N_hat": None if posterior.H_N_hat is None else posterior.H_N_hat.tolist(),
               "identifiability": ident, "truth": None}
     if theta_true is not None:

@@ -25,7 +25,7 @@ from testbed.config.scenario import ESTIMATORS, RATE_ESTIMATORS
 from testbed.geometry import axes_from_theta, quat_to_dcm, unit_axes
 from testbed.outputs import AtomicFiles, check_not_input, check_output_file, check_output_path, strict_json, \
     summary_path
-from testbed.recording import read_recording
+from testbed.recording import read_recording, shell_command
 from testbed.recording.identification import HISTORY_POINTS, identification_recording_bytes
 from testbed.recording.read import flight_model
 from testbed.telemetry import (EstimatorSettings, Layout, Rows, TelemetryHeader, Truth, open_log, read_truth,
@@ -201,7 +201,7 @@ def _blocks(log, estimates_momentum: bool):
 
 
 def identify_log_file(log, *, estimator: str | None = None, truth=None, out=None, force: bool = False,
-                      command: str = "", progress: Callable[[int, int | None], None] | None = None) -> Identification:
+                      command: str | None = None, progress: Callable[[int, int | None], None] | None = None) -> Identification:
     """Run an estimator over a telemetry log, streamed in blocks; write the summary JSON and a
     recording of the estimate over time.
 
@@ -217,8 +217,8 @@ def identify_log_file(log, *, estimator: str | None = None, truth=None, out=None
         The recording (``.rrd``; the summary ``.json`` beside it). Default ``<log>.identify.rrd``.
     force : bool
         Replace existing outputs.
-    command : str
-        The command that reproduces it (stored in the recording).
+    command : str, optional
+        The command that reproduces it (stored in the recording); default the ``testbed identify`` line.
     progress : callable, optional
         ``progress(rows_done, rows_total or None)`` after each block.
     """
@@ -237,6 +237,9 @@ def identify_log_file(log, *, estimator: str | None = None, truth=None, out=None
     inputs = [path, sidecar_path(path)] + ([Path(truth)] if truth is not None else [])
     for p in (rrd, summary):
         check_not_input(p, inputs)
+    if command is None:
+        command = shell_command(["identify", str(path), "--estimator", kind, "--out", str(rrd),
+                                 *(["--truth", str(truth)] if truth is not None else [])])
     est, R = build_estimator(kind, h)
     every = max(1, (lg.n_rows or 0) // HISTORY_POINTS)
     run = LogIdentification(est, record_every=every)
