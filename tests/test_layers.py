@@ -15,9 +15,8 @@ ROOT = Path(__file__).resolve().parents[1]
 
 #: Lowest first; modules on one row may not import each other's rows above.
 LAYERS = [
-    {"testbed.geometry", "testbed.outputs"},
+    {"testbed.geometry", "testbed.outputs", "testbed.telemetry"},
     {"testbed.config"},
-    {"testbed.telemetry"},
     {"testbed.physics"},
     {"testbed.planning"},
     {"testbed.run"},

@@ -134,7 +134,7 @@ def _check_rows(rows: Rows, t_last: float, cmd_missing: bool, where) -> tuple[fl
     flags = rows.lost
     if not np.isin(flags, (0.0, 1.0)).all():
         j = int(np.argmax(~np.isin(flags, (0.0, 1.0))))
-        raise ValueError(f"{where}: row {rows.first + j + 1}: lost = {flags[j]!r}; it must be 0 or 1")
+        raise ValueError(f"{where}: row {rows.first + j + 1}: lost = {flags[j]:g}; it must be 0 or 1")
     lost = flags == 1.0
     sensors = [("omega_BN_B", rows.omega_BN_B), ("nu", rows.nu)]
     if rows.q_BN is not None:
