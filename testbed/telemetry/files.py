@@ -208,14 +208,18 @@ def _open_parquet(path: Path) -> TelemetryLog:
     return TelemetryLog(path, header, layout, pf.metadata.num_rows, batches)
 
 
+def _read_toml(path: Path) -> dict:
+    try:
+        return tomllib.loads(path.read_text(encoding="utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError, RecursionError) as e:
+        raise ValueError(f"{path}: not valid TOML: {str(e).splitlines()[0] if str(e) else 'nested too deeply'}") from None
+
+
 def _open_csv(path: Path) -> TelemetryLog:
     side = sidecar_path(path)
     if not side.is_file():
         raise ValueError(f"{path}: no header: the sidecar {side.name} beside it is missing (docs/telemetry.md)")
-    try:
-        doc = tomllib.loads(side.read_text(encoding="utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
-        raise ValueError(f"{side}: not valid TOML: {e}") from None
+    doc = _read_toml(side)
     doc.pop("columns", None)  # the units table, for readers; the names are the schema's
     header = parse_header(doc, str(side))
     try:
@@ -341,10 +345,7 @@ def read_truth(path, n_wheels: int) -> Truth:
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no such truth file")
-    try:
-        doc = tomllib.loads(path.read_text(encoding="utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
-        raise ValueError(f"{path}: not valid TOML: {e}") from None
+    doc = _read_toml(path)
     unknown = sorted(set(doc) - {"axes_B", "H_N", "source"})
     if unknown or "axes_B" not in doc:
         raise ValueError(f"{path}: a truth file has axes_B (and optionally H_N, source); "

@@ -119,7 +119,7 @@ def test_help_is_plain_text_with_examples():
     parser = cli_parser.build_parser()
     subparsers = next(a for a in parser._actions if a.dest == "command").choices
     texts = {"testbed": parser.format_help(), **{name: p.format_help() for name, p in subparsers.items()}}
-    assert len(texts) == 14
+    assert len(texts) == 16
     for name, text in texts.items():
         assert not re.search(r"``|:func:|:mod:|:class:", text), name  # no reST markup
         assert re.search(r"^examples?:|^typical workflow:", text, re.M), name

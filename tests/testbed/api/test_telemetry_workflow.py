@@ -10,6 +10,7 @@ import pytest
 
 from testbed.api.telemetry import export_run, identify_log_file
 from testbed.cli import main
+from tests.testbed.test_cli_refusals import refused
 from testbed.config import get_scenario
 from testbed.recording import run_recording_bytes
 from testbed.run import run
@@ -74,12 +75,6 @@ def test_the_log_holds_no_truth(tmp_path):
     assert "axes_B" in exported.truth.read_text()
 
 
-def refused(capsys, *argv):
-    code = main([*map(str, argv)])
-    err = capsys.readouterr().err
-    lines = err.strip().splitlines()
-    assert code == 2 and len(lines) == 1 and lines[0].startswith("testbed: error: "), err
-    return lines[0]
 
 
 @pytest.fixture(scope="module")
