@@ -72,7 +72,7 @@ def _cmd_crosscheck(args: argparse.Namespace) -> int:
 def _cmd_export_model(args: argparse.Namespace) -> int:
     from testbed.api import export_model
 
-    print(f"wrote {export_model(args.preset, args.path)}")
+    print(f"wrote {export_model(args.preset, args.path, args.force)}")
     return 0
 
 
@@ -256,7 +256,7 @@ def _interrupted() -> int:
 
 def single_threaded_blas() -> None:
     """One BLAS thread, unless the user set OPENBLAS_NUM_THREADS: a run is many tiny (<= 12 x 12)
-    linear-algebra calls, where BLAS threads only add overhead (about 6x slower on 2 cores)."""
+    linear-algebra calls, which more threads do not speed up (docs/performance.md)."""
     if "OPENBLAS_NUM_THREADS" not in os.environ:
         from threadpoolctl import threadpool_limits
 

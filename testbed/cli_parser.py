@@ -264,6 +264,7 @@ def build_parser() -> argparse.ArgumentParser:
     e = command("export-model", "write a spacecraft preset as MJCF")
     e.add_argument("preset", help="spacecraft preset name (paper, realizable)")
     e.add_argument("path", help="output .xml path")
+    outputs(e, progress=False)
     return p
 
 

@@ -117,7 +117,8 @@ def nullspace_projector(G_B: np.ndarray, inertia_scale: float | np.ndarray = 1.0
 
 
 def _cross(a, b) -> tuple[float, float, float]:
-    """``a x b`` of two 3-sequences of floats, in scalar arithmetic (numpy.cross costs ~15 us a call)."""
+    """``a x b`` of two 3-sequences of floats, in scalar arithmetic (far cheaper than numpy.cross on
+    3-vectors: docs/performance.md)."""
     return a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]
 
 

@@ -102,3 +102,8 @@ def toml_document(base: str, overrides: dict) -> str:
         lines.append(f"[{table}]")
         lines += [f"{k} = {toml_value(v)}" for (t, k), v in overrides.items() if t == table]
     return "\n".join(lines) + "\n"
+
+
+def scenario_start(scn) -> dict:
+    """The initial state of scenario ``scn`` as a cross-check start (testbed.run.crosscheck.STARTS)."""
+    return {"omega_BN_B": list(scn.omega0_BN_B), "nu": None if scn.nu0 is None else list(scn.nu0)}

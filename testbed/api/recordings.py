@@ -39,7 +39,7 @@ def figures(paths: list[str | Path], out: str | Path = "figures", fmt: str = "pn
         return save_figures(built, out, fmt)
 
 
-def export_model(preset: str, path: str | Path) -> Path:
+def export_model(preset: str, path: str | Path, force: bool = False) -> Path:
     """Write spacecraft preset ``preset`` as MJCF at full precision (:func:`testbed.config.mjcf.model_xml`)."""
     from testbed.config.spacecraft import PRESETS
     from testbed.outputs import write_bytes_atomic
@@ -47,6 +47,7 @@ def export_model(preset: str, path: str | Path) -> Path:
     if preset not in PRESETS:
         raise ValueError(f"unknown spacecraft preset {preset!r}; choose from {sorted(PRESETS)}")
     path = check_output_file(path, ".xml")
+    refuse_existing([path], force)
     from testbed.config.mjcf import model_xml
 
     with interrupts_held():

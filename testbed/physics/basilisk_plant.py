@@ -103,7 +103,7 @@ def hub_inertia_B(cfg: SpacecraftConfig) -> np.ndarray:
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a x b for 3-vectors (numpy.cross costs ~30 us, ten times this)."""
+    """a x b for 3-vectors (cheaper than numpy.cross: docs/performance.md)."""
     return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
 
 
@@ -248,7 +248,7 @@ class BasiliskPlant:
         stop_ns = self._sim.TotalSim.CurrentNanos + nsteps * self._dt_ns
         self._sim.ConfigureStopTime(stop_ns)
         # What ExecuteSimulation does when no events are defined, without its per-call
-        # Python bookkeeping (about 30 us, twice the RK4 step itself).
+        # Python bookkeeping (about as costly as the step itself: docs/performance.md).
         self._sim.TotalSim.StepUntilStop(stop_ns, -1)
 
     def step(self, nu_dot_cmd, duration: float) -> PlantState:

@@ -7,7 +7,6 @@ from typing import Protocol
 
 import numpy as np
 
-from testbed.geometry import quat_to_dcm
 from testbed.config.spacecraft import SpacecraftConfig
 
 
@@ -29,11 +28,6 @@ class PlantState:
     nu: np.ndarray
     q_BN: np.ndarray
     H_N: np.ndarray
-
-    @property
-    def H_B(self) -> np.ndarray:
-        """Total angular momentum resolved in the bus frame [N m s]."""
-        return quat_to_dcm(self.q_BN).T @ self.H_N
 
 
 class PlantInstability(RuntimeError):

@@ -7,7 +7,7 @@ bus): the paper's initial estimate for the paper's four axes, otherwise every tr
 tilted by about 3 degrees (:func:`crosscheck_estimate`). The commands do not depend on the
 state, so each engine is driven on its own and the traces are compared afterwards. Two
 starts: from rest (H = 0, the paper's case) and from a tumble with spinning wheels (H != 0);
-a scenario's own start (:func:`scenario_start`) can be given instead. Any spacecraft with
+any other start (a dict like those of :data:`STARTS`) can be given instead. Any spacecraft with
 n >= 4 wheels, an MJCF one included (``testbed crosscheck --mjcf FILE.xml``), meets the same
 targets. Ctrl-C (KeyboardInterrupt) stops :func:`run_crosscheck` at the current command,
 keeping what it compared (``status`` "interrupted"; later starts are skipped).
@@ -29,7 +29,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from estimators.regressor import spin_inertia_scale
-from testbed.config import Scenario
 from testbed.config.spacecraft import PAPER, PAPER_AXES, PAPER_AXES_ESTIMATE_0, SpacecraftConfig
 from testbed.geometry import axes_from_rows, nullspace_projector, quat_angle, unit_axes
 from testbed.physics.nominal import paper_nominal, test_excitation
@@ -84,11 +83,6 @@ class CrosscheckTrace:
     nu_an: np.ndarray
     attitude_err: np.ndarray  # (N+1,) [rad]
     H_N_mj: np.ndarray  # (N+1, 3) [N m s]
-
-
-def scenario_start(scn: Scenario) -> dict:
-    """The initial state of ``scn`` as a cross-check start."""
-    return {"omega_BN_B": list(scn.omega0_BN_B), "nu": None if scn.nu0 is None else list(scn.nu0)}
 
 
 def _start(start: str | dict, n: int) -> tuple:

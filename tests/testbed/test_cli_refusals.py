@@ -86,6 +86,11 @@ def test_export_model_paths(tmp_path, capsys):
     assert "unknown spacecraft preset" in refused(capsys, "export-model", "iss", tmp_path / "m.xml")
     assert main(["export-model", "paper", str(tmp_path / "m.xml")]) == 0
     assert (tmp_path / "m.xml").read_text().startswith("<mujoco")
+    (tmp_path / "m.xml").write_text("mine")
+    assert "m.xml exists; pass --force" in refused(capsys, "export-model", "paper", tmp_path / "m.xml")
+    assert (tmp_path / "m.xml").read_text() == "mine"
+    assert main(["export-model", "paper", str(tmp_path / "m.xml"), "--force"]) == 0
+    assert (tmp_path / "m.xml").read_text().startswith("<mujoco")
 
 
 def test_campaign_refusals_come_before_the_cluster(tmp_path, capsys, traps):

@@ -9,9 +9,9 @@ from testbed.config import SCENARIOS
 from testbed.config.spacecraft import PAPER, REALIZABLE
 from testbed.physics.mujoco_plant import MujocoPlant
 from testbed.run.crosscheck import (MARGIN, STARTS, TARGETS, compare, drive, margin, observed_order, run_crosscheck,
-                                    run_start, run_three_way, scenario_start, sweep)
+                                    run_start, run_three_way, sweep)
 from testbed.run.parts import build_plant, make_plant
-from tests.helpers import has_basilisk
+from tests.helpers import has_basilisk, scenario_start
 
 needs_basilisk = pytest.mark.skipif(not has_basilisk(), reason="Basilisk (the 'basilisk' extra) is not installed")
 
