@@ -26,7 +26,7 @@ class PartialRun(RuntimeError):
 
 @dataclass(frozen=True)
 class ScenarioSource:
-    """A scenario to run for the analysis, with its parts built."""
+    """A scenario to run for the analysis, with its parts built (run once: they keep their state)."""
 
     scenario: Scenario
     parts: Parts

@@ -86,6 +86,7 @@ class RunPlan:
 
     recording : the ``.rrd``; summary : the JSON beside it; figures : a folder for the
     figures, or None; command : the shell command that reproduces the run (in the recording).
+    The parts keep their state, so a plan is run once; plan again for another run.
     """
 
     scenario: Scenario
