@@ -9,7 +9,7 @@ from pathlib import Path
 from testbed.config import Scenario, get_scenario
 from testbed.config.files import (ScenarioFileError, check_keys, default_name, read_toml, scenario_from_toml,
                                   validated)
-from testbed.config.scenario import PLANTS
+from testbed.config.kinds import KINDS
 from testbed.config.validation import (MAX_SEED, require_choice, require_file_stem, require_in_range,
                                        require_integer)
 
@@ -93,7 +93,7 @@ class Campaign:
             raise ValueError(f"runs = {self.runs} of {len(self.scenarios)} scenarios is "
                              f"{self.runs * len(self.scenarios)} runs; a campaign holds at most {MAX_CAMPAIGN_RUNS}")
         require_integer(self.seed, "seed", 0, MAX_SEED)
-        require_choice(self.plant, "plant", PLANTS)
+        KINDS["plant"].require(self.plant)
         require_in_range(self.series_interval, "series_interval")
         for s in self.scenarios:
             series_stride(self.series_interval, s)

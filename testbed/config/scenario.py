@@ -8,36 +8,36 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from estimators.covariance import CRITERIA
+from testbed.config.kinds import ESTIMATORS_WITHOUT_COVARIANCE, KINDS
 from testbed.config.validation import (MAX_CONTROL_STEPS, MAX_SEED, RANGES, file_key, number_text, require_choice,
                                        require_file_stem, require_in_range, require_integer, require_limit, require_matrix,
                                        require_per_wheel, require_rows, require_text, require_vector)
 from testbed.config.spacecraft import PAPER, PAPER_AXES_ESTIMATE_0, SpacecraftConfig
 from testbed.geometry import inertia_problem
 
-ESTIMATORS = ("rls", "gradient", "rls-bc", "rls-unknown-H", "rls-rate-filter", "ekf-axes-rates")
-#: The estimators that estimate the wheel rates themselves (their R of eq. 8 is the gyro term only).
-RATE_ESTIMATORS = ("rls-rate-filter", "ekf-axes-rates")
 REGRESSOR_RATES = ("measured", "true")
-PLANNERS = ("none", "local-gradient", "receding-horizon")
-PLANTS = ("mujoco", "analytic", "basilisk")
 
 
 @dataclass(frozen=True)
 class SensorConfig:
-    """1-sigma noise levels (the paper's Section 4 values by default).
+    """Which sensors and their 1-sigma noise levels (the paper's Section 4 values by default).
 
+    kind : 'gaussian' (independent Gaussian noise on every sample, one seeded generator;
+        testbed.physics.sensors)
     sigma_gyro [rad/s] per axis, sigma_wheel [rad/s] per wheel, sigma_attitude [rad] per
     axis of a small rotation. The paper assumes the attitude is measured but gives no
     noise level; with H = 0 it does not enter the measurement (8), so it defaults to 0.
     dropout_probability is the chance that a sample is lost (beyond the paper: 0).
     """
 
+    kind: str = "gaussian"
     sigma_gyro: float = 5e-4
     sigma_wheel: float = 2.0
     sigma_attitude: float = 0.0
     dropout_probability: float = 0.0
 
     def __post_init__(self) -> None:
+        KINDS["sensors"].require(self.kind)
         for name in ("sigma_gyro", "sigma_wheel", "sigma_attitude", "dropout_probability"):
             require_in_range(getattr(self, name), f"sensors.{name}")
         if self.sigma_gyro == 0 and self.sigma_wheel == 0:
@@ -78,7 +78,7 @@ class EstimatorConfig:
     sigma_drive: float = 0.0
 
     def __post_init__(self) -> None:
-        require_choice(self.kind, "estimator.kind", ESTIMATORS)
+        KINDS["estimator"].require(self.kind)
         require_choice(self.regressor_rates, "estimator.regressor_rates", REGRESSOR_RATES)
         for name in ("pH0", "gamma", "p0", "sigma_drive"):
             require_in_range(getattr(self, name), f"estimator.{name}")
@@ -126,7 +126,7 @@ class PlannerConfig:
     dither_start: float = 500.0
 
     def __post_init__(self) -> None:
-        require_choice(self.kind, "planner.kind", PLANNERS)
+        KINDS["planner"].require(self.kind)
         for name in ("gain", "rho_start", "rho_floor", "rho_t_floor", "dither_max_bus_rate", "dither_period",
                      "dither_max_accel", "dither_start"):
             require_in_range(getattr(self, name), f"planner.{name}")
@@ -224,13 +224,13 @@ class Scenario:
                 raise ValueError(f"physics_dt = {number_text(self.physics_dt)} s must divide control_dt = "
                                  f"{number_text(self.control_dt)} s into a whole number of steps")
         require_integer(self.seed, "seed", 0, MAX_SEED)
-        require_choice(self.plant, "plant", PLANTS)
+        KINDS["plant"].require(self.plant)
         n = self.spacecraft.n_wheels
         require_rows(self.estimator.theta0, "estimator.theta0", n)
-        if self.planner.kind == "receding-horizon" and self.estimator.kind == "gradient":
+        if self.planner.kind == "receding-horizon" and self.estimator.kind in ESTIMATORS_WITHOUT_COVARIANCE:
+            first, *others = (k for k in KINDS["estimator"].names if k not in ESTIMATORS_WITHOUT_COVARIANCE)
             raise ValueError(f"{file_key('planner.kind')} = 'receding-horizon' predicts the covariance P: use "
-                             f"{file_key('estimator.kind')} = 'rls' (or 'rls-bc', 'rls-unknown-H', 'rls-rate-filter', "
-                             "'ekf-axes-rates')")
+                             f"{file_key('estimator.kind')} = {first!r} (or {', '.join(map(repr, others))})")
         require_vector(self.omega0_BN_B, "omega0_BN_B", 3, norm=True)
         if self.nu0 is not None:
             nu0 = require_vector(self.nu0, "nu0", n)

@@ -27,6 +27,7 @@ class AnalyticPlant:
     """Twin of :class:`testbed.physics.mujoco_plant.MujocoPlant` behind the same interface."""
 
     engine = "analytic"
+    dt = None  # DOP853 chooses its own steps
 
     def __init__(self, cfg: SpacecraftConfig, rtol: float = RTOL, atol: float = ATOL):
         self.cfg = cfg

@@ -1,4 +1,4 @@
-"""Wheel command profiles: the paper's nominal D(t) and a fixed test excitation."""
+"""Wheel command profiles: the paper's nominal D(t) (a function, and the part of a run) and a fixed test excitation."""
 
 from __future__ import annotations
 
@@ -33,6 +33,23 @@ def paper_nominal(t: float, n_wheels: int = PAPER_WHEELS) -> np.ndarray:
     D = np.zeros(int(n_wheels))
     D[1], D[2] = np.sin(0.05 * t + np.pi / 2), np.sin(0.01 * t + np.pi / 4)
     return D
+
+
+class PaperNominal:
+    """The paper's nominal D(t) (:func:`paper_nominal`) for ``n_wheels`` wheels, as a part of a run.
+
+    Called with ``t`` [s], returns D(t) (n_wheels,) [rad/s^2]: what the loop commands beside the
+    excitation, and what a planner may look ahead at. ``name`` labels it.
+    """
+
+    name = "paper"
+
+    def __init__(self, n_wheels: int):
+        paper_nominal(0.0, n_wheels)  # refuses a wheel count it is not defined for
+        self.n_wheels = n_wheels
+
+    def __call__(self, t: float) -> np.ndarray:
+        return paper_nominal(t, self.n_wheels)
 
 
 def test_excitation(t: float, n_wheels: int = 4) -> np.ndarray:

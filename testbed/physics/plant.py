@@ -54,6 +54,9 @@ class Plant(Protocol):
         Which truth this is ("mujoco", "basilisk", "analytic"), as the summary reports it.
     G_B : (3, n) array
         The true unit spin axes as the engine has them (MuJoCo: as compiled).
+    dt : float or None
+        The physics step [s] of a fixed-step engine (a command's duration must be a whole
+        number of it); None for an engine that chooses its own steps (the analytic twin).
     last_drive_error_ : float
         |achieved - commanded| mean wheel acceleration over the last command [rad/s^2].
     clipped_commands_ : int
@@ -63,6 +66,7 @@ class Plant(Protocol):
     cfg: SpacecraftConfig
     engine: str
     G_B: np.ndarray
+    dt: float | None
     last_drive_error_: float
     clipped_commands_: int
 

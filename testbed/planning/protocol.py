@@ -51,6 +51,9 @@ class RecordingPlanner:
         self.in_null_space = planner.in_null_space
         self.states: list[tuple] = []
 
+    def __getattr__(self, name: str):
+        return getattr(self.planner, name)  # the rest (a registry's name label included) is the planner's
+
     def plan(self, t: float, theta_hat: np.ndarray, P: np.ndarray | None, nu: np.ndarray, D: np.ndarray) -> np.ndarray:
         self.states.append((t, np.array(theta_hat, dtype=float), None if P is None else np.array(P, dtype=float),
                             np.array(nu, dtype=float), np.array(D, dtype=float)))

@@ -1,21 +1,24 @@
 """One identification run: plant -> sensors -> estimator -> planner -> wheel command.
 
 The plant never sees the estimate; the estimator and the planner never see the true axes.
-Only the summary compares the two.
+The truth reaches the flight side only where a part says so: the momentum model told the
+initial H_N (the paper's assumption) and, for the errors-in-variables reference, the flight
+model's ``regressor_rates = "true"``. Only the summary compares estimate and truth.
 
 At every control instant ``t_k = k control_dt`` (k = 0..N):
 1. the sensors measure the true state; for k >= 1 the estimator absorbs
-   ``y = C(q)^T H_N - J omega`` (eq. 8) with the measured wheel rates in the regressor
-   (the true ones with ``estimator.regressor_rates = "true"``) and the total momentum H_N
-   known from t = 0, the paper's assumption (an estimator that estimates H_N gets
-   ``-J omega`` and the measured attitude instead). ``J`` is the filter's model of the
-   locked inertia (``scn.model_J_B``), which a mismatch study sets apart from the truth's. A
-   lost sample (dropout) is skipped; a covariance that lost symmetry or definiteness is
-   repaired;
+   ``y = C(q)^T H_N - J omega`` (eq. 8) with the measured wheel rates in the regressor (the
+   true ones where the flight model says so), H_N from the momentum model
+   (:mod:`testbed.run.momentum`: known from t = 0, or nothing told to an estimator that
+   estimates it) and ``J`` the flight model's locked inertia (the ``[model]``'s where a
+   mismatch study sets it apart from the truth's). A lost sample (dropout) is skipped; a
+   covariance that lost symmetry or definiteness is repaired;
 2. for k < N the planner returns n_k (n = 0 for a step where it fails numerically) and the
-   plant holds ``nu_dot = D(t_k) - Gamma(theta_hat) n_k`` (eq. 5) until t_{k+1}; ``Gamma``
-   projects on the null space of the model's ``G diag(I_w)``.
-Every fault handled is counted in the summary and flagged in the series.
+   plant holds ``nu_dot = D(t_k) - Gamma(theta_hat) n_k`` (eq. 5) until t_{k+1}, with D the
+   nominal command part; ``Gamma`` projects on the null space of the model's ``G diag(I_w)``.
+Every fault handled is counted in the summary and flagged in the series. The run is written
+as allocate (a :class:`~testbed.run.results.SeriesBuffer` for every row), step (sample,
+command) and finish (the series and the summary from the completed rows).
 """
 
 from __future__ import annotations
@@ -29,16 +32,15 @@ import numpy as np
 from estimators.consistency import nees
 from estimators.identifiability import cumulative_gram, weakest_information
 from estimators.measurement import measurement
-from estimators.protocol import Estimator, UpdateContext
+from estimators.protocol import UpdateContext
 from estimators.regressor import all_finite, spin_inertia_scale
 from estimators.unit_axes import project_unit_axes
 from testbed.config import Scenario
 from testbed.geometry import axes_from_theta, axis_angles_deg, nullspace_projector, quat_to_dcm, theta_from_axes
-from testbed.physics.plant import Plant, PlantInstability
-from testbed.physics.sensors import Sensors
+from testbed.physics.plant import PlantInstability, PlantState
 from testbed.planning import Planner, limit_excitation
-from testbed.run.parts import build_parts, noise_covariance, nominal_command
-from testbed.run.results import RunResult, RunSeries, RunSummary
+from testbed.run.parts import Parts, build_parts, part_name
+from testbed.run.results import RunResult, RunSeries, RunSummary, SeriesBuffer
 
 # What a planner may fail with numerically; anything else is a bug and propagates.
 NUMERICAL_FAILURES = (ArithmeticError, np.linalg.LinAlgError)
@@ -57,123 +59,41 @@ def _plan_or_reason(planner: Planner, t, theta_hat, P, nu, D) -> tuple[np.ndarra
     return None, f"returned {n!r}"
 
 
-def run(scenario: Scenario, *, plant: Plant | None = None, estimator: Estimator | None = None,
-        planner: Planner | None = None, sensors: Sensors | None = None,
-        recorder: Callable[[RunResult], None] | None = None,
-        progress: Callable[[int, int], None] | None = None) -> RunResult:
-    """Run ``scenario`` and return its summary and series.
+def run(scenario: Scenario, parts: Parts | None = None, *, progress: Callable[[int, int], None] | None = None,
+        **given) -> RunResult:
+    """Run ``scenario`` with ``parts`` and return its summary and series.
 
-    Parts not given are built from the scenario (:func:`testbed.run.parts.build_parts`, which
-    refuses what cannot run with a ValueError before anything is simulated); a given part
-    replaces the scenario's (its noise covariance, spacecraft and seed are then the part's
-    own business). ``recorder`` receives the finished result: the series are written in
-    columns once, which costs milliseconds where logging every step would cost seconds.
-    ``progress(k, N)`` is called after each command.
+    ``parts`` (:class:`~testbed.run.parts.Parts`) are every part of the run; without them the
+    parts ``given`` by name (``plant=``, ``estimator=``, ... the fields of ``Parts``) are used
+    as they are and the others built from the scenario (:func:`~testbed.run.parts.build_parts`,
+    which refuses what cannot run with a ValueError before anything is simulated). Everything
+    the loop uses comes from the parts: the scenario gives only the run's clock (duration,
+    control_dt), the initial state, and the labels of what is not a part (name, seed); the
+    summary labels the estimator and the planner by their own names
+    (:func:`~testbed.run.parts.part_name`). ``progress(k, N)`` is called after each command.
 
     A run stopped by Ctrl-C (KeyboardInterrupt), a plant instability or a numerical failure
     (``ArithmeticError``, ``LinAlgError``) returns what it completed, with ``summary.status``
     saying why ("interrupted", "failed: ...").
     """
-    scn = scenario
     wall0 = time.perf_counter()
-    N = scn.control_steps
-    dt = scn.control_dt
-    sc = scn.spacecraft
-    R = noise_covariance(scn)
-    if None in (plant, estimator, planner, sensors):
-        built = build_parts(scn)  # the start-of-run checks, as `testbed validate` makes them
-        plant = built.plant if plant is None else plant
-        estimator = built.estimator if estimator is None else estimator
-        planner = built.planner if planner is None else planner
-        sensors = built.sensors if sensors is None else sensors
-    J = scn.model_J_B
-    I_w = scn.model_I_w
-    I_ref, inertia_scale = spin_inertia_scale(I_w)
-    G_true = plant.G_B
-    theta_true = theta_from_axes(G_true)
-
-    state = plant.reset(scn.omega0_BN_B, scn.nu0)
-    H_N_true = state.H_N.copy()
-    estimates_H = estimator.estimates_momentum
-    H_N_known = np.zeros(3) if estimates_H else H_N_true  # such an estimator is told nothing
-    true_rates = scn.estimator.regressor_rates == "true"
-    n_w = sc.n_wheels
-    S = {
-        "t": np.empty(N + 1), "omega_BN_B": np.empty((N + 1, 3)), "nu": np.empty((N + 1, n_w)),
-        "q_BN": np.empty((N + 1, 4)),
-        "theta_hat": np.empty((N + 1, 3 * n_w)), "n": np.zeros((N, n_w)), "rho": np.full(N, np.nan),
-        "drive_error": np.zeros(N), "planner_fallback": np.zeros(N, dtype=bool),
-        "covariance_repaired": np.zeros(N + 1, dtype=bool),
-        "nu_regressor": np.full((N + 1, n_w), np.nan), "H_N_hat": np.full((N + 1, 3), np.nan),
-    }
-    P_diag = None  # (N + 1, dim P) diagonals of P: trace_P and max_sigma come from them after the loop
-    # The commanded change of the wheel rates since the last absorbed sample (what the flight
-    # computer knows it asked for), for estimators that estimate the rates themselves.
-    nu_cmd_change, elapsed_s = np.zeros(n_w), 0.0
+    if parts is None:
+        parts = build_parts(scenario, **given)
+    elif given:
+        raise TypeError(f"run() takes parts or parts by name, not both (got {', '.join(given)})")
+    N, dt = scenario.control_steps, scenario.control_dt
+    state = parts.plant.reset(scenario.omega0_BN_B, scenario.nu0)
+    H_N_true = state.H_N.copy()  # the truth's, for the summary
+    parts.momentum.start(H_N_true)  # the paper's assumption, where the momentum model makes it
+    loop = _ControlLoop(parts, dt, SeriesBuffer.allocate(N, parts.model.n_wheels))
     status, k_done = "completed", 0
-    faults = {"planner_fallbacks": 0, "covariance_repairs": 0, "dropouts": 0, "excitation_limited": 0}
-    last_valid = None
-    nominal = nominal_command(scn)
-    # Per-step constants, bound once (the loop runs N times).
-    in_null_space, speed_limited = planner.in_null_space, bool(np.isfinite(sc.max_wheel_speed))
     try:
         for k in range(N + 1):
-            meas = sensors.measure(state)
-            if not meas.valid:
-                faults["dropouts"] += 1
-            elif k > 0:
-                C_BN = quat_to_dcm(meas.q_BN)
-                y = measurement(C_BN.T @ H_N_known, J, meas.omega_BN_B)
-                nu_reg = state.nu if true_rates else meas.nu
-                estimator.update(nu_reg, y, dt, UpdateContext(C_BN=C_BN, nu_cmd_change=nu_cmd_change,
-                                                              elapsed_s=elapsed_s))
-                nu_cmd_change, elapsed_s = np.zeros(n_w), 0.0
-                S["nu_regressor"][k] = nu_reg if estimator.nu_hat_ is None else estimator.nu_hat_
-                if estimator.repair_covariance():
-                    faults["covariance_repairs"] += 1
-                    S["covariance_repaired"][k] = True
-            last_valid = meas if meas.valid else last_valid
-            theta_hat, P = estimator.theta_, estimator.P_
-            S["t"][k] = k * dt
-            S["omega_BN_B"][k], S["nu"][k], S["theta_hat"][k] = state.omega_BN_B, state.nu, theta_hat
-            S["q_BN"][k] = state.q_BN
-            if estimates_H:
-                S["H_N_hat"][k] = estimator.H_N_
-            if P is not None:
-                if P_diag is None:
-                    P_diag = np.full((N + 1, P.shape[0]), np.nan)
-                P_diag[k] = P.diagonal()
+            loop.sample(k, state)
             k_done = k + 1
             if k == N:
                 break
-            t = k * dt
-            D = nominal(t)
-            # Plan from the estimator's own rates where it has them, else from the last sample that
-            # arrived (the nominal rates before any did).
-            nu_meas = last_valid.nu if last_valid is not None else np.zeros(n_w)
-            if estimator.nu_hat_ is not None:
-                nu_meas = estimator.nu_hat_
-            n, reason = _plan_or_reason(planner, t, theta_hat, P, nu_meas, D)
-            if n is None:
-                if not faults["planner_fallbacks"]:
-                    warnings.warn(f"planner failed at t = {t:g} s ({reason}); using n = 0 for that step "
-                                  "(later failures are counted, not warned)", RuntimeWarning, stacklevel=2)
-                faults["planner_fallbacks"] += 1
-                S["planner_fallback"][k] = True
-                n = np.zeros(n_w)
-            # n acts through the null-space projector, or as it is for a planner that may move the bus.
-            Gamma = nullspace_projector(axes_from_theta(theta_hat), inertia_scale) if in_null_space else np.eye(n_w)
-            if speed_limited:  # the speed limit as a constraint on the excitation
-                n, limited = limit_excitation(n, Gamma, nu_meas, D, dt, sc.max_wheel_speed)
-                faults["excitation_limited"] += limited
-            S["n"][k] = n
-            weight = planner.excitation_weight(t)
-            if weight is not None:
-                S["rho"][k] = weight
-            nu_dot_cmd = D - Gamma @ n
-            state = plant.step(nu_dot_cmd, dt)
-            nu_cmd_change, elapsed_s = nu_cmd_change + nu_dot_cmd * dt, elapsed_s + dt
-            S["drive_error"][k] = plant.last_drive_error_
+            state = loop.command(k)
             if progress is not None:
                 progress(k + 1, N)
     except KeyboardInterrupt:
@@ -182,35 +102,114 @@ def run(scenario: Scenario, *, plant: Plant | None = None, estimator: Estimator 
         status = f"failed: {e}"
     except NUMERICAL_FAILURES as e:  # an estimator or plant that broke down numerically: keep what came before
         status = f"failed: {type(e).__name__} at t = {(k_done - 1) * dt:g} s: {e}"
-    P_diag = np.full((N + 1, 1), np.nan) if P_diag is None else P_diag
-    S["trace_P"], S["max_sigma"] = P_diag.sum(axis=1), np.sqrt(P_diag.max(axis=1))
-    # Keep what was completed: samples 0..k_done-1 and the commands between them.
-    for key in list(S):
-        S[key] = S[key][: max(k_done - 1, 0) if key in RunSeries.PER_COMMAND else k_done]
+    series = _series(parts, loop.buffer.finish(k_done), k_done)
+    return RunResult(_summarise(scenario, parts, series, status, loop.faults, H_N_true, wall0), series)
 
+
+class _ControlLoop:
+    """One run's steps: :meth:`sample` at every control instant, :meth:`command` between them,
+    into one :class:`SeriesBuffer` (see the module docstring)."""
+
+    def __init__(self, parts: Parts, dt: float, buffer: SeriesBuffer):
+        m = parts.model
+        self.plant, self.sensors, self.estimator, self.planner = parts.plant, parts.sensors, parts.estimator, parts.planner
+        self.nominal, self.momentum, self.J_B, self.dt, self.buffer = parts.nominal, parts.momentum, m.J_B, dt, buffer
+        self.true_rates, self.n_w, self.max_wheel_speed = m.regressor_rates == "true", m.n_wheels, m.max_wheel_speed
+        self.inertia_scale = spin_inertia_scale(m.I_w)[1]
+        self.in_null_space, self.speed_limited = parts.planner.in_null_space, bool(np.isfinite(m.max_wheel_speed))
+        self.faults = {"planner_fallbacks": 0, "covariance_repairs": 0, "dropouts": 0, "excitation_limited": 0}
+        self.last_valid = None  # the last sample that arrived
+        # The commanded change of the wheel rates since the last absorbed sample (what the flight
+        # computer knows it asked for), for estimators that estimate the rates themselves.
+        self.nu_cmd_change, self.elapsed_s = np.zeros(self.n_w), 0.0
+
+    def sample(self, k: int, state: PlantState) -> None:
+        """Measure ``state`` at t_k, let the estimator absorb it (k >= 1), record sample k."""
+        est, S, dt = self.estimator, self.buffer, self.dt
+        meas = self.sensors.measure(state)
+        if not meas.valid:
+            self.faults["dropouts"] += 1
+        elif k > 0:
+            C_BN = quat_to_dcm(meas.q_BN)
+            y = measurement(C_BN.T @ self.momentum.at(k * dt, C_BN), self.J_B, meas.omega_BN_B)
+            nu_reg = state.nu if self.true_rates else meas.nu
+            est.update(nu_reg, y, dt, UpdateContext(C_BN=C_BN, nu_cmd_change=self.nu_cmd_change,
+                                                    elapsed_s=self.elapsed_s))
+            self.nu_cmd_change, self.elapsed_s = np.zeros(self.n_w), 0.0
+            S.nu_regressor[k] = nu_reg if est.nu_hat_ is None else est.nu_hat_
+            if est.repair_covariance():
+                self.faults["covariance_repairs"] += 1
+                S.covariance_repaired[k] = True
+        if meas.valid:
+            self.last_valid = meas
+        self.theta_hat, self.P = theta_hat, P = est.theta_, est.P_
+        S.t[k] = k * dt
+        S.omega_BN_B[k], S.nu[k], S.theta_hat[k] = state.omega_BN_B, state.nu, theta_hat
+        S.q_BN[k] = state.q_BN
+        if est.estimates_momentum:
+            S.H_N_hat[k] = est.H_N_
+        if P is not None:
+            S.record_covariance(k, P)
+
+    def command(self, k: int) -> PlantState:
+        """Plan n_k, hold ``nu_dot = D(t_k) - Gamma(theta_hat) n_k`` (eq. 5) until t_{k+1}; the state then."""
+        S, dt, theta_hat, planner = self.buffer, self.dt, self.theta_hat, self.planner
+        t = k * dt
+        D = self.nominal(t)
+        # Plan from the estimator's own rates where it has them, else from the last sample that
+        # arrived (the nominal rates before any did).
+        nu_meas = self.last_valid.nu if self.last_valid is not None else np.zeros(self.n_w)
+        if self.estimator.nu_hat_ is not None:
+            nu_meas = self.estimator.nu_hat_
+        n, reason = _plan_or_reason(planner, t, theta_hat, self.P, nu_meas, D)
+        if n is None:
+            if not self.faults["planner_fallbacks"]:
+                warnings.warn(f"planner failed at t = {t:g} s ({reason}); using n = 0 for that step "
+                              "(later failures are counted, not warned)", RuntimeWarning, stacklevel=3)
+            self.faults["planner_fallbacks"] += 1
+            S.planner_fallback[k] = True
+            n = np.zeros(self.n_w)
+        # n acts through the null-space projector, or as it is for a planner that may move the bus.
+        Gamma = (nullspace_projector(axes_from_theta(theta_hat), self.inertia_scale) if self.in_null_space
+                 else np.eye(self.n_w))
+        if self.speed_limited:  # the speed limit as a constraint on the excitation
+            n, limited = limit_excitation(n, Gamma, nu_meas, D, dt, self.max_wheel_speed)
+            self.faults["excitation_limited"] += limited
+        S.n[k] = n
+        weight = planner.excitation_weight(t)
+        if weight is not None:
+            S.rho[k] = weight
+        nu_dot_cmd = D - Gamma @ n
+        state = self.plant.step(nu_dot_cmd, dt)
+        self.nu_cmd_change, self.elapsed_s = self.nu_cmd_change + nu_dot_cmd * dt, self.elapsed_s + dt
+        S.drive_error[k] = self.plant.last_drive_error_
+        return state
+
+
+def _series(parts: Parts, S: dict[str, np.ndarray], k_done: int) -> RunSeries:
+    """The completed rows ``S`` (:meth:`SeriesBuffer.finish`) with what follows from them and the truth's axes."""
+    m, G_true = parts.model, parts.plant.G_B
+    theta_true, n_w = theta_from_axes(G_true), m.n_wheels
     theta_error = S["theta_hat"] - theta_true
     absorbed = ~np.isnan(S["nu_regressor"][:, 0])
     # The information in scaled rates, one reference inertia (estimators.regressor).
+    I_ref, inertia_scale = spin_inertia_scale(m.I_w)
     gram = cumulative_gram(np.where(absorbed[:, None], S["nu"] * inertia_scale, 0.0))
-    series = RunSeries(
+    return RunSeries(
         **S, theta_true=theta_true, theta_error=theta_error,
         axis_error_deg=axis_angles_deg(np.swapaxes(S["theta_hat"].reshape(k_done, n_w, 3), 1, 2), G_true),
-        h_error=np.einsum("kn,kni->ki", S["nu"] * I_w, theta_error.reshape(k_done, n_w, 3)),  # Y_1(nu_k) e_k (eq. 4)
+        h_error=np.einsum("kn,kni->ki", S["nu"] * m.I_w, theta_error.reshape(k_done, n_w, 3)),  # Y_1(nu_k) e_k (eq. 4)
         gram_eig=np.linalg.eigvalsh(gram),
-        info_min_eig=weakest_information(gram, R, I_ref, 1.0 / scn.estimator.p0))
-    summary = _summarise(scn, plant, estimator, series, status, faults, H_N_true, wall0)
-    result = RunResult(summary, series)
-    if recorder is not None:
-        recorder(result)
-    return result
+        info_min_eig=weakest_information(gram, m.R, I_ref, m.prior_information))
 
 
 def _optional(x: float) -> float | None:
     return None if np.isnan(x) else float(x)
 
 
-def _summarise(scn: Scenario, plant: Plant, estimator: Estimator, S: RunSeries, status: str, faults: dict,
-               H_N_true: np.ndarray, wall0: float) -> RunSummary:
+def _summarise(scn: Scenario, parts: Parts, S: RunSeries, status: str, faults: dict, H_N_true: np.ndarray,
+               wall0: float) -> RunSummary:
+    plant, estimator = parts.plant, parts.estimator
     G_true = axes_from_theta(S.theta_true)
     # Unit-norm axes (|a_i| = 1): the most likely ones under the final covariance.
     P_end = estimator.P_
@@ -223,14 +222,14 @@ def _summarise(scn: Scenario, plant: Plant, estimator: Estimator, S: RunSeries, 
         duration_s=float(scn.duration),
         completed_s=float(S.t[-1]),
         seed=scn.seed,
-        estimator=scn.estimator.kind,
-        planner=scn.planner.kind,
+        estimator=part_name(estimator),
+        planner=part_name(parts.planner),
         # Row-wise, as the recording's series computes it, so the two agree bit for bit.
         param_error_norm=float(np.linalg.norm(S.theta_error[-1:], axis=1)[0]),
         axis_error_deg=[float(a) for a in S.axis_error_deg[-1]],
         axis_error_unit_deg=unit_axes_deg,
         axis_norm=[float(a) for a in np.linalg.norm(axes_from_theta(S.theta_hat[-1]), axis=0)],
-        regressor_rates=scn.estimator.regressor_rates,
+        regressor_rates=parts.model.regressor_rates,
         H_N_error_norm=float(np.linalg.norm(S.H_N_hat[-1] - H_N_true)) if estimator.estimates_momentum else None,
         gram_eig=[float(g) for g in S.gram_eig[-1]],
         max_excitation_norm=float(np.linalg.norm(S.n, axis=1).max(initial=0.0)),

@@ -1,18 +1,22 @@
-"""The parts of a run built from its scenario: truth, sensors, estimator and planner.
+"""The parts of a run, built from its scenario by registry: truth, sensors, estimator, planner,
+and what the flight software knows beside them.
 
-:func:`testbed.run.loop.run` builds whatever it is not given from these, so a test or a
-benchmark injects its own part and lets the scenario build the rest. The truth and the
-sensors come from ``scn.spacecraft`` and ``scn.sensors``; the estimator, its R and the
-planner from the filter's model of them (``scn.model_J_B``, ``scn.model_I_w``,
-``scn.model_sensors``: the truth's values unless ``[model]`` says otherwise).
-:func:`build_parts` builds them all and is the start of a run: everything a run can refuse
-before it simulates is refused there (``testbed validate`` and ``testbed run`` both call it).
+Each part kind has one table of factories (:data:`FACTORIES`), keyed by the names of
+:data:`testbed.config.kinds.KINDS`, the names validation and its messages take the choices
+from; a name outside the table is refused with the key and the choices, never defaulted.
+Every part a registry builds carries the name it was built by as ``name``, the label a run
+summary gives it. The truth and the sensors come from ``scn.spacecraft`` and ``scn.sensors``;
+the estimator, the planner and the :class:`FlightModel` (R, J, I_w) from the filter's model
+of them (``scn.model_J_B``, ``scn.model_I_w``, ``scn.model_sensors``: the truth's values
+unless ``[model]`` says otherwise). :func:`build_parts` builds what it is not given and is
+the start of a run: everything a run can refuse before it simulates is refused there
+(``testbed validate`` and ``testbed run`` both call it).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable
+from typing import Callable, Generic, TypeVar
 
 import numpy as np
 
@@ -25,38 +29,128 @@ from estimators.protocol import Estimator
 from estimators.rate_filtered_rls import RateFilteredRLS
 from estimators.rls import RecursiveLeastSquares
 from testbed.config import Scenario
-from testbed.config.scenario import PLANTS, RATE_ESTIMATORS
+from testbed.config.kinds import KINDS, RATE_ESTIMATORS, PartKind
 from testbed.config.spacecraft import SpacecraftConfig
 from testbed.config.validation import file_key
 from testbed.geometry import axes_from_rows, theta_from_axes, unit_axes
 from testbed.physics.analytic_plant import AnalyticPlant
 from testbed.physics.mujoco_plant import MujocoPlant
-from testbed.physics.nominal import paper_nominal
+from testbed.physics.nominal import PaperNominal
 from testbed.physics.plant import EngineUnavailable, Plant, steps_in
 from testbed.physics.sensors import Sensors
 from testbed.planning import ComplementDither, LocalGradient, NoExcitation, Planner, RecedingHorizon, RhoSchedule
+from testbed.run.momentum import KnownMomentum, MomentumModel, UnknownMomentum
+
+T = TypeVar("T")
+
+
+class Registry(Generic[T]):
+    """One part kind's factories, keyed by the names :data:`~testbed.config.kinds.KINDS` gives it.
+
+    Refuses on construction a table whose keys are not those names, in their order: the
+    names are the one list of choices, and a name without a factory (or the reverse) would
+    validate what cannot be built.
+    """
+
+    def __init__(self, kind: PartKind, factories: dict[str, Callable[..., T]]):
+        if tuple(factories) != kind.names:
+            raise RuntimeError(f"factories for {kind.key} are {tuple(factories)}, its names {kind.names}")
+        self.kind, self._factories = kind, factories
+
+    def build(self, name: str, *args) -> T:
+        """The part ``name`` built from ``args``, labelled ``name``; ValueError naming the key and the
+        choices for a name outside the table."""
+        part = self._factories[self.kind.require(name)](*args)
+        part.name = name
+        return part
+
+
+def _basilisk(cfg: SpacecraftConfig, dt: float | None) -> Plant:
+    try:
+        from testbed.physics.basilisk_plant import BasiliskPlant  # optional: imported only on use
+    except ImportError as e:
+        raise EngineUnavailable(str(e)) from None
+    return BasiliskPlant(cfg) if dt is None else BasiliskPlant(cfg, dt)
+
+
+#: Truth engines, built from (spacecraft, physics step [s] or None for the engine's own).
+PLANTS: Registry[Plant] = Registry(KINDS["plant"], {
+    "mujoco": MujocoPlant,
+    "analytic": lambda cfg, dt: AnalyticPlant(cfg),  # it chooses its own steps
+    "basilisk": _basilisk,
+})
+
+#: Sensors, built from the scenario (one generator seeded by ``scn.seed``).
+SENSORS: Registry[Sensors] = Registry(KINDS["sensors"], {
+    "gaussian": lambda scn: Sensors(scn.sensors, np.random.default_rng(scn.seed)),
+})
+
+
+def _theta0(scn: Scenario) -> np.ndarray:
+    return theta_from_axes(axes_from_rows(scn.estimator.theta0))
+
+
+def _bias_compensated(scn: Scenario, R: np.ndarray) -> Estimator:
+    sigma = scn.model_sensors.sigma_wheel if scn.estimator.regressor_rates == "measured" else 0.0  # true rates: no noise
+    return BiasCompensatedLeastSquares(_theta0(scn), scn.estimator.p0, R, scn.model_I_w, sigma)
+
+
+def _rate_estimator(cls: type) -> Callable[[Scenario, np.ndarray], Estimator]:
+    def build(scn: Scenario, R: np.ndarray) -> Estimator:
+        e, se, theta0 = scn.estimator, scn.model_sensors, _theta0(scn)
+        return cls(theta0, e.p0 * np.eye(theta0.size), scn.model_J_B, se.sigma_gyro, se.sigma_wheel, e.sigma_drive,
+                   scn.model_I_w)
+    return build
+
+
+#: Estimators, built from (scenario, R of eq. 8).
+ESTIMATORS: Registry[Estimator] = Registry(KINDS["estimator"], {
+    "rls": lambda scn, R: RecursiveLeastSquares(_theta0(scn), scn.estimator.p0 * np.eye(_theta0(scn).size), R,
+                                                scn.model_I_w),
+    "gradient": lambda scn, R: GradientAdaptation(_theta0(scn), scn.model_I_w, gamma=scn.estimator.gamma),
+    "rls-bc": _bias_compensated,
+    "rls-unknown-H": lambda scn, R: AugmentedMomentumRLS(_theta0(scn), scn.estimator.p0 * np.eye(_theta0(scn).size),
+                                                         R, scn.model_I_w, pH0=scn.estimator.pH0),
+    "rls-rate-filter": _rate_estimator(RateFilteredRLS),
+    "ekf-axes-rates": _rate_estimator(AxesRatesEKF),
+})
+
+
+def _receding_horizon(scn: Scenario, R: np.ndarray, nominal: Callable[[float], np.ndarray]) -> Planner:
+    p, I_w = scn.planner, scn.model_I_w
+    planner = RecedingHorizon(I_w, R, horizon=p.horizon, dT=scn.control_dt,
+                              rho=RhoSchedule(p.rho_start, p.rho_floor, p.rho_t_floor), criterion=p.criterion,
+                              information=p.information, max_norm=p.max_excitation)
+    if p.dither_max_bus_rate > 0:
+        return ComplementDither(planner, scn.model_J_B, I_w, scn.control_dt, nominal, p.dither_max_bus_rate,
+                                p.dither_period, p.dither_max_accel, p.dither_start, p.max_excitation)
+    return planner
+
+
+#: Planners, built from (scenario, R of eq. 8, the nominal command D(t) they may look ahead at).
+PLANNERS: Registry[Planner] = Registry(KINDS["planner"], {
+    "none": lambda scn, R, nominal: NoExcitation(),
+    "local-gradient": lambda scn, R, nominal: LocalGradient(scn.model_I_w, gain=scn.planner.gain,
+                                                            window=scn.planner.window),
+    "receding-horizon": _receding_horizon,
+})
+
+#: One registry per part kind, keyed as :data:`~testbed.config.kinds.KINDS`.
+FACTORIES: dict[str, Registry] = {"plant": PLANTS, "sensors": SENSORS, "estimator": ESTIMATORS, "planner": PLANNERS}
+if tuple(FACTORIES) != tuple(KINDS):
+    raise RuntimeError(f"registries for {tuple(FACTORIES)}, part kinds {tuple(KINDS)}")
 
 
 def build_plant(kind: str, cfg: SpacecraftConfig, dt: float | None = None) -> Plant:
-    """The engine ``kind`` ("mujoco", "basilisk" or "analytic") for ``cfg`` at the physics step
-    ``dt`` [s] (None: the engine's default, 0.01 s, or an MJCF spacecraft's own time step in
-    MuJoCo; the analytic twin chooses its own steps).
+    """The engine ``kind`` (:data:`PLANTS`) for ``cfg`` at the physics step ``dt`` [s] (None: the
+    engine's default, 0.01 s, or an MJCF spacecraft's own time step in MuJoCo; the analytic twin
+    chooses its own steps).
 
     Basilisk is an optional dependency, imported only here: without it this raises
     :class:`testbed.physics.plant.EngineUnavailable`; for a spacecraft it cannot simulate,
     ValueError saying why.
     """
-    if kind == "mujoco":
-        return MujocoPlant(cfg, dt)
-    if kind == "analytic":
-        return AnalyticPlant(cfg)
-    if kind == "basilisk":
-        try:
-            from testbed.physics.basilisk_plant import BasiliskPlant
-        except ImportError as e:
-            raise EngineUnavailable(str(e)) from None
-        return BasiliskPlant(cfg) if dt is None else BasiliskPlant(cfg, dt)
-    raise ValueError(f"unknown plant {kind!r}; choose from {', '.join(PLANTS)}")
+    return PLANTS.build(kind, cfg, dt)
 
 
 def make_plant(scn: Scenario) -> Plant:
@@ -65,8 +159,8 @@ def make_plant(scn: Scenario) -> Plant:
 
 
 def make_sensors(scn: Scenario) -> Sensors:
-    """The sensors with one generator seeded by ``scn.seed``."""
-    return Sensors(scn.sensors, np.random.default_rng(scn.seed))
+    """The sensors ``scn.sensors.kind``, seeded by ``scn.seed``."""
+    return SENSORS.build(scn.sensors.kind, scn)
 
 
 def noise_covariance(scn: Scenario) -> np.ndarray:
@@ -80,44 +174,63 @@ def noise_covariance(scn: Scenario) -> np.ndarray:
 
 
 def make_estimator(scn: Scenario, R: np.ndarray) -> Estimator:
-    e, I_w = scn.estimator, scn.model_I_w
-    theta0 = theta_from_axes(axes_from_rows(e.theta0))
-    if e.kind == "rls":
-        return RecursiveLeastSquares(theta0, e.p0 * np.eye(theta0.size), R, I_w)
-    if e.kind == "rls-bc":
-        # The true rates carry no noise to compensate.
-        sigma = scn.model_sensors.sigma_wheel if e.regressor_rates == "measured" else 0.0
-        return BiasCompensatedLeastSquares(theta0, e.p0, R, I_w, sigma)
-    if e.kind in RATE_ESTIMATORS:
-        se = scn.model_sensors
-        cls = RateFilteredRLS if e.kind == "rls-rate-filter" else AxesRatesEKF
-        return cls(theta0, e.p0 * np.eye(theta0.size), scn.model_J_B, se.sigma_gyro, se.sigma_wheel, e.sigma_drive, I_w)
-    if e.kind == "rls-unknown-H":
-        return AugmentedMomentumRLS(theta0, e.p0 * np.eye(theta0.size), R, I_w, pH0=e.pH0)
-    return GradientAdaptation(theta0, I_w, gamma=e.gamma)
+    """The estimator ``scn.estimator.kind`` with the measurement covariance ``R`` (3, 3)."""
+    return ESTIMATORS.build(scn.estimator.kind, scn, R)
 
 
-def nominal_command(scn: Scenario) -> Callable[[float], np.ndarray]:
+def nominal_command(scn: Scenario) -> PaperNominal:
     """``D(t)`` of ``scn``'s run (n,) [rad/s^2]: what the loop commands beside the excitation,
     and what the complement dither looks ahead at."""
-    n_w = scn.spacecraft.n_wheels
-    return lambda t: paper_nominal(t, n_w)
+    return PaperNominal(scn.spacecraft.n_wheels)
 
 
-def make_planner(scn: Scenario, R: np.ndarray) -> Planner:
-    p, I_w = scn.planner, scn.model_I_w
-    if p.kind == "none":
-        return NoExcitation()
-    if p.kind == "local-gradient":
-        return LocalGradient(I_w, gain=p.gain, window=p.window)
-    planner = RecedingHorizon(I_w, R, horizon=p.horizon, dT=scn.control_dt,
-                              rho=RhoSchedule(p.rho_start, p.rho_floor, p.rho_t_floor), criterion=p.criterion,
-                              information=p.information, max_norm=p.max_excitation)
-    if p.dither_max_bus_rate > 0:
-        return ComplementDither(planner, scn.model_J_B, I_w, scn.control_dt, nominal_command(scn),
-                                p.dither_max_bus_rate, p.dither_period, p.dither_max_accel, p.dither_start,
-                                p.max_excitation)
-    return planner
+def make_planner(scn: Scenario, R: np.ndarray, nominal: Callable[[float], np.ndarray] | None = None) -> Planner:
+    """The planner ``scn.planner.kind`` with ``R`` (3, 3), looking ahead at ``nominal`` (default
+    :func:`nominal_command`)."""
+    return PLANNERS.build(scn.planner.kind, scn, R, nominal_command(scn) if nominal is None else nominal)
+
+
+@dataclass(frozen=True)
+class FlightModel:
+    """What the flight software believes of the spacecraft, beside its estimator and planner.
+
+    J_B : (3, 3) [kg m^2] the locked inertia in the measurement (8)
+    I_w : float or (n,) [kg m^2] the spin inertia in the regressor (4) and the null-space projector
+    R : (3, 3) [(N m s)^2] the measurement covariance of eq. (8), behind the run's information
+    prior_information : 1 / p0, the information of the initial estimate per parameter
+    n_wheels : n
+    max_wheel_speed : [rad/s] the wheel-speed limit the excitation is held within (inf: none)
+    regressor_rates : where the regressor's wheel rates come from: "measured" (the tachometers)
+        or "true" (the truth's, the errors-in-variables reference: the truth handed to the filter)
+    """
+
+    J_B: np.ndarray
+    I_w: float | np.ndarray
+    R: np.ndarray
+    prior_information: float
+    n_wheels: int
+    max_wheel_speed: float
+    regressor_rates: str
+
+
+def flight_model(scn: Scenario) -> FlightModel:
+    """The flight software's model of ``scn``: the ``[model]``'s values where set, the truth's otherwise."""
+    return FlightModel(J_B=scn.model_J_B, I_w=scn.model_I_w, R=noise_covariance(scn),
+                       prior_information=1.0 / scn.estimator.p0, n_wheels=scn.spacecraft.n_wheels,
+                       max_wheel_speed=scn.spacecraft.max_wheel_speed, regressor_rates=scn.estimator.regressor_rates)
+
+
+def momentum_model(estimator: Estimator) -> MomentumModel:
+    """The paper's known H_N, or nothing told for an ``estimator`` that estimates H_N itself."""
+    return UnknownMomentum() if estimator.estimates_momentum else KnownMomentum()
+
+
+def part_name(part) -> str:
+    """The label of ``part`` in a run summary: its ``name`` (a registry's key for the parts it
+    builds), or its class's name for an injected part without one (the estimators library's
+    classes carry none)."""
+    name = getattr(part, "name", None)
+    return name if isinstance(name, str) and name else type(part).__name__
 
 
 MAX_PHYSICS_STEPS = 10**8  # duration / physics step: about 20 min of MuJoCo at 11.5 us per RK4 step
@@ -125,12 +238,21 @@ MAX_PHYSICS_STEPS = 10**8  # duration / physics step: about 20 min of MuJoCo at 
 
 @dataclass(frozen=True)
 class Parts:
-    """What :func:`testbed.run.loop.run` takes as injectable parts, built from one scenario."""
+    """Every part of a run (:func:`testbed.run.loop.run`), built from one scenario or injected.
+
+    plant : the truth; sensors : its measurements; estimator, planner : the flight software's
+    identification and excitation, labelled in the summary by :func:`part_name`; nominal : the
+    nominal command D(t) (n,) [rad/s^2] of ``t`` [s]; momentum : the H_N the measurement (8)
+    subtracts; model : the rest of what the flight software believes (:class:`FlightModel`).
+    """
 
     plant: Plant
     sensors: Sensors
     estimator: Estimator
     planner: Planner
+    nominal: Callable[[float], np.ndarray]
+    momentum: MomentumModel
+    model: FlightModel
 
 
 def _noise_keys(scn: Scenario) -> str:
@@ -140,14 +262,60 @@ def _noise_keys(scn: Scenario) -> str:
         f"{getattr(scn.model_sensors, k):g}" for k in ("sigma_gyro", "sigma_wheel"))
 
 
-def build_parts(scn: Scenario) -> Parts:
-    """Build every part of ``scn``'s run: the start-of-run checks.
+def _check_covariance(scn: Scenario, R: np.ndarray) -> None:
+    try:
+        np.linalg.cholesky(R)
+    except np.linalg.LinAlgError:
+        kind = scn.estimator.kind
+        raise ValueError(f"{_noise_keys(scn)} give a measurement covariance R (eq. 8"
+                         f"{f', the gyro term only for {kind}' if kind in RATE_ESTIMATORS else ''}"
+                         f") that is not positive definite (smallest eigenvalue {np.linalg.eigvalsh(R)[0]:.3g} "
+                         "(N m s)^2); raise the noise level") from None
+
+
+def _check_plant(scn: Scenario, plant: Plant) -> None:
+    """The truth's steps against the run's: whole control intervals, not too many, stable wheels."""
+    dt = plant.dt
+    if dt is None:  # the analytic twin integrates adaptively
+        return
+    try:
+        steps_in(scn.control_dt, dt)
+    except ValueError:
+        raise ValueError(f"control_dt = {scn.control_dt:g} s must be a whole number of the {plant.engine} "
+                         f"plant's {dt:g} s physics step") from None
+    if scn.duration / dt > MAX_PHYSICS_STEPS:
+        raise ValueError(f"duration = {scn.duration:g} s is {scn.duration / dt:.3g} physics steps of {dt:g} s; "
+                         f"a run takes at most {MAX_PHYSICS_STEPS:.0e} (shorten duration or lengthen physics_dt)")
+    sc = plant.cfg
+    I_w = sc.I_w_array.min()
+    if sc.wheel_viscous_friction * dt > I_w:
+        raise ValueError(f"{file_key('spacecraft.wheel_viscous_friction')} = {sc.wheel_viscous_friction:g} N m s/rad "
+                         f"gives the wheels a time constant {file_key('spacecraft.I_w')} / viscous_friction = "
+                         f"{I_w / sc.wheel_viscous_friction:.3g} s, shorter than the {plant.engine} plant's "
+                         f"{dt:g} s physics step: at most I_w / {dt:g} s = {I_w / dt:.3g} N m s/rad")
+
+
+def _check_dither(scn: Scenario, plant: Plant) -> None:
+    state = plant.reset(scn.omega0_BN_B, scn.nu0)
+    if np.linalg.norm(state.H_N) > 0.0:  # the dither's bus-rate prediction has no momentum term
+        raise ValueError(f"{file_key('planner.dither_max_bus_rate')} needs a spacecraft at rest (zero total "
+                         f"momentum); {file_key('omega0_BN_B')} and {file_key('nu0')} give "
+                         f"|H| = {np.linalg.norm(state.H_N):.3g} N m s (set both to zero, or the dither off)")
+
+
+def build_parts(scn: Scenario, *, plant: Plant | None = None, sensors: Sensors | None = None,
+                estimator: Estimator | None = None, planner: Planner | None = None,
+                nominal: Callable[[float], np.ndarray] | None = None, momentum: MomentumModel | None = None,
+                model: FlightModel | None = None) -> Parts:
+    """Every part of ``scn``'s run: those given as they are, the others built from ``scn``, and the
+    start-of-run checks.
 
     Beyond what the configuration validates on its own, a run needs a positive-definite
     measurement covariance R (every run reports its information eigenvalues through R), a
     control interval that is a whole number of the truth plant's physics steps, at most
     :data:`MAX_PHYSICS_STEPS` of those, and wheels whose viscous time constant is longer
-    than one physics step (an explicit step beyond it is unstable).
+    than one physics step (an explicit step beyond it is unstable). The momentum model
+    follows the estimator: nothing told to one that estimates H_N.
 
     Raises
     ------
@@ -155,37 +323,17 @@ def build_parts(scn: Scenario) -> Parts:
         Naming the scenario-file keys to change (:class:`EngineUnavailable` for an engine
         this installation lacks).
     """
-    R = noise_covariance(scn)
-    try:
-        np.linalg.cholesky(R)
-    except np.linalg.LinAlgError:
-        raise ValueError(f"{_noise_keys(scn)} give a measurement covariance R (eq. 8"
-                         f"{f', the gyro term only for {scn.estimator.kind}' if scn.estimator.kind in RATE_ESTIMATORS else ''}"
-                         f") that is not positive definite (smallest eigenvalue {np.linalg.eigvalsh(R)[0]:.3g} "
-                         "(N m s)^2); raise the noise level") from None
-    plant = make_plant(scn)
-    if scn.planner.dither_max_bus_rate > 0:
-        state = plant.reset(scn.omega0_BN_B, scn.nu0)
-        if np.linalg.norm(state.H_N) > 0.0:  # the dither's bus-rate prediction has no momentum term
-            raise ValueError(f"{file_key('planner.dither_max_bus_rate')} needs a spacecraft at rest (zero total "
-                             f"momentum); {file_key('omega0_BN_B')} and {file_key('nu0')} give "
-                             f"|H| = {np.linalg.norm(state.H_N):.3g} N m s (set both to zero, or the dither off)")
-    dt = getattr(plant, "dt", None)  # a fixed-step engine; the analytic twin integrates adaptively
-    if dt is not None:
-        try:
-            steps_in(scn.control_dt, dt)
-        except ValueError:
-            raise ValueError(f"control_dt = {scn.control_dt:g} s must be a whole number of the {plant.engine} "
-                             f"plant's {dt:g} s physics step") from None
-        if scn.duration / dt > MAX_PHYSICS_STEPS:
-            raise ValueError(f"duration = {scn.duration:g} s is {scn.duration / dt:.3g} physics steps of {dt:g} s; "
-                             f"a run takes at most {MAX_PHYSICS_STEPS:.0e} (shorten duration or lengthen physics_dt)")
-        sc = scn.spacecraft
-        I_w = sc.I_w_array.min()
-        if sc.wheel_viscous_friction * dt > I_w:
-            raise ValueError(f"{file_key('spacecraft.wheel_viscous_friction')} = {sc.wheel_viscous_friction:g} N m s/rad "
-                             f"gives the wheels a time constant {file_key('spacecraft.I_w')} / viscous_friction = "
-                             f"{I_w / sc.wheel_viscous_friction:.3g} s, shorter than the {plant.engine} plant's "
-                             f"{dt:g} s physics step: at most I_w / {dt:g} s = {I_w / dt:.3g} N m s/rad")
-    return Parts(plant=plant, sensors=make_sensors(scn), estimator=make_estimator(scn, R),
-                 planner=make_planner(scn, R))
+    if model is None:
+        model = flight_model(scn)
+        _check_covariance(scn, model.R)
+    plant = make_plant(scn) if plant is None else plant
+    _check_plant(scn, plant)
+    nominal = nominal_command(scn) if nominal is None else nominal
+    if planner is None:
+        if scn.planner.dither_max_bus_rate > 0:
+            _check_dither(scn, plant)
+        planner = make_planner(scn, model.R, nominal)
+    estimator = make_estimator(scn, model.R) if estimator is None else estimator
+    return Parts(plant=plant, sensors=make_sensors(scn) if sensors is None else sensors, estimator=estimator,
+                 planner=planner, nominal=nominal, momentum=momentum_model(estimator) if momentum is None else momentum,
+                 model=model)

@@ -129,6 +129,53 @@ class RunSeries:
         return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
 
 
+@dataclass
+class SeriesBuffer:
+    """The series of a run while it runs: rows preallocated for the whole run, filled in place.
+
+    Fields as :class:`RunSeries` (N + 1 rows per sample, N per command), and ``P_diag``
+    (N + 1, dim P): the diagonal of P at each sample, allocated at the first sample that has
+    a covariance (trace_P and max_sigma come from it when the run finishes).
+    """
+
+    t: np.ndarray
+    omega_BN_B: np.ndarray
+    nu: np.ndarray
+    q_BN: np.ndarray
+    theta_hat: np.ndarray
+    nu_regressor: np.ndarray
+    H_N_hat: np.ndarray
+    covariance_repaired: np.ndarray
+    n: np.ndarray
+    rho: np.ndarray
+    drive_error: np.ndarray
+    planner_fallback: np.ndarray
+    P_diag: np.ndarray | None = None
+
+    @classmethod
+    def allocate(cls, N: int, n_wheels: int) -> "SeriesBuffer":
+        """Rows for the N + 1 samples and N commands of a run of ``n_wheels`` wheels."""
+        return cls(t=np.empty(N + 1), omega_BN_B=np.empty((N + 1, 3)), nu=np.empty((N + 1, n_wheels)),
+                   q_BN=np.empty((N + 1, 4)), theta_hat=np.empty((N + 1, 3 * n_wheels)),
+                   nu_regressor=np.full((N + 1, n_wheels), np.nan), H_N_hat=np.full((N + 1, 3), np.nan),
+                   covariance_repaired=np.zeros(N + 1, dtype=bool), n=np.zeros((N, n_wheels)), rho=np.full(N, np.nan),
+                   drive_error=np.zeros(N), planner_fallback=np.zeros(N, dtype=bool))
+
+    def record_covariance(self, k: int, P: np.ndarray) -> None:
+        """The diagonal of P (dim P, dim P) at sample ``k``."""
+        if self.P_diag is None:
+            self.P_diag = np.full((self.t.size, P.shape[0]), np.nan)
+        self.P_diag[k] = P.diagonal()
+
+    def finish(self, k_done: int) -> dict[str, np.ndarray]:
+        """What was completed: samples 0..k_done-1 and the commands between them, with trace_P and
+        max_sigma (NaN without a covariance), keyed as :class:`RunSeries`."""
+        P_diag = np.full((self.t.size, 1), np.nan) if self.P_diag is None else self.P_diag
+        rows = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name != "P_diag"}
+        rows.update(trace_P=P_diag.sum(axis=1), max_sigma=np.sqrt(P_diag.max(axis=1)))
+        return {key: a[: max(k_done - 1, 0) if key in RunSeries.PER_COMMAND else k_done] for key, a in rows.items()}
+
+
 @dataclass(frozen=True)
 class RunResult:
     summary: RunSummary

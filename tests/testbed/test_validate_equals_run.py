@@ -29,6 +29,7 @@ import testbed.run
 from testbed.cli import main
 from testbed.config import SCENARIOS
 from testbed.config.files import scenario_from_toml
+from testbed.config.kinds import KINDS
 from testbed.config.validation import RANGES
 from testbed.recording import read_recording
 from tests.helpers import strict_json_loads, toml_document
@@ -116,18 +117,19 @@ FIELDS = {
     ("wheels", "max_speed"): number("spacecraft.max_wheel_speed", [600.0, math.inf]),
     ("wheels", "coulomb_friction"): number("spacecraft.wheel_coulomb_friction", [1e-4, 0.0]),
     ("wheels", "viscous_friction"): number("spacecraft.wheel_viscous_friction", [1e-6, 0.0]),
+    ("sensors", "kind"): choice(list(KINDS["sensors"].names), ["poisson", 3]),
     ("sensors", "sigma_gyro"): number("sensors.sigma_gyro", [5e-4, 0.0]),
     ("sensors", "sigma_wheel"): number("sensors.sigma_wheel", [2.0, 0.0]),
     ("sensors", "sigma_attitude"): number("sensors.sigma_attitude", [0.0, 1e-3]),
     ("sensors", "dropout_probability"): number("sensors.dropout_probability", [0.0, 0.3]),
-    ("estimator", "kind"): choice(["rls", "gradient", "rls-bc", "rls-unknown-H", "rls-rate-filter", "ekf-axes-rates"], ["kalman", ["rls"]]),
+    ("estimator", "kind"): choice(list(KINDS["estimator"].names), ["kalman", ["rls"]]),
     ("estimator", "sigma_drive"): number("estimator.sigma_drive", [0.0, 0.01]),
     ("estimator", "gamma"): number("estimator.gamma", [10.0, 1.0]),
     ("estimator", "p0"): number("estimator.p0", [1 / 3, 1.0]),
     ("estimator", "pH0"): number("estimator.pH0", [1.0]),
     ("estimator", "R_wheel_model"): choice(["paper", "axes"], ["none"]),
     ("estimator", "regressor_rates"): choice(["measured", "true"], ["noisy"]),
-    ("planner", "kind"): choice(["none", "local-gradient", "receding-horizon"], ["greedy"]),
+    ("planner", "kind"): choice(list(KINDS["planner"].names), ["greedy"]),
     ("planner", "gain"): number("planner.gain", [1.0, 0.5]),
     ("planner", "window"): number("planner.window", [10, 3]),
     ("planner", "horizon"): number("planner.horizon", [10, 3]),

@@ -5,7 +5,7 @@ import pytest
 
 from estimators.protocol import UpdateContext
 from testbed.config import SCENARIOS, get_scenario
-from testbed.config.scenario import PLANTS
+from testbed.config.kinds import KINDS
 from testbed.config.spacecraft import REALIZABLE
 from testbed.physics.plant import PlantState
 from testbed.run.parts import build_plant, make_estimator, make_planner, noise_covariance
@@ -15,13 +15,13 @@ ESTIMATOR_SCENARIOS = sorted({s.estimator.kind: name for name, s in SCENARIOS.it
 PLANNER_SCENARIOS = sorted({s.planner.kind: name for name, s in SCENARIOS.items()}.values())
 
 
-@pytest.mark.parametrize("engine", sorted(PLANTS))
+@pytest.mark.parametrize("engine", KINDS["plant"].names)
 def test_every_plant_answers_the_plant_protocol(engine):
     if engine == "basilisk" and not has_basilisk():
         pytest.skip("Basilisk (the 'basilisk' extra) is not installed")
     cfg = REALIZABLE if engine == "basilisk" else get_scenario("paper-case3").spacecraft  # Basilisk refuses the paper's J
     plant = build_plant(engine, cfg, 0.02)
-    assert plant.engine == engine and getattr(plant, "dt", 0.02) == 0.02
+    assert plant.engine == plant.name == engine and plant.dt == (None if engine == "analytic" else 0.02)
     np.testing.assert_allclose(plant.G_B, cfg.G_B, atol=1e-9)  # the truth's axes, (3, n)
     s0 = plant.reset(np.zeros(3), np.zeros(4))
     s1 = plant.step(np.array([0.0, 1.0, 0.5, 0.0]), 1.0)
