@@ -55,7 +55,7 @@ def identifiability(source: Recording | ScenarioSource, progress=None) -> dict:
     if isinstance(source, Recording):
         return analyse_recording(source)
     scn, p = source.scenario, source.parts
-    result = run(scn, plant=p.plant, estimator=p.estimator, planner=p.planner, sensors=p.sensors, progress=progress)
+    result = run(scn, p, progress=progress)
     status = result.summary.status
     if status != "completed":
         raise PartialRun(f"{scn.name}: run {status} after {result.summary.completed_s:g} s; a partial run "

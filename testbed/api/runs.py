@@ -160,9 +160,7 @@ def run_and_record(plan: RunPlan, progress=None) -> RecordedRun:
     A stopped run (``summary["status"]`` not "completed") is recorded too, as far as it went.
     ``progress(k, N)`` is called after each command (:func:`testbed.run.run`).
     """
-    p = plan.parts
-    result = run(plan.scenario, plant=p.plant, estimator=p.estimator, planner=p.planner, sensors=p.sensors,
-                 progress=progress)
+    result = run(plan.scenario, plan.parts, progress=progress)
     summary = result.summary.to_dict()
     with AtomicFiles() as files:
         files.stage(plan.recording, run_recording_bytes(result, plan.scenario, plan.command))
