@@ -9,6 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
+from testbed.api.runs import load_scenario, refuse_existing
 from testbed.config.spacecraft import PRESETS, SpacecraftConfig
 from testbed.outputs import check_output_path, interrupts_held, strict_json
 from testbed.run.crosscheck import MARGIN, TARGETS, run_crosscheck, run_three_way, sweep
@@ -85,8 +86,6 @@ def crosscheck_spacecraft(mjcf: str | None = None, spacecraft: str | None = None
         return PRESETS["paper" if engine == "mujoco" else "realizable"]
     if spacecraft in PRESETS:
         return PRESETS[spacecraft]
-    from testbed.api.runs import load_scenario
-
     try:
         return load_scenario(spacecraft).spacecraft
     except ValueError as e:
@@ -125,8 +124,6 @@ def crosscheck(duration_s: float = 5000.0, *, engine: str = "mujoco", mjcf: str 
         Options that do not go together, an output that exists (without ``force``), a bad
         spacecraft or MJCF; before anything runs.
     """
-    from testbed.api.runs import refuse_existing
-
     if out is not None and (engine != "mujoco" or dt_sweep):
         raise ValueError("--out records the MuJoCo cross-check: leave out --engine basilisk and --dt-sweep")
     if out is not None:
