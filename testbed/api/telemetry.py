@@ -21,13 +21,14 @@ from estimators import (AugmentedMomentumRLS, AxesRatesEKF, BiasCompensatedLeast
                         measurement, measurement_covariance)
 from testbed.analysis.log_report import format_log_report, log_report
 from testbed.api.runs import refuse_existing
-from testbed.config.scenario import ESTIMATORS, RATE_ESTIMATORS
+from testbed.config.kinds import KINDS, RATE_ESTIMATORS
 from testbed.geometry import axes_from_theta, quat_to_dcm, unit_axes
 from testbed.outputs import AtomicFiles, check_not_input, check_output_file, check_output_path, strict_json, \
     summary_path
 from testbed.recording import read_recording, shell_command
 from testbed.recording.identification import HISTORY_POINTS, identification_recording_bytes
 from testbed.recording.read import flight_model
+from testbed.run.parts import Registry
 from testbed.telemetry import (EstimatorSettings, Layout, Rows, TelemetryHeader, Truth, open_log, read_truth,
                                sidecar_path, sidecar_text, write_log)
 
@@ -119,26 +120,36 @@ def _spin_inertia(header: TelemetryHeader):
     return float(I_w[0]) if np.all(I_w == I_w[0]) else I_w
 
 
-def build_estimator(kind: str, header: TelemetryHeader) -> tuple[Estimator, np.ndarray]:
-    """The estimator ``kind`` with the log's prior and model, and its measurement covariance R (eq. 8),
-    built as a run builds it from a scenario (so a run's exported log reproduces its estimate)."""
-    e, I_w, theta0, P0 = header.estimator, _spin_inertia(header), header.theta0, header.P0
-    G = None if e.R_wheel_model == "paper" else unit_axes(axes_from_theta(theta0))
-    rates = kind in RATE_ESTIMATORS  # their own rate estimate carries the tachometer noise
-    R = measurement_covariance(header.J_B, header.sigma_gyro, 0.0 if rates else header.sigma_wheel, I_w, G_B=G)
-    if kind == "rls-bc" and not np.array_equal(P0, P0[0, 0] * np.eye(P0.shape[0])):
+def _rate_estimator(cls: type) -> Callable[[TelemetryHeader, np.ndarray], Estimator]:
+    return lambda h, R: cls(h.theta0, h.P0, h.J_B, h.sigma_gyro, h.sigma_wheel, h.estimator.sigma_drive,
+                            _spin_inertia(h))
+
+
+def _bias_compensated(h: TelemetryHeader, R: np.ndarray) -> Estimator:
+    if not np.array_equal(h.P0, h.P0[0, 0] * np.eye(h.P0.shape[0])):
         raise ValueError("--estimator rls-bc needs an isotropic P0 (one number in the header)")
-    factories: dict[str, Callable[[], Estimator]] = {
-        "rls": lambda: RecursiveLeastSquares(theta0, P0, R, I_w),
-        "rls-bc": lambda: BiasCompensatedLeastSquares(theta0, P0[0, 0], R, I_w, header.sigma_wheel),
-        "rls-rate-filter": lambda: RateFilteredRLS(theta0, P0, header.J_B, header.sigma_gyro, header.sigma_wheel,
-                                                   e.sigma_drive, I_w),
-        "ekf-axes-rates": lambda: AxesRatesEKF(theta0, P0, header.J_B, header.sigma_gyro, header.sigma_wheel,
-                                               e.sigma_drive, I_w),
-        "rls-unknown-H": lambda: AugmentedMomentumRLS(theta0, P0, R, I_w, pH0=e.pH0),
-        "gradient": lambda: GradientAdaptation(theta0, I_w, gamma=e.gamma),
-    }
-    return factories[kind](), R
+    return BiasCompensatedLeastSquares(h.theta0, h.P0[0, 0], R, _spin_inertia(h), h.sigma_wheel)
+
+
+#: The estimators of a log, built from (header, R of eq. 8) as :data:`testbed.run.parts.ESTIMATORS`
+#: builds them from a scenario (so a run's exported log reproduces its estimate).
+LOG_ESTIMATORS: Registry[Estimator] = Registry(KINDS["estimator"], {
+    "rls": lambda h, R: RecursiveLeastSquares(h.theta0, h.P0, R, _spin_inertia(h)),
+    "gradient": lambda h, R: GradientAdaptation(h.theta0, _spin_inertia(h), gamma=h.estimator.gamma),
+    "rls-bc": _bias_compensated,
+    "rls-unknown-H": lambda h, R: AugmentedMomentumRLS(h.theta0, h.P0, R, _spin_inertia(h), pH0=h.estimator.pH0),
+    "rls-rate-filter": _rate_estimator(RateFilteredRLS),
+    "ekf-axes-rates": _rate_estimator(AxesRatesEKF),
+})
+
+
+def build_estimator(kind: str, header: TelemetryHeader) -> tuple[Estimator, np.ndarray]:
+    """The estimator ``kind`` with the log's prior and model, and its measurement covariance R (eq. 8)."""
+    G = None if header.estimator.R_wheel_model == "paper" else unit_axes(axes_from_theta(header.theta0))
+    rates = kind in RATE_ESTIMATORS  # their own rate estimate carries the tachometer noise
+    R = measurement_covariance(header.J_B, header.sigma_gyro, 0.0 if rates else header.sigma_wheel,
+                               _spin_inertia(header), G_B=G)
+    return LOG_ESTIMATORS.build(kind, header, R), R
 
 
 @dataclass(frozen=True)
@@ -226,8 +237,8 @@ def identify_log_file(log, *, estimator: str | None = None, truth=None, out=None
     lg = open_log(log)
     path, h = lg.path, lg.header
     kind = estimator or h.estimator.kind or "rls"
-    if kind not in ESTIMATORS:
-        raise ValueError(f"unknown estimator {kind!r}; choose from {', '.join(ESTIMATORS)}")
+    if kind not in KINDS["estimator"].names:
+        raise ValueError(f"unknown estimator {kind!r}; choose from {', '.join(KINDS['estimator'].names)}")
     notes = _check_inputs(lg, kind, str(path))
     scored = read_truth(truth, h.n_wheels) if truth is not None else None
     rrd = Path(out) if out is not None else path.with_name(path.stem + ".identify.rrd")
