@@ -6,8 +6,9 @@ read back with ``getrusage``, for :data:`CASE3` (paper-case3 at the physics step
 cross-check justifies) and for paper-case3 itself (0.01 s); the raw ``mj_step`` cost of the
 same number of physics steps on the same model and integrator; the loop's own time per
 control step (:func:`loop_overhead`); the Basilisk and MuJoCo truths alone (:func:`truth_seconds`);
-run time against duration; the RH-NME planner against the naive reference; and the truth
-cross-check, re-run to show the speed-ups left its accuracy unchanged.
+run time against duration; the RH-NME planner against the naive reference; the truth
+cross-check, re-run to show the speed-ups left its accuracy unchanged; and ``testbed identify``
+on a log of 10^6 samples of 10 wheels (:mod:`testbed.benchmark_telemetry`).
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from testbed.benchmark_telemetry import identify_benchmark
 from testbed.config import Scenario, get_scenario
 from testbed.config.spacecraft import REALIZABLE
 from testbed.geometry import PROJECTOR_CLOSED_FORM_MIN, axes_from_theta, nullspace_projector
@@ -313,7 +315,7 @@ def crosscheck_accuracy(duration: float) -> dict:
 
 def benchmark(duration: float = 5000.0, repeat: int = 1, crosscheck_duration: float = 5000.0,
               scaling_durations: tuple[float, ...] = (500.0, 1000.0, 2000.0, 5000.0),
-              planner_duration: float = 200.0) -> dict:
+              planner_duration: float = 200.0, identify_rows: int = 10**6) -> dict:
     """All measurements as one JSON-ready dict (see the module docstring)."""
     out = {"machine": {"cpu": cpu_model(), "cores": os.cpu_count(), "python": platform.python_version(),
                        "mujoco": mujoco.__version__, "load_average": os.getloadavg()[0]}}
@@ -331,13 +333,14 @@ def benchmark(duration: float = 5000.0, repeat: int = 1, crosscheck_duration: fl
     out["case3_over_basilisk"] = None if out["basilisk_truth_s"] is None else out["case3_wall_s"] / out["basilisk_truth_s"]
     out["scaling_t"] = scaling_in_duration(list(scaling_durations))
     out["crosscheck"] = crosscheck_accuracy(crosscheck_duration)
+    out.update(identify_benchmark(identify_rows))
     return out
 
 
 TARGETS = {  # the performance targets: key -> (limit, "<=" or ">=")
     "rh_step_ms": (0.1, "<="), "rh_speedup": (50.0, ">="), "rh_cost_rel_diff": (1e-6, "<="),
     "case3_over_floor": (2.0, "<="), "case3_peak_rss_mb": (500.0, "<="), "case3_over_basilisk": (0.3, "<="),
-    "loop_overhead_ms": (0.15, "<="),
+    "loop_overhead_ms": (0.15, "<="), "identify_peak_rss_mb": (300.0, "<="),
 }
 
 
@@ -357,7 +360,8 @@ def format_table(out: dict) -> str:
     for key in ("rh_step_ms", "rh_naive_step_ms", "rh_speedup", "rh_cost_rel_diff", "case3_wall_s",
                 "physics_floor_s", "case3_over_floor", "case3_peak_rss_mb", "paper_case3_wall_s",
                 "paper_case3_floor_s", "paper_case3_over_floor", "loop_overhead_ms", "loop_wall_s", "loop_truth_s",
-                "mujoco_truth_s", "basilisk_truth_s", "case3_over_basilisk"):
+                "mujoco_truth_s", "basilisk_truth_s", "case3_over_basilisk", "identify_rows", "identify_1e6_s",
+                "identify_peak_rss_mb", "identify_max_axis_error_deg"):
         value = "n/a" if out[key] is None else f"{out[key]:.4g}"
         verdict = {True: "met", False: "NOT met", None: "not measured"}[ok.get(key)]
         target = f"{TARGETS[key][1]} {TARGETS[key][0]:g} {verdict}" if key in TARGETS else ""

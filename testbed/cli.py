@@ -257,7 +257,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
     if args.quick:  # a smoke run of every measurement, minutes shorter; not for quoting
         out = benchmark(duration=200.0, crosscheck_duration=50.0, scaling_durations=(50.0, 100.0, 200.0),
-                        planner_duration=30.0)
+                        planner_duration=30.0, identify_rows=10**4)
     else:
         out = benchmark(repeat=args.repeat)
     print(strict_json(out, indent=2) if args.json else format_table(out))

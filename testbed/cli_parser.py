@@ -161,7 +161,7 @@ with their 1-sigma, the unit-norm axes, what the log could and could not teach, 
 
 examples:
   testbed identify runs/paper-case3-seed0-5000s.parquet --truth runs/paper-case3-seed0-5000s.truth.toml
-  testbed identify examples/telemetry/basilisk_pyramid.parquet --estimator ekf-axes-rates""",
+  testbed identify examples/telemetry/basilisk_pyramid.parquet --truth examples/telemetry/basilisk_pyramid.truth.toml""",
 }
 
 

@@ -220,6 +220,17 @@ def quat_to_dcm(q: np.ndarray) -> np.ndarray:
     ])
 
 
+def quats_to_dcm(q: np.ndarray) -> np.ndarray:
+    """:func:`quat_to_dcm` of each row of ``q`` (k, 4) wxyz: (k, 3, 3), the same arithmetic
+    element by element (so the same bits), without a Python loop over the rows."""
+    w, x, y, z = np.asarray(q, dtype=float).T
+    return np.stack([
+        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], axis=-1),
+        np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], axis=-1),
+        np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], axis=-1),
+    ], axis=-2)
+
+
 def quat_angle(q1: np.ndarray, q2: np.ndarray) -> float:
     """Angle [rad] of the rotation that takes attitude ``q1`` to ``q2`` (wxyz).
 

@@ -24,7 +24,7 @@ LAYERS = [
     {"testbed.analysis"},
     {"testbed.campaign"},
     {"testbed.api"},
-    {"testbed.cli", "testbed.cli_parser", "testbed.benchmark", "testbed.__main__"},
+    {"testbed.cli", "testbed.cli_parser", "testbed.benchmark", "testbed.benchmark_telemetry", "testbed.__main__"},
 ]
 
 

@@ -18,11 +18,11 @@ import numpy as np
 
 from estimators import (AugmentedMomentumRLS, AxesRatesEKF, BiasCompensatedLeastSquares, Estimator,
                         GradientAdaptation, LogIdentification, RateFilteredRLS, RecursiveLeastSquares,
-                        measurement, measurement_covariance)
+                        measurement_covariance)
 from testbed.analysis.log_report import format_log_report, log_report
 from testbed.api.runs import refuse_existing
 from testbed.config.kinds import KINDS, RATE_ESTIMATORS
-from testbed.geometry import axes_from_theta, quat_to_dcm, unit_axes
+from testbed.geometry import axes_from_theta, quats_to_dcm, unit_axes
 from testbed.outputs import AtomicFiles, check_not_input, check_output_file, check_output_path, strict_json, \
     summary_path
 from testbed.recording import read_recording, shell_command
@@ -201,10 +201,10 @@ def _blocks(log, estimates_momentum: bool):
         dt = np.diff(t)
         sel = slice(skip, None)
         omega, nu, lost = rows.omega_BN_B[sel], rows.nu[sel], rows.lost[sel] == 1.0
-        C_BN = (np.array([quat_to_dcm(q) if not bad else np.eye(3) for q, bad in zip(rows.q_BN[sel], lost)])
-                if rows.q_BN is not None else np.broadcast_to(np.eye(3), (len(nu), 3, 3)))
-        y = np.array([measurement(C.T @ H_known, h.J_B, w) if not bad else np.full(3, np.nan)
-                      for C, w, bad in zip(C_BN, omega, lost)]).reshape(-1, 3)
+        C_BN = None if rows.q_BN is None else quats_to_dcm(rows.q_BN[sel])  # NaN in lost rows, never read
+        # y = C(q)^T H_N - J omega (eq. 8), every row at once; H_N = 0 needs no attitude.
+        H_B = np.einsum("kji,j->ki", C_BN, H_known) if np.any(H_known) else np.zeros_like(omega)
+        y = H_B - omega @ h.J_B.T
         change = None if cmd is None else cmd[:-1] * dt[:, None]
         yield rows, dict(nu=nu, y=y, dt=dt, nu_cmd_change=change, C_BN=C_BN, lost=lost)
         prev_t = rows.t[-1]

@@ -25,7 +25,7 @@ from testbed.telemetry.schema import (LOST, OMEGA, QUATERNION, TIME, Layout, Tel
                                       column_units, command_columns, parse_header, wheel_columns)
 
 FORMATS = ("parquet", "csv")
-ROW_GROUP = 65536  # rows per Parquet row group and per block read: ~20 MB for 10 wheels
+ROW_GROUP = 16384  # rows per Parquet row group and per block read: ~3 MB of 10-wheel rows
 QUATERNION_NORM_TOL = 1e-6
 
 
@@ -236,7 +236,7 @@ def _open_csv(path: Path) -> TelemetryLog:
     def batches():
         options = pa_csv.ConvertOptions(column_types=dict.fromkeys(names, pa.float64()), strings_can_be_null=True)
         try:
-            reader = pa_csv.open_csv(path, read_options=pa_csv.ReadOptions(block_size=1 << 22),
+            reader = pa_csv.open_csv(path, read_options=pa_csv.ReadOptions(block_size=1 << 21),
                                      convert_options=options)
             for batch in reader:
                 yield batch

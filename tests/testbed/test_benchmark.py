@@ -16,7 +16,8 @@ def test_planner_benchmark_fast_and_naive_reach_the_same_cost():
 
 def test_meets_compares_against_each_target_in_its_direction():
     good = {"rh_step_ms": 0.05, "rh_speedup": 100.0, "rh_cost_rel_diff": 1e-9, "case3_over_floor": 1.5,
-            "case3_peak_rss_mb": 200.0, "case3_over_basilisk": 0.2, "loop_overhead_ms": 0.1}
+            "case3_peak_rss_mb": 200.0, "case3_over_basilisk": 0.2, "loop_overhead_ms": 0.1,
+            "identify_peak_rss_mb": 250.0}
     assert all(meets(good).values())
     bad = dict(good, rh_speedup=10.0, case3_over_floor=2.5)
     assert meets(bad) == dict(meets(good), rh_speedup=False, case3_over_floor=False)
@@ -35,3 +36,12 @@ def test_loop_overhead_is_the_run_less_its_own_truth():
 def test_basilisk_truth_is_none_without_basilisk():
     seconds = basilisk_truth_seconds(3.0)
     assert (seconds is None) == (not has_basilisk())
+
+
+def test_identify_benchmark_identifies_its_synthetic_log_in_a_child():
+    from testbed.benchmark_telemetry import identify_benchmark
+
+    out = identify_benchmark(3000)
+    assert out["identify_rows"] == 3000 and out["identify_wheels"] == 10
+    assert out["identify_1e6_s"] > 0 and 50.0 < out["identify_peak_rss_mb"] < 2000.0  # the child's own memory
+    assert out["identify_max_axis_error_deg"] < 0.1  # from a prior about 2 degrees off

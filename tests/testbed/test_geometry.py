@@ -125,3 +125,14 @@ def test_axis_angles_of_a_stack_equal_the_angles_of_each():
     G = rng.normal(size=(3, 5))
     stack = rng.normal(size=(40, 3, 5))
     np.testing.assert_array_equal(axis_angles_deg(stack, G), np.array([axis_angles_deg(g, G) for g in stack]))
+
+
+def test_quats_to_dcm_is_quat_to_dcm_row_by_row_bit_for_bit():
+    from testbed.geometry import quat_to_dcm, quats_to_dcm
+
+    q = np.random.default_rng(3).normal(size=(50, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    C = quats_to_dcm(q)
+    assert C.shape == (50, 3, 3)
+    for row, C_row in zip(q, C):
+        np.testing.assert_array_equal(C_row, quat_to_dcm(row))
