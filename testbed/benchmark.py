@@ -29,7 +29,7 @@ import numpy as np
 
 from testbed.config import Scenario, get_scenario
 from testbed.config.spacecraft import REALIZABLE
-from testbed.geometry import PROJECTOR_CLOSED_FORM_MIN, axes_from_theta, nullspace_projector
+from testbed.geometry import axes_from_theta, nullspace_projector
 from testbed.physics.mujoco_plant import MujocoPlant
 from testbed.physics.nominal import paper_nominal
 from testbed.physics.plant import EngineUnavailable
@@ -124,7 +124,7 @@ def planner_benchmark(duration: float = 200.0, naive_states: int = 20, passes: i
 def plan_breakdown(states: list, passes: int = 2000) -> dict:
     """Where one plan's time goes [us], medians over ``passes`` repeats of one state halfway
     through ``states`` (the planner warm, as in a run): the whole ``plan`` call and the
-    compiled :func:`testbed.planning.rh_line.step` in it (wrapper included); the rest is the
+    compiled :class:`testbed.planning.rh_line.LineStep` in it (wrapper included); the rest is the
     planner's Python. Also the Hessian evaluations per plan over ``states`` for each horizon
     in :data:`HORIZONS`."""
     def median_us(fn):
@@ -147,12 +147,11 @@ def plan_breakdown(states: list, passes: int = 2000) -> dict:
         planner.restore(memory)
         planner.plan(t, theta_hat, P, nu, D)
 
-    basis, G, n_seq = np.empty((4, 4)), np.empty((4, 4)), np.empty((10, 4))
-    args = (np.ascontiguousarray(theta_hat), np.ascontiguousarray(P), np.ascontiguousarray(nu),
-            np.ascontiguousarray(D), c, G0, rh_line.FIT_PREVIOUS, previous, True, False, planner.info_weights,
-            planner.kron.W, planner.kron.rtol, PROJECTOR_CLOSED_FORM_MIN, planner.dT, planner.rho(t),
-            planner.newton_tol, planner.max_iter, basis, G, n_seq)
-    out = {"plan_us": median_us(whole), "kernel_step_us": median_us(lambda: rh_line.step(*args))}
+    def kernel_step():  # the Newton path's compiled call, from the same memory as the whole call
+        planner.line_step.start(theta_hat, P, nu, D, previous, planner.rho(t))
+        planner.line_step.run(rh_line.FIT_PREVIOUS, c, G0)
+
+    out = {"plan_us": median_us(whole), "kernel_step_us": median_us(kernel_step)}
     hessian_evaluations = {}
     for N in HORIZONS:
         planner = make_case3_planner(N)

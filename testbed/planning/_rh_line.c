@@ -744,7 +744,7 @@ static PyMethodDef methods[] = {
     {"step", py_step, METH_VARARGS,
      "step(theta_hat, P, nu, D, c, G, fit_mode, previous, has_previous, has_basis, a, W, rtol, margin_min, dT, rho, tol, "
      "max_iter, basis, G_out, n_seq) -> (status, J, n_iter): the planner's whole Newton-path call (see "
-     "testbed.planning.rh_line.step)."},
+     "testbed.planning.rh_line.LineStep)."},
     {NULL, NULL, 0, NULL}};
 
 static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_rh_line",

@@ -248,7 +248,7 @@ def closed_form_basis(theta_hat: np.ndarray, margin_min: float) -> np.ndarray | 
 
 def step(theta_hat, P, nu, D, c, G, fit_mode, previous, has_previous, has_basis, a, W, rtol, margin_min, dT, rho, tol,
          max_iter, basis, G_out, n_seq):
-    """The planner's Newton-path call (:func:`testbed.planning.rh_line.step`): ``(status, J, n_iter)``."""
+    """The planner's Newton-path call (:class:`testbed.planning.rh_line.LineStep`): ``(status, J, n_iter)``."""
     N = n_seq.shape[0]
     if not has_basis:
         closed = closed_form_basis(theta_hat, margin_min)

@@ -22,7 +22,6 @@ from testbed.geometry import PROJECTOR_CLOSED_FORM_MIN, axes_from_theta, nullspa
 from testbed.planning import rh_line
 from testbed.planning.limits import saturate
 from testbed.planning.protocol import as_command
-from testbed.planning.rh_line import LineProblem
 
 
 @dataclass(frozen=True)
@@ -145,7 +144,7 @@ class RecedingHorizon:
       RLS run with ``P(0) = p0 I``, see :class:`~estimators.covariance.KronInformation`). The
       problem is then :class:`~testbed.planning.rh_line.LineProblem`, ``Nc`` scalars with an exact
       gradient and Hessian, solved by :func:`~testbed.planning.rh_line.solve_newton` from both starts,
-      all in one compiled call (:func:`testbed.planning.rh_line.step`). From the warm start one Newton
+      all in one compiled call (:class:`testbed.planning.rh_line.LineStep`). From the warm start one Newton
       step usually meets the decrement test. This path checks shapes only: the fit of ``P`` is its
       test (a ``P`` that is not symmetric positive definite fails it), and any NaN or inf
       makes the fit, the SVD or the cost fail; then the L-BFGS-B path, which checks every
@@ -255,8 +254,10 @@ class RecedingHorizon:
         if not max_norm > 0:
             raise ValueError(f"max_norm must be > 0 [rad/s^2] (inf: no limit), got {max_norm!r}")
         self.max_norm = float(max_norm)
-        self._steps = np.arange(1, self.horizon + 1)[:, None] * self.dT
         self.info_weights = I_ref**2 * self.kron.R_inv_eigvals
+        #: The Newton path's compiled call, with this planner's constants.
+        self.line_step = rh_line.LineStep(self.horizon, self.info_weights, self.kron.W, self.kron.rtol,
+                                          PROJECTOR_CLOSED_FORM_MIN, self.dT, self.newton_tol, self.max_iter)
         self.reset()
 
     def excitation_weight(self, t: float) -> float:
@@ -303,23 +304,6 @@ class RecedingHorizon:
             inertia_scale=self.inertia_scale,
         )
 
-    def line_problem(self, t: float, theta_hat: np.ndarray, P: np.ndarray | None, nu: np.ndarray,
-                     D: np.ndarray) -> tuple[LineProblem, np.ndarray] | None:
-        """:class:`~testbed.planning.rh_line.LineProblem` (trace criterion) at time ``t`` [s] and the null
-        vector ``g`` (4,), or None where the Newton path does not apply; arguments as in :meth:`plan`.
-        :func:`testbed.planning.rh_line.plan` solves it in one compiled call."""
-        theta_hat, P, nu, D = (np.asarray(x, dtype=float) for x in (theta_hat, P, nu, D))
-        if nu.shape != (4,) or theta_hat.shape != (12,) or D.shape != (4,) or P.shape != (12, 12):
-            return None
-        basis, is_line = rh_line.null_line_basis(theta_hat)
-        fit = self.kron.fit(P) if is_line else None
-        if fit is None:
-            return None
-        g = basis[:, 3]
-        problem = LineProblem(*fit, self.info_weights, basis, nu + self._steps * D, float(g @ nu), float(g @ D), self.dT,
-                              self.rho(t), float(np.trace(P)))
-        return problem, g
-
     def plan(self, t: float, theta_hat: np.ndarray, P: np.ndarray | None, nu: np.ndarray, D: np.ndarray) -> np.ndarray:
         """Solve (6)-(7) and return ``n(t|t)`` (n,) [rad/s^2]."""
         newton = self.solver == "newton" and self.criterion == "trace" and not self._per_wheel
@@ -337,53 +321,47 @@ class RecedingHorizon:
         return np.concatenate([self._n_seq[1:], self._n_seq[-1:]])
 
     def _plan_newton(self, t, theta_hat, P, nu, D) -> PlanResult | None:
-        """:func:`testbed.planning.rh_line.step` where it applies: the null direction in closed form
-        (the SVD where that form's margin fails), and the fit of ``P`` tested first as the last
-        fit plus one update at ``nu`` (``G0 + nu nu^T``), fitted anew where that fails.
+        """:attr:`line_step` where it applies: the null direction in closed form (the SVD where
+        that form's margin fails), and the fit of ``P`` tested first as the last fit plus one
+        update at ``nu`` (``G0 + nu nu^T``), fitted anew where that fails.
 
         Only shapes are checked here: a NaN or inf anywhere makes the fit, the SVD or the
         cost fail, and the L-BFGS-B path, which checks every argument, takes over.
         """
-        theta_hat, P, nu, D = np.ascontiguousarray(theta_hat, dtype=float), np.ascontiguousarray(P, dtype=float), \
-            np.ascontiguousarray(nu, dtype=float), np.ascontiguousarray(D, dtype=float)
-        if not (nu.shape == (4,) and theta_hat.shape == (12,) and D.shape == (4,) and P.shape == (12, 12)):
+        step = self.line_step
+        step.start(theta_hat, P, nu, D, self._n_seq, self.rho(t))
+        if not (step.nu.shape == (4,) and step.theta_hat.shape == (12,) and step.D.shape == (4,)
+                and step.P.shape == (12, 12)):
             self._fit, self._form_lost = None, False
             return None
-        basis, G, n_seq = np.empty((4, 4)), np.empty((4, 4)), np.empty((self.horizon, 4))
-        previous = self._n_seq
-        has_previous = previous is not None and previous.shape == n_seq.shape
         if self._fit is None:
-            fit_mode, c, G0 = rh_line.FIT_NONE, 0.0, G
+            fit_mode, c, G0 = rh_line.FIT_NONE, 0.0, step.G
         elif self._form_lost:  # kept up to date from the rates alone
-            fit_mode, c, G0 = rh_line.FIT_GIVEN, self._fit[0], self._fit[1] + nu[:, None] * nu
+            fit_mode, c, G0 = rh_line.FIT_GIVEN, self._fit[0], self._fit[1] + step.nu[:, None] * step.nu
         else:
             fit_mode, (c, G0) = rh_line.FIT_PREVIOUS, self._fit
-        has_basis, rho = False, self.rho(t)
         while True:
-            status, cost, n_iter = rh_line.step(
-                theta_hat, P, nu, D, c, G0, fit_mode, previous if has_previous else n_seq, has_previous, has_basis,
-                self.info_weights, self.kron.W, self.kron.rtol, PROJECTOR_CLOSED_FORM_MIN, self.dT, rho,
-                self.newton_tol, self.max_iter, basis, G, n_seq)
+            status, cost, n_iter = step.run(fit_mode, c, G0)
             if status == rh_line.NO_CLOSED_FORM:  # nearly coplanar axes, NaN or inf: the SVD decides
-                svd_basis, is_line = rh_line.null_line_basis(theta_hat)
+                svd_basis, is_line = rh_line.null_line_basis(step.theta_hat)
                 if not is_line:
                     self._fit, self._form_lost = None, False
                     return None
-                basis[:], has_basis = svd_basis, True
+                step.give_basis(svd_basis)
             elif status == rh_line.NEEDS_FIT:
-                fit = self.kron.fit(P)
+                fit = self.kron.fit(step.P)
                 if fit is None and fit_mode == rh_line.FIT_PREVIOUS and self.information == "rates":
-                    fit, self._form_lost = (c, G.copy()), True  # the rejected guess: the last fit plus this update
+                    fit, self._form_lost = (c, step.G.copy()), True  # the rejected guess: the last fit plus this update
                 if fit is None:
                     self._fit, self._form_lost = None, False
                     return None
-                fit_mode, (c, G0), has_basis = rh_line.FIT_GIVEN, fit, True
+                fit_mode, (c, G0) = rh_line.FIT_GIVEN, fit
             else:
                 break
-        self._fit = (c, G)
+        self._fit = (c, step.G)
         if status != rh_line.PLANNED:
             return None
-        return PlanResult(cost=cost, n_iter=n_iter, success=True, kron_path=True, solver="newton", n_seq=n_seq)
+        return PlanResult(cost=cost, n_iter=n_iter, success=True, kron_path=True, solver="newton", n_seq=step.n_seq)
 
     def _plan_lbfgs(self, t, theta_hat, P, nu, D) -> PlanResult:
         problem = self.problem(t, theta_hat, P, nu, D)

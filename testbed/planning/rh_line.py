@@ -6,7 +6,7 @@ With four wheels the estimated null space is one direction ``g``, the optimal ex
 (:func:`solve_newton`) on an exact gradient and Hessian. Cost, derivatives and the solver are
 C (``testbed/planning/_rh_line.c``, built by ``pip install``): the arithmetic is a few dozen
 numbers per step, so in NumPy the per-call overhead of many small calls dominates. So is the
-planner's whole call on this path (:func:`step`: the null direction, the test of the
+planner's whole call on this path (:class:`LineStep`: the null direction, the test of the
 covariance's form, the warm start and the plan). Where the
 kernel could not be built (no C compiler or Python headers at install time) the same
 mathematics runs in NumPy (``testbed/planning/_rh_line_numpy.py``), with a warning on first use;
@@ -253,28 +253,82 @@ def plan(c: float, G0: np.ndarray, a: np.ndarray, basis: np.ndarray, nu: np.ndar
     return s, cost, n_iter, converged
 
 
-def step(theta_hat: np.ndarray, P: np.ndarray, nu: np.ndarray, D: np.ndarray, c: float, G: np.ndarray, fit_mode: int,
-         previous: np.ndarray, has_previous: bool, has_basis: bool, a: np.ndarray, W: np.ndarray, rtol: float,
-         margin_min: float, dT: float, rho: float, tol: float, max_iter: int, basis: np.ndarray, G_out: np.ndarray,
-         n_seq: np.ndarray) -> tuple[int, float, int]:
-    """The receding-horizon planner's whole Newton-path call, in one compiled call (every array
-    C-contiguous float64; the outputs are written into ``basis``, ``G_out`` and ``n_seq``):
+class LineStep:
+    """The receding-horizon planner's whole Newton-path call: one compiled call per :meth:`run`,
+    with the planner's constants bound once.
 
-    1. the basis ``[V, g]`` (4, 4): given in ``basis`` (``has_basis``), or from the closed-form
-       null vector of the four estimated axes ``theta_hat`` (12,) with a Householder complement,
-       where the margin ``margin_min`` of :func:`testbed.geometry.nullspace_projector` holds
-       (else ``NO_CLOSED_FORM``: the caller takes :func:`null_line_basis`);
-    2. the Kronecker form ``(c, G)`` of ``P^-1`` (``P`` (12, 12)): ``fit_mode`` ``FIT_GIVEN`` takes
-       ``(c, G)`` as it is; ``FIT_PREVIOUS`` takes the last fit plus one update at ``nu``,
-       ``G + nu nu^T``, if :func:`estimators.covariance.kron_form_accepts` passes it with ``W``
-       (``I_w^2 R^-1``) and ``rtol``; ``FIT_NONE`` has none. Without one: ``NEEDS_FIT`` (the
-       caller fits, :meth:`estimators.covariance.KronInformation.fit`). ``G_out`` gets the ``G``
-       used (or the rejected guess);
-    3. :func:`plan` from ``previous`` (Nc, 4), the last solution, shifted by one step with its
-       last step repeated (``has_previous``; else a cold start), into ``n_seq`` (Nc, 4) ``= s g^T``.
+    :meth:`start` sets what one plan is about and fresh outputs; :meth:`run` may then be called
+    again within the plan, with a fit given where the first asked for one (``NEEDS_FIT``) or a
+    basis given (:meth:`give_basis`) where the closed form did not hold (``NO_CLOSED_FORM``).
+    Each run:
 
-    Returns ``(status, cost, n_iter)``: status ``PLANNED`` or ``NOT_CONVERGED`` after a plan,
-    ``NEEDS_FIT`` or ``NO_CLOSED_FORM`` before one (cost NaN, no iterations).
+    1. takes the basis ``[V, g]`` (4, 4): the one given, or the closed-form null vector of the
+       four estimated axes ``theta_hat`` (12,) with a Householder complement, where the margin
+       ``margin_min`` of :func:`testbed.geometry.nullspace_projector` holds (else
+       ``NO_CLOSED_FORM``: the caller gives :func:`null_line_basis`);
+    2. takes the Kronecker form ``(c, G)`` of ``P^-1`` (``P`` (12, 12)): ``fit_mode``
+       ``FIT_GIVEN`` takes ``(c, G0)`` as it is; ``FIT_PREVIOUS`` takes the last fit plus one
+       update at ``nu``, ``G0 + nu nu^T``, if :func:`estimators.covariance.kron_form_accepts`
+       passes it with ``W`` (``I_w^2 R^-1``) and ``rtol``; ``FIT_NONE`` has none. Without one:
+       ``NEEDS_FIT`` (the caller fits, :meth:`estimators.covariance.KronInformation.fit`);
+    3. plans (:func:`plan`) from ``previous`` (Nc, 4), the last solution, shifted by one step
+       with its last step repeated (None: a cold start).
+
+    Parameters
+    ----------
+    horizon : int
+        Nc.
+    info_weights : (L,) array
+        ``I_w^2 r_l`` (:class:`LineProblem`'s ``a``).
+    W : (3, 3) array
+        ``I_w^2 R^-1``, the Kronecker-form test's weight; ``rtol`` its tolerance
+        (:class:`estimators.covariance.KronInformation`).
+    margin_min : float
+        The closed-form null vector's margin.
+    dT : float
+        Step [s].
+    tol, max_iter : float, int
+        :func:`solve_newton`'s decrement test and iteration limit.
+
+    Attributes
+    ----------
+    theta_hat, P, nu, D : the plan's estimate (12,), covariance (12, 12), wheel rates (4,) [rad/s]
+        and nominal command (4,) [rad/s^2], as C-contiguous float64 arrays (:meth:`start`)
+    basis, G, n_seq : the basis used (4, 4), the ``G`` used (or the rejected guess) (4, 4) and
+        the plan ``s g^T`` (Nc, 4) [rad/s^2], written by :meth:`run`, new for every plan
     """
-    return kernel.step(theta_hat, P, nu, D, c, G, fit_mode, previous, has_previous, has_basis, a, W, rtol, margin_min,
-                       dT, rho, tol, max_iter, basis, G_out, n_seq)
+
+    __slots__ = ("horizon", "_constants", "theta_hat", "P", "nu", "D", "_previous", "_has_previous", "_rho",
+                 "_has_basis", "basis", "G", "n_seq")
+
+    def __init__(self, horizon: int, info_weights: np.ndarray, W: np.ndarray, rtol: float, margin_min: float,
+                 dT: float, tol: float, max_iter: int):
+        self.horizon = int(horizon)
+        self._constants = (_c_array(info_weights), _c_array(W), float(rtol), float(margin_min), float(dT), float(tol),
+                           int(max_iter))
+
+    def start(self, theta_hat: np.ndarray, P: np.ndarray, nu: np.ndarray, D: np.ndarray,
+              previous: np.ndarray | None, rho: float) -> None:
+        """A new plan: its inputs, the last solution ``previous`` (Nc, 4) or None, and the
+        excitation weight ``rho`` at its time; new outputs."""
+        self.theta_hat, self.P, self.nu, self.D = _c_array(theta_hat), _c_array(P), _c_array(nu), _c_array(D)
+        self.basis, self.G, self.n_seq = np.empty((4, 4)), np.empty((4, 4)), np.empty((self.horizon, 4))
+        self._has_previous = previous is not None and previous.shape == self.n_seq.shape
+        self._previous = _c_array(previous) if self._has_previous else self.n_seq  # any array of the shape: not read
+        self._rho, self._has_basis = float(rho), False
+
+    def give_basis(self, basis: np.ndarray) -> None:
+        """Plan on ``basis`` (4, 4) from the next :meth:`run` on (a run keeps the one it found anyway)."""
+        self.basis[:] = basis
+        self._has_basis = True
+
+    def run(self, fit_mode: int, c: float, G0: np.ndarray) -> tuple[int, float, int]:
+        """``(status, cost, n_iter)`` with the fit ``fit_mode``, ``(c, G0)``: status ``PLANNED`` or
+        ``NOT_CONVERGED`` after a plan, ``NEEDS_FIT`` or ``NO_CLOSED_FORM`` before one (cost NaN,
+        no iterations)."""
+        a, W, rtol, margin_min, dT, tol, max_iter = self._constants
+        status, cost, n_iter = kernel.step(self.theta_hat, self.P, self.nu, self.D, c, G0, fit_mode, self._previous,
+                                           self._has_previous, self._has_basis, a, W, rtol, margin_min, dT, self._rho,
+                                           tol, max_iter, self.basis, self.G, self.n_seq)
+        self._has_basis = self._has_basis or status != NO_CLOSED_FORM  # found: later runs of this plan keep it
+        return status, cost, n_iter

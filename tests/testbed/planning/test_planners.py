@@ -9,6 +9,7 @@ from testbed.geometry import axes_from_theta, nullspace_projector
 from testbed.planning import LocalGradient, NoExcitation, RecedingHorizon, RhoSchedule
 from testbed.planning.local_gradient import excitation_objective
 from testbed.planning.reference import joseph_cost, solve_naive
+from testbed.planning.rh_line import LineProblem, null_line_basis
 from testbed.run import run
 from testbed.config import PlannerConfig, get_scenario
 from tests.helpers import THETA0
@@ -162,11 +163,21 @@ def test_criterion_changes_the_plan_and_the_new_ones_take_lbfgs():
     np.testing.assert_allclose(maxeig.plan(0.0, THETA0, P_nominal, nu_nominal, D), 0.0, atol=1e-12)
 
 
+def line_problem(planner, t, theta_hat, P, nu, D):
+    """The :class:`LineProblem` of ``planner``'s Newton path at ``t`` and the null vector ``g``."""
+    basis, is_line = null_line_basis(theta_hat)
+    assert is_line
+    g = basis[:, 3]
+    b = nu + np.arange(1, planner.horizon + 1)[:, None] * planner.dT * D
+    return LineProblem(*planner.kron.fit(P), planner.info_weights, basis, b, float(g @ nu), float(g @ D), planner.dT,
+                       planner.rho(t), float(np.trace(P))), g
+
+
 def test_line_problem_equals_the_full_problem_along_the_null_vector():
     P, nu = paper_state()
     planner = RecedingHorizon(I_W, R, rho=constant_rho(0.05))
     full = planner.problem(0.0, THETA0, P, nu, D)
-    line, g = planner.line_problem(0.0, THETA0, P, nu, D)
+    line, g = line_problem(planner, 0.0, THETA0, P, nu, D)
     np.testing.assert_allclose(np.outer(g, g), full.Gamma, atol=1e-12)
     S = np.random.default_rng(4).normal(0.0, 1.0, (2, 10))
     E = line.rates(S)

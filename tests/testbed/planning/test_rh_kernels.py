@@ -53,7 +53,7 @@ def test_numpy_kernel_equals_the_compiled_one(seed):
 @needs_compiled
 @pytest.mark.parametrize("seed", [40, 41])
 def test_both_kernels_take_the_same_step(seed):
-    """rh_line.step: the same outcome for each fit mode, the same basis to 1e-14 and plan to 1e-9 relative."""
+    """rh_line.LineStep: the same outcome for each fit mode, the same basis to 1e-14 and plan to 1e-9 relative."""
     P, (c, G), theta, nu, D, previous = step_case(seed)
     cases = ((c, G, rh_line.FIT_GIVEN, previous), (c, G - np.outer(nu, nu), rh_line.FIT_PREVIOUS, previous),
              (c, 0.5 * G, rh_line.FIT_PREVIOUS, previous), (c, G, rh_line.FIT_GIVEN, None))

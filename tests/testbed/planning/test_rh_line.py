@@ -192,19 +192,21 @@ def step_case(seed):
     return P, KRON.fit(P), theta, nus[-1], np.array([0.0, 1.0, 0.7, 0.0]), rng.normal(0.0, 0.5, (10, 4))
 
 
-def call_step(theta, P, nu, D, c, G, fit_mode, previous, has_basis=False, basis=None):
-    basis = np.zeros((4, 4)) if basis is None else basis
-    G_out, n_seq = np.zeros((4, 4)), np.zeros((10, 4))
-    has_previous = previous is not None
-    previous = previous if has_previous else n_seq  # any array of the shape: not read
-    status, J, n_iter = rh_line.step(theta, P, nu, D, c, G, fit_mode, previous, has_previous, has_basis, A, KRON.W,
-                                     KRON.rtol, 1e-2, 1.0, 0.2, 1e-3, 200, basis, G_out, n_seq)
-    return status, J, n_iter, basis, G_out, n_seq
+def call_step(theta, P, nu, D, c, G, fit_mode, previous, basis=None):
+    """One run of :class:`rh_line.LineStep` (Nc = 10, rho = 0.2), its outputs zeroed first so that
+    what the kernel leaves alone shows; ``basis`` given where not None."""
+    step = rh_line.LineStep(10, A, KRON.W, KRON.rtol, 1e-2, 1.0, 1e-3, 200)
+    step.start(theta, P, nu, D, previous, 0.2)
+    step.basis[:], step.G[:], step.n_seq[:] = 0.0, 0.0, 0.0
+    if basis is not None:
+        step.give_basis(basis)
+    status, J, n_iter = step.run(fit_mode, c, G)
+    return status, J, n_iter, step.basis, step.G, step.n_seq
 
 
 @pytest.mark.parametrize("seed", [31, 32])
 def test_step_is_the_closed_form_basis_the_fit_and_the_plan(seed):
-    """rh_line.step: its basis is orthonormal with g g^T the null-space projector; with the fit
+    """rh_line.LineStep: its basis is orthonormal with g g^T the null-space projector; with the fit
     given, it is rh_line.plan on that basis from the previous solution shifted by one step
     (last step repeated), and n_seq = s g^T."""
     P, (c, G), theta, nu, D, previous = step_case(seed)
@@ -249,8 +251,7 @@ def test_step_leaves_nearly_coplanar_or_non_finite_axes_to_the_svd():
         assert (status, n_iter) == (rh_line.NO_CLOSED_FORM, 0) and not basis.any()
     # Given a basis (the SVD's), it plans on it.
     svd_basis = null_line_basis(coplanar)[0]
-    status, _, _, basis, _, n_seq = call_step(coplanar, P, nu, D, c, G, rh_line.FIT_GIVEN, previous, True,
-                                              svd_basis.copy())
+    status, _, _, basis, _, n_seq = call_step(coplanar, P, nu, D, c, G, rh_line.FIT_GIVEN, previous, svd_basis.copy())
     assert status == rh_line.PLANNED
     np.testing.assert_array_equal(basis, svd_basis)
     assert np.abs(n_seq @ null_line_basis(coplanar)[0][:, :3]).max() < 1e-12 * np.abs(n_seq).max()
