@@ -129,7 +129,10 @@ class _ControlLoop:
         meas = self.sensors.measure(state)
         if not meas.valid:
             self.faults["dropouts"] += 1
-        elif k > 0:
+            S.sample_lost[k] = True
+        else:  # what the flight computer saw, for `testbed export`
+            S.omega_meas_B[k], S.nu_meas[k], S.q_meas_BN[k] = meas.omega_BN_B, meas.nu, meas.q_BN
+        if meas.valid and k > 0:
             C_BN = quat_to_dcm(meas.q_BN)
             y = measurement(C_BN.T @ self.momentum.at(k * dt, C_BN), self.J_B, meas.omega_BN_B)
             nu_reg = state.nu if self.true_rates else meas.nu
@@ -180,6 +183,7 @@ class _ControlLoop:
         if weight is not None:
             S.rho[k] = weight
         nu_dot_cmd = D - Gamma @ n
+        S.nu_dot_cmd[k] = nu_dot_cmd
         state = self.plant.step(nu_dot_cmd, dt)
         self.nu_cmd_change, self.elapsed_s = self.nu_cmd_change + nu_dot_cmd * dt, self.elapsed_s + dt
         S.drive_error[k] = self.plant.last_drive_error_
