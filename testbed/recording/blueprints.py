@@ -1,13 +1,10 @@
 """Default blueprints (view layouts) of run, cross-check and comparison recordings.
 
-Every time-series view opens on the whole run: without an x range the viewer opens a plot
-on a window of a few tens of seconds around the time cursor, which sits at the end, so a
-convergence curve is never seen. The range is unbounded at both ends (the data's extent
-on whichever timeline is active) rather than ``absolute(seconds=0)`` ..
-``absolute(seconds=T)``: an absolute boundary is read in the active timeline's own units,
-nanoseconds on ``sim_time`` and counts on ``sim_seconds``, so no absolute range serves
-both timelines (0 .. 5000 s on ``sim_seconds`` would be 0 .. 5e12). The time panel opens on
-``sim_seconds`` (see :mod:`testbed.recording.streams`).
+Every time-series view opens on the whole run, 0 .. T seconds of ``sim_time`` (T the end
+of the recorded data): without an x range the viewer opens a plot on a window of a few tens
+of seconds around the time cursor, which sits at the end, so a convergence curve is never
+seen. The range is absolute, so the blueprint states the span the viewer must show and a
+test can compare it with the run's duration. The time panel opens on ``sim_time``.
 """
 
 from __future__ import annotations
@@ -15,29 +12,30 @@ from __future__ import annotations
 import rerun as rr
 import rerun.blueprint as rrb
 
-from testbed.recording.streams import SECONDS_TIMELINE
+from testbed.recording.streams import TIMELINE
 
 COMPARE_TITLES = {
     "param_error_norm": "|θ̂ − θ|", "max_axis_error_deg": "worst axis error [deg]",
     "excitation_norm": "|n| [rad/s²]", "trace_P": "trace P", "h_error_norm": "|ĥ − h| [N m s]",
 }
 
-WHOLE_RUN = rr.TimeRange(start=rr.TimeRangeBoundary.infinite(), end=rr.TimeRangeBoundary.infinite())
-
-
-def series_view(entity: str, title: str):
-    return rrb.TimeSeriesView(origin=entity, name=title, axis_x=rrb.TimeAxis(view_range=WHOLE_RUN))
+def series_view(entity: str, title: str, end_s: float):
+    """A time-series view of ``entity`` titled ``title`` whose x axis spans 0 .. ``end_s`` [s]."""
+    whole_run = rr.TimeRange(start=rr.TimeRangeBoundary.absolute(seconds=0.0),
+                             end=rr.TimeRangeBoundary.absolute(seconds=float(end_s)))
+    return rrb.TimeSeriesView(origin=entity, name=title, axis_x=rrb.TimeAxis(view_range=whole_run))
 
 
 def _blueprint(layout):
-    return rrb.Blueprint(layout, rrb.TimePanel(timeline=SECONDS_TIMELINE))
+    return rrb.Blueprint(layout, rrb.TimePanel(timeline=TIMELINE))
 
 
-def run_blueprint(logged: set[str]):
-    """3D and document left; the identification story right, most telling plots on top."""
+def run_blueprint(logged: set[str], end_s: float):
+    """3D and document left; the identification story right, most telling plots on top.
+    ``end_s`` [s]: the end of the run's data, where every plot's x axis ends."""
 
     def views(*pairs):
-        return [series_view(e, title) for e, title in pairs if e in logged]
+        return [series_view(e, title, end_s) for e, title in pairs if e in logged]
 
     def row(*cells):
         cells = [c for c in cells if c]
@@ -63,24 +61,23 @@ def run_blueprint(logged: set[str]):
     return _blueprint(rrb.Horizontal(left, right, column_shares=[2, 3]))
 
 
-def crosscheck_blueprint(starts: list[str]):
+def crosscheck_blueprint(starts: list[str], end_s: float):
+    """A tab per start (a grid of both plants' rates and their differences), the document beside."""
     tabs = []
     for start in starts:
-        tabs.append(rrb.Grid(
-            series_view(f"{start}/omega_BN_B", f"{start}: ω_BN_B [rad/s], MuJoCo wide, analytic thin"),
-            series_view(f"{start}/nu", f"{start}: ν [rad/s], MuJoCo wide, analytic thin"),
-            series_view(f"{start}/error/omega_BN_B", f"{start}: ω error [rad/s]"),
-            series_view(f"{start}/error/nu", f"{start}: ν error [rad/s]"),
-            series_view(f"{start}/error/attitude_rad", f"{start}: attitude error [rad]"),
-            series_view(f"{start}/error/momentum_drift", f"{start}: momentum drift [N m s]"),
-            grid_columns=2, name=start))
+        tabs.append(rrb.Grid(*(series_view(f"{start}/{entity}", f"{start}: {title}", end_s) for entity, title in (
+            ("omega_BN_B", "ω_BN_B [rad/s], MuJoCo wide, analytic thin"),
+            ("nu", "ν [rad/s], MuJoCo wide, analytic thin"), ("error/omega_BN_B", "ω error [rad/s]"),
+            ("error/nu", "ν error [rad/s]"), ("error/attitude_rad", "attitude error [rad]"),
+            ("error/momentum_drift", "momentum drift |H_N − H_N(0)| [N m s]"))), grid_columns=2, name=start))
     return _blueprint(rrb.Horizontal(rrb.Tabs(*tabs), rrb.TextDocumentView(origin="crosscheck/metadata",
                                                                           name="cross-check"),
                                      column_shares=[3, 1]))
 
 
-def compare_blueprint(present: list[str]):
-    plots = [series_view(f"compare/{q}", COMPARE_TITLES[q]) for q in present]
+def compare_blueprint(present: list[str], end_s: float):
+    """The compared quantities in a grid over the document's table of runs."""
+    plots = [series_view(f"compare/{q}", COMPARE_TITLES[q], end_s) for q in present]
     return _blueprint(rrb.Vertical(rrb.Grid(*plots, grid_columns=2),
                                    rrb.TextDocumentView(origin="compare/metadata", name="runs"),
                                    row_shares=[4, 1]))

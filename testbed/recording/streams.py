@@ -1,12 +1,14 @@
-"""Rerun recording streams as the testbed writes them: the timelines, the ``testbed``
+"""Rerun recording streams as the testbed writes them: the timeline, the ``testbed``
 property that ``testbed info`` reads, colours, and scalar columns with their legend.
 
-Every sample sits on two timelines: ``sim_time`` (a duration, exact, what the readers use)
-and ``sim_seconds`` (a sequence of whole seconds, the nearest second). The viewer writes
-durations as "+1h 23m 20s" and sequences as plain numbers ("#5 000"); the blueprints open
-on ``sim_seconds`` because users read a run's time in seconds. With the default control
-step of 1 s the two carry the same instants; with a shorter step several samples share
-a second on ``sim_seconds``, and ``sim_time`` resolves them.
+Every sample sits on one timeline, ``sim_time``: a duration of simulated time (seconds in
+the API, exact nanoseconds in the file), the timeline the readers use and the viewer opens
+on. A sequence timeline would read as counts ("#100") in the viewer, not as seconds.
+
+The blueprint is sent active as well as default: served to the web viewer (``rerun
+FILE.rrd --serve-web``, what ``testbed view --web`` runs), a blueprint sent only as the
+default is not applied and the viewer builds its own layout; sent active, the recording's
+views open as stored, in the web viewer, the desktop viewer and a user's own ``rerun FILE.rrd``.
 """
 
 from __future__ import annotations
@@ -19,7 +21,6 @@ import rerun as rr
 from testbed.outputs import strict_json
 
 TIMELINE = "sim_time"  # duration [ns in the file, s in the API]
-SECONDS_TIMELINE = "sim_seconds"  # sequence: the nearest whole second
 APP_RUN, APP_CROSSCHECK, APP_COMPARE = "testbed-run", "testbed-crosscheck", "testbed-compare"
 PROPERTY = "testbed"  # the recording property that holds kind, summary and command
 MOMENTUM_DISPLAY_M_PER_NMS = 5.0  # 0.2 N m s (a wheel at 200 rad/s) draws 1 m long
@@ -52,17 +53,16 @@ def axis_component_colors(n: int) -> list[tuple]:
 
 
 def time_columns(t_s) -> list:
-    """The index columns of samples at ``t_s`` (T,) [s]: ``sim_time`` and ``sim_seconds``."""
-    t_s = np.asarray(t_s, dtype=float)
-    return [rr.TimeColumn(TIMELINE, duration=t_s), rr.TimeColumn(SECONDS_TIMELINE, sequence=np.rint(t_s).astype(np.int64))]
+    """The index column of samples at ``t_s`` (T,) [s] on ``sim_time``."""
+    return [rr.TimeColumn(TIMELINE, duration=np.asarray(t_s, dtype=float))]
 
 
 def open_stream(application_id: str, name: str, blueprint, *, kind: str, summary, command: str, extra=None):
-    """A recording stream into memory with the blueprint (as the default) and the ``testbed``
-    property; :func:`close_stream` returns its bytes for an atomic write."""
+    """A recording stream into memory with the blueprint (active and default, see the module
+    docstring) and the ``testbed`` property; :func:`close_stream` returns its bytes for an atomic write."""
     rec = rr.RecordingStream(application_id, recording_id=f"{kind}-{uuid.uuid4().hex}")
     stream = rec.binary_stream()
-    rec.send_blueprint(blueprint, make_active=False, make_default=True)
+    rec.send_blueprint(blueprint, make_active=True, make_default=True)
     rec.send_recording_name(name)
     fields = {"kind": kind, "summary_json": strict_json(summary), "command": command}
     fields.update({f"{k}_json": strict_json(v) for k, v in (extra or {}).items()})

@@ -5,6 +5,11 @@ when the command ends: the viewer exits, Ctrl-C, SIGTERM or SIGHUP. Before that,
 viewer without a display (:func:`display_missing`) and web-viewer ports that cannot be
 listened on (:func:`check_ports_free`) are refused. Both viewers bind 127.0.0.1 unless
 given another address.
+
+What the viewer prints is passed on to stderr without its noise (:func:`viewer_output_filter`):
+its INFO log lines (which repeat the URL with ``localhost``) are not asked for, its
+first-session analytics banner is replaced by one line, and it writes no colour codes
+where stderr is not a terminal, so ``testbed view --web`` prints one URL.
 """
 
 from __future__ import annotations
@@ -17,6 +22,7 @@ import signal
 import socket
 import subprocess
 import sys
+import threading
 from urllib.parse import quote
 
 from testbed.recording.read import read_recording
@@ -106,7 +112,7 @@ def _raise_interrupt(signum, frame):
     raise KeyboardInterrupt
 
 
-def _stop_group(proc: subprocess.Popen, timeout_s: float) -> None:
+def stop_process_group(proc: subprocess.Popen, timeout_s: float = 5.0) -> None:
     """SIGTERM the process group that ``proc`` leads, then SIGKILL what is left of it.
 
     The SIGKILL follows once the leader has exited (or after ``timeout_s`` [s]): the wheel's
@@ -124,6 +130,42 @@ def _stop_group(proc: subprocess.Popen, timeout_s: float) -> None:
             proc.wait(timeout=timeout_s)
 
 
+ANALYTICS_NOTE = ("testbed: the Rerun viewer may send anonymous usage data; `rerun analytics details` says what, "
+                  "`rerun analytics disable` turns it off")
+
+
+def viewer_environment(environ=None, terminal: bool | None = None) -> dict:
+    """The viewer's environment: warnings and errors only in its log (unless ``RUST_LOG`` is set),
+    and no colour codes (``NO_COLOR``) where stderr is not a terminal (``terminal``; default: ask)."""
+    env = dict(os.environ if environ is None else environ)
+    env.setdefault("RUST_LOG", "warn")
+    if not (sys.stderr.isatty() if terminal is None else terminal):
+        env["NO_COLOR"] = "1"
+    return env
+
+
+def viewer_output_filter(lines):
+    """The viewer's output lines less blank ones and its first-session analytics banner
+    ("Welcome to Rerun!" .. "Happy Rerunning!"), which becomes :data:`ANALYTICS_NOTE`."""
+    in_banner = False
+    for line in lines:
+        text = line.strip()
+        if text == "Welcome to Rerun!":
+            in_banner = True
+            yield ANALYTICS_NOTE + "\n"
+        elif in_banner:
+            in_banner = text != "Happy Rerunning!"
+        elif text:
+            yield line
+
+
+def _forward(stream, out) -> None:
+    with contextlib.suppress(OSError, ValueError):
+        for line in viewer_output_filter(stream):
+            out.write(line)
+            out.flush()
+
+
 def run_viewer(argv: list[str], stop_timeout_s: float = 5.0) -> int:
     """Run a viewer command in its own process group until it exits or this process is stopped.
 
@@ -137,7 +179,9 @@ def run_viewer(argv: list[str], stop_timeout_s: float = 5.0) -> int:
     previous = {sig: signal.signal(sig, _raise_interrupt) for sig in stop_signals}
     proc = None
     try:
-        proc = subprocess.Popen(argv, start_new_session=True)
+        proc = subprocess.Popen(argv, start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                stdin=subprocess.DEVNULL, env=viewer_environment(), text=True, errors="replace")
+        threading.Thread(target=_forward, args=(proc.stdout, sys.stderr), daemon=True).start()
         code = proc.wait()
         return code if code >= 0 else 128 - code
     except KeyboardInterrupt:
@@ -146,7 +190,7 @@ def run_viewer(argv: list[str], stop_timeout_s: float = 5.0) -> int:
         if proc is not None:
             interrupt = signal.signal(signal.SIGINT, signal.SIG_IGN)  # a second Ctrl-C must not cut the stop short
             try:
-                _stop_group(proc, stop_timeout_s)
+                stop_process_group(proc, stop_timeout_s)
             finally:
                 signal.signal(signal.SIGINT, interrupt)
         for sig, handler in previous.items():

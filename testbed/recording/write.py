@@ -1,9 +1,8 @@
 """Rerun recordings of runs, cross-checks and comparisons.
 
-Every recording lives on the timelines ``sim_time`` (a duration, seconds of simulated time)
-and ``sim_seconds`` (the same instants as whole seconds, which the viewer writes as plain
-numbers; :mod:`testbed.recording.streams`) and carries a recording property ``testbed`` (``kind``, the summary as JSON, the command
-that reproduces it) that ``testbed info`` reads without a viewer, a static markdown
+Every recording lives on the timeline ``sim_time`` (a duration, seconds of simulated time;
+:mod:`testbed.recording.streams`) and carries a recording property ``testbed`` (``kind``, the
+summary as JSON, the command that reproduces it) that ``testbed info`` reads without a viewer, a static markdown
 document, and a default blueprint stored in the same file. Data are sent in columns
 (``send_columns``), one call per entity, so recording costs milliseconds per run.
 
@@ -154,7 +153,7 @@ def run_recording_bytes(result, scn, command: str) -> bytes:
     plots = [p for p in plots if len(p[1]) and np.isfinite(p[2]).any()]
     logged = {p[0] for p in plots}
 
-    rec, stream = open_stream(APP_RUN, f"{s.scenario} seed {s.seed} ({s.plant})", run_blueprint(logged),
+    rec, stream = open_stream(APP_RUN, f"{s.scenario} seed {s.seed} ({s.plant})", run_blueprint(logged, t_s[-1]),
                 kind="run", summary=s.to_dict(), command=command, extra={"scenario": plain(dataclasses.asdict(scn))})
     rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
     rec.log("world/bus", rr.TransformAxes3D(axis_length=0.6), static=True)
@@ -211,7 +210,7 @@ def write_crosscheck_recording(summaries: dict, traces: dict, path, command: str
     """
     from testbed.run.crosscheck import TARGETS
 
-    rec, stream = open_stream(APP_CROSSCHECK, "cross-check MuJoCo vs analytic", crosscheck_blueprint(list(traces)),
+    rec, stream = open_stream(APP_CROSSCHECK, "cross-check MuJoCo vs analytic", crosscheck_blueprint(list(traces), max(tr.t[-1] for tr in traces.values())),
                 kind="crosscheck", summary=summaries, command=command)
     for start, tr in traces.items():
         wheels = [f"{i + 1}" for i in range(tr.nu_mj.shape[1])]
@@ -272,7 +271,7 @@ def write_compare_recording(paths, out, command: str) -> Path:
             raise ValueError(f"{p} is a {r.kind or 'non-testbed'} recording; compare takes `testbed run` recordings")
     labels = run_labels([r.summary for r in runs])
     present = [q for q, (src, _) in COMPARED.items() if any(src in r.scalars for r in runs)]
-    rec, stream = open_stream(APP_COMPARE, "compare " + " ".join(labels), compare_blueprint(present),
+    rec, stream = open_stream(APP_COMPARE, "compare " + " ".join(labels), compare_blueprint(present, max(r.time_range_s[1] for r in runs)),
                 kind="compare", summary={label: r.summary for label, r in zip(labels, runs)}, command=command)
     for i, (label, r) in enumerate(zip(labels, runs)):
         color = [PALETTE[i % len(PALETTE)]]

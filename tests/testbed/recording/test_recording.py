@@ -16,7 +16,7 @@ from testbed.recording import (read_recording, viewer, viewer_command, write_com
 from testbed.recording.provenance import PACKAGES
 from testbed.recording.streams import APP_COMPARE, APP_RUN, MOMENTUM_DISPLAY_M_PER_NMS
 from testbed.recording.viewer import RERUN_CLI
-from testbed.recording.viewer_browser import free_port
+from tests.support.processes import free_port
 from testbed.run import run
 from testbed.config import get_scenario
 
@@ -294,36 +294,33 @@ def test_health_series_are_recorded(tmp_path):
         assert entity in rec.entities, entity
 
 
-WHOLE_RUN = {"start": ("Infinite", None), "end": ("Infinite", None)}
-
-
-def test_every_time_series_view_opens_on_the_whole_run_on_the_seconds_timeline(tmp_path, case3):
+def test_every_time_series_view_opens_on_the_whole_run_on_the_duration_timeline(tmp_path, case3):
     # Without an x range the viewer opens a plot on a few tens of seconds around the cursor, at the end.
     summaries, traces = run_crosscheck(3.0)
     cc = read_recording(write_crosscheck_recording(summaries, traces, tmp_path / "cc.rrd", "cmd"))
     cmp = read_recording(write_compare_recording([case3[0]], tmp_path / "cmp.rrd", "cmd"))
     for rec in (case3[2], cc, cmp):
+        end_ns = round(rec.time_range_s[1] * 1e9)
+        assert rec.time_range_s[0] == 0 and end_ns > 0
         series = [v for v in rec.views if v["class"] == "TimeSeries"]
         assert len(series) >= 5
-        assert all(v["view_range"] == WHOLE_RUN for v in series), [v for v in series if v["view_range"] != WHOLE_RUN]
+        whole = {"start": ("Absolute", 0), "end": ("Absolute", end_ns)}
+        assert all(v["view_range"] == whole for v in series), [v for v in series if v["view_range"] != whole]
         assert all(v["view_range"] is None for v in rec.views if v["class"] != "TimeSeries")
-        assert rec.timeline == "sim_seconds"
+        assert rec.timeline == "sim_time"
 
 
-def test_seconds_timeline_holds_each_sample_at_its_nearest_whole_second(tmp_path):
+def test_every_sample_sits_on_the_sim_time_duration_alone(tmp_path):
+    # A sequence timeline would read as counts ("#100") in the viewer; whether the viewer applies the
+    # blueprint and opens on sim_time is checked in the browser (test_viewer_browser.py).
     summaries, traces = run_crosscheck(2.5)  # the last command is half a step: t = 0, 1, 2, 2.5
     path = write_crosscheck_recording(summaries, traces, tmp_path / "cc.rrd", "cmd")
     reader = RrdReader(path)
-    checked = 0
+    indexes = set()
     for chunk in reader.stream(store=reader.recordings()[0]):
         rb = chunk.to_record_batch()
-        if "sim_time" not in rb.schema.names:
-            continue
-        t_s = rb.column("sim_time").cast("int64").to_numpy() * 1e-9
-        seconds = rb.column("sim_seconds").to_numpy()
-        np.testing.assert_array_equal(seconds, np.rint(t_s).astype(np.int64))
-        checked += len(t_s)
-    assert checked > 0
+        indexes |= {f.name for f in rb.schema if (f.metadata or {}).get(b"rerun:kind") == b"index"}
+    assert indexes == {"sim_time"}
     np.testing.assert_allclose(read_recording(path).scalars["rest/nu/mujoco"][0], [0, 1, 2, 2.5], atol=1e-9)
 
 

@@ -14,7 +14,7 @@ from testbed import cli
 from testbed.config import get_scenario
 from testbed.recording import viewer, write_run_recording
 from testbed.recording.viewer import RERUN_CLI, check_ports_free, display_missing, run_viewer, viewer_command
-from testbed.recording.viewer_browser import free_port, pid_alive, port_open, process_tree, wait_for_port
+from tests.support.processes import free_port, pid_alive, port_open, process_tree, wait_for_port
 from testbed.run import run
 
 ROOT = Path(__file__).resolve().parents[3]

@@ -1,0 +1,1 @@
+"""Support code of the tests: the headless-browser harness of the Rerun web viewer."""
