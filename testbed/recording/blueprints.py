@@ -27,12 +27,16 @@ def series_view(entity: str, title: str, end_s: float):
 
 
 def _blueprint(layout):
-    return rrb.Blueprint(layout, rrb.TimePanel(timeline=TIMELINE))
+    # The side panels collapsed and the time panel down to its controls (timeline, time, play):
+    # the views get the window. Each opens again from the viewer's top bar.
+    return rrb.Blueprint(layout, rrb.BlueprintPanel(state="collapsed"), rrb.SelectionPanel(state="collapsed"),
+                         rrb.TimePanel(timeline=TIMELINE, state="collapsed"))
 
 
-def run_blueprint(logged: set[str], end_s: float):
+def run_blueprint(logged: set[str], end_s: float, drift_unit: str = "N m s"):
     """3D and document left; the identification story right, most telling plots on top.
-    ``end_s`` [s]: the end of the run's data, where every plot's x axis ends."""
+    ``end_s`` [s]: the end of the run's data, where every plot's x axis ends; ``drift_unit``:
+    the unit ``telemetry/H_N_drift`` is written in (:func:`~testbed.recording.streams.readable_scale`)."""
 
     def views(*pairs):
         return [series_view(e, title, end_s) for e, title in pairs if e in logged]
@@ -50,12 +54,12 @@ def run_blueprint(logged: set[str], end_s: float):
                        ("excitation/rho", "RH weight ρ")))
     details = row(views(("estimate/theta_error", "θ̂ − θ components")),
                   views(("estimate/h_error", "momentum estimate error ĥ − h [N m s]")),
-                  views(("telemetry/H_N", "total momentum H_N [N m s]")),
+                  views(("telemetry/H_N_drift", f"momentum drift |H_N(t) − H_N(0)| [{drift_unit}]")),
                   views(("estimate/gram_eig", "wheel-rate Gram eigenvalues [rad²/s²]"),
                         ("estimate/info_min_eig", "weakest information eigenvalues"),
                         ("health/drive_accel_error", "drive error [rad/s²]")))
     left = rrb.Vertical(
-        rrb.Spatial3DView(origin="world", name="bus, spin axes (true green, estimated orange), momentum"),
+        rrb.Spatial3DView(origin="world", name="bus, spin axes (true green, estimated orange), momenta"),
         rrb.TextDocumentView(origin="run/metadata", name="run"), row_shares=[3, 2])
     right = rrb.Vertical(estimate, motion, details, row_shares=[3, 3, 2])
     return _blueprint(rrb.Horizontal(left, right, column_shares=[2, 3]))

@@ -24,12 +24,13 @@ def run_document(result, scn, command: str) -> str:
         "## Final summary", "", table(["quantity", "value"], [[k, fmt(v)] for k, v in s.to_dict().items()]), "",
         "## What the views show", "",
         "- 3D: the bus box turns with the true attitude q_BN; green arrows are the true spin axes, orange ones "
-        "the estimate θ̂ (they move as it converges); blue is the wheel momentum h, purple the bus momentum J ω, "
-        f"white the total H_N, drawn at {MOMENTUM_DISPLAY_M_PER_NMS:g} m per N m s.",
+        "the estimate θ̂ (they move as it converges); blue (h) is the wheel momentum, purple (Jω) the bus "
+        f"momentum, white (H) the total H_N, drawn at {MOMENTUM_DISPLAY_M_PER_NMS:g} m per N m s "
+        f"(1 m = {1 / MOMENTUM_DISPLAY_M_PER_NMS:g} N m s).",
         "- Plots: parameter error, axis errors and covariance on top; wheel rates, bus rate and excitation "
-        "below; error components and momentum at the bottom. Every plot opens on the whole run. Time is "
-        "`sim_seconds`, whole seconds of simulated time; `sim_time` (in the time panel's menu) holds the same "
-        "instants as an exact duration.", "",
+        "below; error components and the momentum drift |H_N(t) − H_N(0)| at the bottom. Every plot opens on "
+        "the whole run. Time is `sim_time`, simulated time, which the viewer writes in seconds, minutes and "
+        "hours (\"+16m 40s\" is 1000 s).", "",
         "## Scenario configuration", "",
         table(["field", "value"], [[k, fmt(v, exact=True)] for k, v in top.items()]), "",
         *sections,

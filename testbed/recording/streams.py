@@ -52,6 +52,17 @@ def axis_component_colors(n: int) -> list[tuple]:
     return [tuple(round(c * f) for c in color) for color in wheel_colors(n) for f in COMPONENT_SHADES]
 
 
+def readable_scale(values, unit: str) -> tuple[float, str]:
+    """``(factor, label)`` that write ``values`` in ``unit`` as ``values / factor`` in "[1e-15 N m s]":
+    the power of 1000 that puts the largest magnitude in [1, 1000), so that the viewer's tick
+    labels read as numbers ("120"), not as "0.000 000 000 000 1". Factor 1 for all-zero or
+    non-finite values."""
+    v = np.abs(np.asarray(values, dtype=float))
+    peak = v[np.isfinite(v)].max(initial=0.0)
+    exponent = 0 if peak == 0 else 3 * int(np.floor(np.log10(peak) / 3))
+    return 10.0 ** exponent, unit if exponent == 0 else f"1e{exponent} {unit}"
+
+
 def time_columns(t_s) -> list:
     """The index column of samples at ``t_s`` (T,) [s] on ``sim_time``."""
     return [rr.TimeColumn(TIMELINE, duration=np.asarray(t_s, dtype=float))]

@@ -19,6 +19,8 @@ Run recording (application ``testbed-run``)
 ``telemetry/omega_BN_B``        bus rate [rad/s], x y z
 ``telemetry/nu``                wheel rates [rad/s], one line per wheel
 ``telemetry/H_N``               total momentum in N [N m s] (constant: no external torque)
+``telemetry/H_N_drift``         |H_N(t) - H_N(0)| in the unit its legend names ("1e-15 N m s"):
+                                the plot of the momentum (round-off reads as numbers there)
 ``excitation/n``                null motion excitation n [rad/s^2], held on [t_k, t_k+1)
 ``excitation/n_norm``           |n| [rad/s^2]
 ``excitation/rho``              RH-NME weight (only for the receding-horizon planner)
@@ -88,7 +90,9 @@ from testbed.recording.read import read_recording
 from testbed.recording.streams import (APP_COMPARE, APP_CROSSCHECK, APP_RUN, BLUE, BUS_HALF_SIZE_M, GREEN, GREY,
                                        MOMENTUM_DISPLAY_M_PER_NMS, ORANGE, PALETTE, PURPLE, TIP_RADIUS_M, WHITE,
                                        XYZ_COLORS, axis_component_colors, close_stream, index_colors, open_stream,
-                                       send_scalars, time_columns, wheel_colors)
+                                       readable_scale, send_scalars, time_columns, wheel_colors)
+
+MIN_LABELLED_ARROW_M = 0.05  # a momentum arrow shorter than this over the whole run carries no label
 
 
 def write_run_recording(result, scn, path, command: str) -> Path:
@@ -128,11 +132,14 @@ def run_recording_bytes(result, scn, command: str) -> bytes:
     H_N = Rotation.from_quat(S.q_BN, scalar_first=True).apply(h_B + J_omega_B)  # eq. (1) in N
     t_cmd_s, n_cmd = t_s[: len(S.n)], S.n
     wheels = [f"{i + 1}" for i in range(n_w)]
+    drift_N_m_s = np.linalg.norm(H_N - H_N[0], axis=1)
+    drift_scale, drift_unit = readable_scale(drift_N_m_s, "N m s")
 
     plots = [  # (entity, times, values, legend names, colours, step interpolation)
         ("telemetry/omega_BN_B", t_s, S.omega_BN_B, ["ω_x", "ω_y", "ω_z"], XYZ_COLORS, False),
         ("telemetry/nu", t_s, S.nu, [f"ν_{w}" for w in wheels], wheel_colors(n_w), False),
         ("telemetry/H_N", t_s, H_N, ["H_x", "H_y", "H_z"], XYZ_COLORS, False),
+        ("telemetry/H_N_drift", t_s, drift_N_m_s / drift_scale, [f"|H_N − H_N(0)| [{drift_unit}]"], None, False),
         ("excitation/n", t_cmd_s, n_cmd, [f"n_{w}" for w in wheels], wheel_colors(n_w), True),
         ("excitation/n_norm", t_cmd_s, np.linalg.norm(n_cmd, axis=1), ["|n|"], None, True),
         ("excitation/rho", t_cmd_s, S.rho, ["ρ"], None, True),
@@ -153,7 +160,7 @@ def run_recording_bytes(result, scn, command: str) -> bytes:
     plots = [p for p in plots if len(p[1]) and np.isfinite(p[2]).any()]
     logged = {p[0] for p in plots}
 
-    rec, stream = open_stream(APP_RUN, f"{s.scenario} seed {s.seed} ({s.plant})", run_blueprint(logged, t_s[-1]),
+    rec, stream = open_stream(APP_RUN, f"{s.scenario} seed {s.seed} ({s.plant})", run_blueprint(logged, t_s[-1], drift_unit),
                 kind="run", summary=s.to_dict(), command=command, extra={"scenario": plain(dataclasses.asdict(scn))})
     rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
     rec.log("world/bus", rr.TransformAxes3D(axis_length=0.6), static=True)
@@ -168,12 +175,13 @@ def run_recording_bytes(result, scn, command: str) -> bytes:
                      columns=rr.Transform3D.columns(quaternion=S.q_BN[:, [1, 2, 3, 0]]))  # wxyz -> xyzw
     _send_labelled_arrows(rec, "world/bus/axes_estimated", time_cols, S.theta_hat.reshape(len(t_s), n_w, 3), ORANGE,
                           [f"â{w}" for w in wheels])
+    # Short labels (the document gives the scale and colours), and none on an arrow too short to
+    # see (H_N from rest): its label would sit on the bus centre, over the others.
     scale = MOMENTUM_DISPLAY_M_PER_NMS
-    for entity, vectors, color, label in (("world/bus/h_B", h_B, BLUE, "h wheels"),
-                                          ("world/bus/J_omega_B", J_omega_B, PURPLE, "J ω bus"),
-                                          ("world/H_N", H_N, WHITE, "H total")):
-        _send_labelled_arrows(rec, entity, time_cols, scale * vectors[:, None, :], color,
-                              [f"{label} (1 m = {1 / scale:g} N m s)"])
+    for entity, vectors, color, label in (("world/bus/h_B", h_B, BLUE, "h"), ("world/bus/J_omega_B", J_omega_B,
+                                                                              PURPLE, "Jω"), ("world/H_N", H_N, WHITE, "H")):
+        visible = scale * np.abs(vectors).max(initial=0.0) >= MIN_LABELLED_ARROW_M
+        _send_labelled_arrows(rec, entity, time_cols, scale * vectors[:, None, :], color, [label] if visible else None)
     for entity, times, values, names, colors, step in plots:
         send_scalars(rec, entity, times, values, names, colors=colors, step=step)
     rec.log("run/metadata", rr.TextDocument(run_document(result, scn, command), media_type=rr.MediaType.MARKDOWN),
@@ -181,8 +189,9 @@ def run_recording_bytes(result, scn, command: str) -> bytes:
     return close_stream(rec, stream)
 
 
-def _send_labelled_arrows(rec, entity: str, time_cols: list, vectors: np.ndarray, color, labels: list[str]) -> None:
-    """Arrows from the origin, ``vectors`` (T, m, 3) [m], and their labels on points at the tips."""
+def _send_labelled_arrows(rec, entity: str, time_cols: list, vectors: np.ndarray, color, labels) -> None:
+    """Arrows from the origin, ``vectors`` (T, m, 3) [m], and their ``labels`` (m strings, or None)
+    on points at the tips."""
     T, m, _ = vectors.shape
     flat = vectors.reshape(-1, 3)
     rec.send_columns(entity, indexes=time_cols, columns=[*rr.Arrows3D.columns(vectors=flat).partition([m] * T),

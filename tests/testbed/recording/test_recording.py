@@ -1,4 +1,5 @@
 import json
+import re
 import subprocess
 import sys
 
@@ -14,14 +15,14 @@ from testbed.outputs import check_output_path
 from testbed.recording import (read_recording, viewer, viewer_command, write_compare_recording,
                                write_crosscheck_recording, write_run_recording)
 from testbed.recording.provenance import PACKAGES
-from testbed.recording.streams import APP_COMPARE, APP_RUN, MOMENTUM_DISPLAY_M_PER_NMS
+from testbed.recording.streams import APP_COMPARE, APP_RUN, MOMENTUM_DISPLAY_M_PER_NMS, readable_scale
 from testbed.recording.viewer import RERUN_CLI
 from tests.support.processes import free_port
 from testbed.run import run
 from testbed.config import get_scenario
 
 F32 = dict(rtol=1e-6, atol=1e-7)  # transforms and arrows are stored float32
-RUN_SCALARS = {"telemetry/omega_BN_B", "telemetry/nu", "telemetry/H_N", "excitation/n", "excitation/n_norm",
+RUN_SCALARS = {"telemetry/omega_BN_B", "telemetry/nu", "telemetry/H_N", "telemetry/H_N_drift", "excitation/n", "excitation/n_norm",
                "excitation/rho", "estimate/theta_error", "estimate/theta_error_norm", "estimate/axis_error_deg",
                "estimate/trace_P", "estimate/max_sigma", "estimate/h_error"}
 RUN_3D = {"world", "world/H_N", "world/bus", "world/bus/box", "world/bus/axes_true", "world/bus/axes_estimated",
@@ -324,20 +325,37 @@ def test_every_sample_sits_on_the_sim_time_duration_alone(tmp_path):
     np.testing.assert_allclose(read_recording(path).scalars["rest/nu/mujoco"][0], [0, 1, 2, 2.5], atol=1e-9)
 
 
-def test_3d_labels_sit_at_the_arrow_tips(case3):
+def test_3d_labels_sit_at_the_arrow_tips_short_and_only_on_arrows_that_show(case3):
     _, result, rec = case3
     true_tips = np.array(rec.static[("world/bus/axes_true", "Points3D:positions")][0])
     np.testing.assert_allclose(true_tips.ravel(), result.series.theta_true, **F32)
     assert rec.static[("world/bus/axes_true", "Points3D:labels")][0] == ["a1", "a2", "a3", "a4"]
     assert ("world/bus/axes_true", "Arrows3D:labels") not in rec.static  # no labels piled up at the origin
-    for entity, labels in (("world/bus/axes_estimated", ["â1", "â2", "â3", "â4"]), ("world/bus/h_B", None),
-                           ("world/H_N", None)):
+    # From rest H_N stays at round-off: its arrow has no length, and no label on the bus centre.
+    for entity, labels in (("world/bus/axes_estimated", ["â1", "â2", "â3", "â4"]), ("world/bus/h_B", ["h"]),
+                           ("world/bus/J_omega_B", ["Jω"]), ("world/H_N", None)):
         _, arrows = rec.temporal[(entity, "Arrows3D:vectors")]
         _, tips = rec.temporal[(entity, "Points3D:positions")]
         np.testing.assert_array_equal(tips, arrows)
-        assert ((entity, "Points3D:labels") in rec.static) and ((entity, "Arrows3D:labels") not in rec.static)
-        if labels:
-            assert rec.static[(entity, "Points3D:labels")][0] == labels
+        assert (entity, "Arrows3D:labels") not in rec.static
+        assert rec.static.get((entity, "Points3D:labels"), [None])[0] == labels, entity
+    assert np.abs(rec.temporal[("world/H_N", "Arrows3D:vectors")][1]).max() < 1e-6
+
+
+def test_momentum_drift_plot_reads_in_a_power_of_1000_of_n_m_s(case3):
+    _, _, rec = case3
+    _, H_N = rec.scalars["telemetry/H_N"]
+    _, drift = rec.scalars["telemetry/H_N_drift"]
+    (name,) = rec.static[("telemetry/H_N_drift", "SeriesLines:names")][0]
+    exponent = int(re.fullmatch(r"\|H_N − H_N\(0\)\| \[1e(-\d+) N m s\]", name).group(1))
+    assert exponent % 3 == 0 and 1 <= drift.max() < 1000
+    np.testing.assert_allclose(drift[:, 0] * 10.0 ** exponent, np.linalg.norm(H_N - H_N[0], axis=1), rtol=1e-12)
+    (view,) = [v for v in rec.views if v["origin"] == "telemetry/H_N_drift"]
+    assert view["name"] == f"momentum drift |H_N(t) − H_N(0)| [1e{exponent} N m s]"
+    assert readable_scale([0.0, 0.0], "N m s") == (1.0, "N m s")
+    assert readable_scale([2.5e-13], "N m s") == (1e-15, "1e-15 N m s")
+    assert readable_scale([-999.0, 3.0], "N m s") == (1.0, "N m s")
+    assert readable_scale([1000.0], "N m s") == (1e3, "1e3 N m s")
 
 
 def test_run_labels_add_duration_then_plant_then_a_counter():
