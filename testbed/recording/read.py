@@ -1,4 +1,5 @@
-"""Reading recordings back: entities, series, blueprint views and the ``testbed`` property."""
+"""Reading recordings back: entities, series, blueprint views and the ``testbed`` property,
+which is checked against its schema (:mod:`testbed.recording.schema`) before anything uses it."""
 
 from __future__ import annotations
 
@@ -11,6 +12,7 @@ import numpy as np
 import pyarrow as pa
 from rerun.chunk import RrdReader
 
+from testbed.recording.schema import check_property
 from testbed.recording.streams import PROPERTY, TIMELINE
 from testbed.run.results import summary_lines
 
@@ -79,7 +81,8 @@ def read_recording(path) -> Recording:
     FileNotFoundError
         No such file.
     ValueError
-        Not a Rerun recording, corrupt, or truncated (no footer: the writer did not finish).
+        Not a Rerun recording, corrupt, or truncated (no footer: the writer did not finish), or a
+        ``testbed`` property that does not fit its schema (:func:`~testbed.recording.schema.check_property`).
     """
     path = Path(path)
     if not path.is_file():
@@ -106,7 +109,7 @@ def read_recording(path) -> Recording:
         entity = rb.schema.metadata[b"rerun:entity_path"].decode().lstrip("/")
         data = [f for f in rb.schema if (f.metadata or {}).get(b"rerun:kind") == b"data"]
         if entity == f"__properties/{PROPERTY}":
-            props = {f.name: rb.column(f.name).to_pylist()[0][0] for f in data}
+            props = {f.name: (rb.column(f.name).to_pylist()[0] or [None])[0] for f in data}
             continue
         if TIMELINE not in rb.schema.names:
             for f in data:
@@ -145,7 +148,11 @@ def read_recording(path) -> Recording:
     for entity, view in views.items():
         view["view_range"] = ranges.get(entity)
 
-    decoded = {k.removesuffix("_json"): json.loads(v) if k.endswith("_json") else v for k, v in props.items()}
+    try:
+        decoded = {k.removesuffix("_json"): json.loads(v) if k.endswith("_json") else v for k, v in props.items()}
+    except (TypeError, ValueError) as e:
+        raise ValueError(f"{path}: the recording's testbed property is not valid JSON ({e}); record it again") from None
+    check_property(path, decoded.get("kind"), decoded.get("summary"), decoded.get("command"), decoded, scalars)
     return Recording(path=path, application_id=store.application_id, recording_id=store.recording_id,
                      kind=decoded.get("kind"), summary=decoded.get("summary"), command=decoded.get("command"),
                      properties=decoded, scalars=scalars, temporal=temporal, static=static,

@@ -159,6 +159,13 @@ def drive(plant: Plant, start: str | dict, duration: float, command_dt: float = 
     return drive_engines({"plant": plant}, start, duration, command_dt)["plant"]
 
 
+#: The keys of a start's summary (:func:`compare`) and their types, besides the two wall times
+#: ``<engine>_wall_s`` [s]; what a reader of a cross-check recording may rely on.
+SUMMARY_TYPES = {"duration_s": float, "max_omega_err": float, "max_omega": float, "max_nu_err": float,
+                 "max_attitude_err": float, "momentum_drift_rel": float, "H0_norm": float,
+                 "max_drive_accel_err": float, "status": str, "passes": bool}
+
+
 def compare(names: tuple[str, str], a: EngineTrace, b: EngineTrace, cfg: SpacecraftConfig) -> dict:
     """The summary of engine ``a`` checked against ``b`` (``names`` = their engine names)."""
     if a.t.shape != b.t.shape or not np.allclose(a.t, b.t, rtol=1e-9, atol=1e-9):  # clocks sum their steps
