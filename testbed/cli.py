@@ -151,8 +151,12 @@ def _cmd_info(args: argparse.Namespace) -> int:
 
 def _cmd_compare(args: argparse.Namespace) -> int:
     from testbed.api import compare
+    from testbed.recording import read_recording
+    from testbed.recording.read import compared_lines
 
-    print(f"wrote {compare(args.paths, args.out, args.force)}")
+    path = compare(args.paths, args.out, args.force)
+    print(f"wrote {path}")
+    print("\n".join(compared_lines(read_recording(path).summary)))
     return 0
 
 

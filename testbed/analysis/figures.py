@@ -23,6 +23,7 @@ import matplotlib
 import numpy as np
 from matplotlib.figure import Figure  # no pyplot: no backend to choose, nothing global to change
 from matplotlib.lines import Line2D
+from matplotlib.ticker import ScalarFormatter
 
 from testbed.outputs import write_bytes_atomic
 from testbed.recording.streams import PALETTE, XYZ_COLORS, index_colors, wheel_colors
@@ -64,7 +65,8 @@ QUANTITIES = (
     Quantity("momentum_error", "estimate/h_error", "momentum estimate error", r"$\hat h - h$ [N m s]", "xyz",
              r"\tilde h"),
     Quantity("excitation", "excitation/n", "null motion excitation", r"$n$ [rad/s$^2$]", "wheel", "n", step=True),
-    Quantity("rho", "excitation/rho", "RH-NME excitation weight", r"$\rho$ [-]", "scalar", r"\rho", step=True),
+    Quantity("rho", "excitation/rho", "RH-NME excitation weight", r"$\rho$ [-]", "scalar", r"\rho", log=True,
+             step=True),  # log: the paper's constant 1e-5 reads as 1e-5, not as 1 with an offset
     Quantity("trace_P", "estimate/trace_P", "covariance trace", r"trace $P$ [-]", "scalar", r"\mathrm{tr}\,P",
              log=True),
     Quantity("max_sigma", "estimate/max_sigma", "largest standard deviation of P", r"max 1$\sigma$ of $P$ [-]",
@@ -122,6 +124,8 @@ def _finish(fig: Figure, axes, title: str, ylabel: str | None, log: bool = False
         ax.grid(True, lw=0.3)
         if log:
             ax.set_yscale("log", nonpositive="mask")
+        elif isinstance(ax.yaxis.get_major_formatter(), ScalarFormatter):
+            ax.ticklabel_format(axis="y", useOffset=False)  # a tick reads as its value, not "1 + 1e-5"
         ax.tick_params(which="both", labelsize=7)
     rows, cols = axes[0].get_gridspec().get_geometry()
     for i, ax in enumerate(axes):
@@ -221,14 +225,21 @@ def _axes_figure(recs, labels: list[str]) -> Figure:
         return _finish(fig, axes, _run_title(recs[0], "true and estimated spin axes"), "axis component [-]")
     fig, axes = _figure(n_w, 3)
     colors = [_rgb(PALETTE[i % len(PALETTE)]) for i in range(len(recs))]
+    # One truth for all runs: one black dashed line; truths that differ: dashed in each run's colour.
+    shared = all(len(t) == len(trues[0]) and np.array_equal(t, trues[0]) for t in trues)
     for (t_s, est), truth, label, color in zip(estimates, trues, labels, colors):
         for m, ax in enumerate(axes[: est.shape[1]]):
             ax.plot(t_s, est[:, m], lw=0.9, color=color, label=label)
-            ax.axhline(truth[m], lw=0.7, ls="--", color=color)
+            if not shared:
+                ax.axhline(truth[m], lw=0.7, ls="--", color=color)
+    if shared:
+        for m, ax in enumerate(axes[: len(trues[0])]):
+            ax.axhline(trues[0][m], lw=0.7, ls="--", color="k")
     for m, ax in enumerate(axes):
         ax.set_title(f"$a_{{{m // 3 + 1}{'xyz'[m % 3]}}}$", fontsize=8)
     handles = {label: Line2D([], [], color=c, lw=0.9) for label, c in zip(labels, colors)}
-    handles["true (dashed)"] = Line2D([], [], color="k", lw=0.7, ls="--")
+    handles["true (dashed)" if shared else "true (dashed, the run's colour)"] = Line2D(
+        [], [], color="k" if shared else "grey", lw=0.7, ls="--")
     return _finish(fig, axes, f"true (dashed) and estimated spin axes, {len(recs)} runs", "axis component [-]",
                    handles=handles)
 
@@ -254,7 +265,7 @@ def compare_figure(series: dict[str, dict]) -> Figure:
         ax.set_ylabel(COMPARE_AXES[q][0], fontsize=8)
         if COMPARE_AXES[q][1]:
             ax.set_yscale("log", nonpositive="mask")
-    return _finish(fig, axes, f"{len(series)} runs side by side", None)
+    return _finish(fig, axes, f"{len(series)} runs overlaid, a colour per run", None)
 
 
 def compare_recording_series(rec) -> dict[str, dict]:

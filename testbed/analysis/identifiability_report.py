@@ -131,17 +131,22 @@ def analyse_recording(rec) -> dict:
         raise ValueError(f"{rec.path} is not a run recording (no telemetry/nu and scenario); "
                          "record one with `testbed run`")
     scn = rec.properties["scenario"]
-    sc, se, est = scn["spacecraft"], scn["sensors"], scn["estimator"]
-    # The filter's model where the scenario set one, else the truth's values.
-    model = {k: v for k, v in scn.get("model", {}).items() if v is not None}
-    J_B, I_w = model.get("J_B", sc["J_B"]), model.get("I_w", sc["I_w"])
-    G_R = None if est["R_wheel_model"] == "paper" else unit_axes(axes_from_rows(est["theta0"]))
-    R = measurement_covariance(np.array(J_B, dtype=float), model.get("sigma_gyro", se["sigma_gyro"]),
-                               model.get("sigma_wheel", se["sigma_wheel"]), I_w, G_B=G_R)
-    sigma = se["sigma_wheel"] if est.get("regressor_rates", "measured") == "measured" else 0.0
+    try:
+        sc, se, est = scn["spacecraft"], scn["sensors"], scn["estimator"]
+        # The filter's model where the scenario set one, else the truth's values.
+        model = {k: v for k, v in (scn.get("model") or {}).items() if v is not None}
+        J_B, I_w = model.get("J_B", sc["J_B"]), model.get("I_w", sc["I_w"])
+        G_R = None if est["R_wheel_model"] == "paper" else unit_axes(axes_from_rows(est["theta0"]))
+        R = measurement_covariance(np.array(J_B, dtype=float), model.get("sigma_gyro", se["sigma_gyro"]),
+                                   model.get("sigma_wheel", se["sigma_wheel"]), I_w, G_B=G_R)
+        sigma = se["sigma_wheel"] if est.get("regressor_rates", "measured") == "measured" else 0.0
+        p0 = float(est["p0"])
+    except (KeyError, TypeError, ValueError, AttributeError, IndexError) as e:  # a damaged or forged scenario
+        raise ValueError(f"{rec.path}: the recording's scenario cannot be read ({type(e).__name__}: {e}); "
+                         "record the run again with `testbed run`") from None
     t_s, nus = rec.scalars["telemetry/nu"]
     I_ref, s = spin_inertia_scale(I_w)
-    out = analyse(nus[t_s > 0] * s, None, R, I_ref, 1.0 / est["p0"], sigma)
+    out = analyse(nus[t_s > 0] * s, None, R, I_ref, 1.0 / p0, sigma)
     summary = rec.summary or {}
     return {"label": f"{rec.path.name} ({scn['name']}, {t_s[-1]:g} s)", **out, "run": _run_numbers(summary)}
 
@@ -161,7 +166,7 @@ def _g(x) -> str:
 
 def format_analysis(a: dict) -> str:
     """A plain-text report of one :func:`analyse_run` / :func:`analyse_recording` result."""
-    lines = [f"{a['label']}: {a['samples']} samples, regressor rate noise {a['sigma_regressor']:g} rad/s",
+    lines = [f"{a['label']}: {a['samples']} samples absorbed (after t = 0), regressor rate noise {a['sigma_regressor']:g} rad/s",
              f"  noise floor k sigma^2 = {a['noise_floor']:.3g}, spread sigma^2 sqrt(2k) = {a['noise_spread']:.3g}, "
              f"excitation threshold {a['threshold']:.3g} [rad^2/s^2]",
              "  wheel-space directions u of G = sum nu nu^T (true rates), ascending:",

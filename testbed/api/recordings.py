@@ -32,8 +32,9 @@ def figures(paths: list[str | Path], out: str | Path = "figures", fmt: str = "pn
     from testbed.analysis.figures import build_figures, save_figures
     from testbed.recording import read_recording
 
+    recordings = [read_recording(p) for p in paths]  # a refused input leaves no folder behind
     out = check_output_dir(out)
-    built = build_figures([read_recording(p) for p in paths])
+    built = build_figures(recordings)
     refuse_existing([out / f"{stem}.{fmt}" for stem in built], force)
     with interrupts_held():
         return save_figures(built, out, fmt)

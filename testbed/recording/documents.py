@@ -92,7 +92,7 @@ def compare_document(labels: list[str], runs: list, paths: list, command: str) -
              fmt(r.summary["param_error_norm"]), fmt(max(r.summary["axis_error_deg"])),
              fmt(r.summary["trace_P"]), f"`{p}`"] for label, r, p in zip(labels, runs, paths)]
     return "\n".join([
-        "# Runs side by side", "", "One line per run, the same colour in every plot.", "",
+        "# Runs overlaid", "", "One line per run, the same colour in every plot.", "",
         table(["label", "scenario", "plant", "seed", "status", "final |θ̂ − θ|", "worst axis [deg]",
                 "trace P", "file"], rows), "",
         "## Reproduce", "", "```sh", command, "```", "", "Each run:", "", "```sh",

@@ -43,3 +43,23 @@ def git_revision() -> str:
 def shell_command(argv: list[str]) -> str:
     """A ``testbed ...`` command line, quoted for a POSIX shell."""
     return shlex.join(["testbed", *argv])
+
+
+def command_writing_elsewhere(command: str) -> str:
+    """``command`` with its ``--out`` moved to a name that does not exist yet (``NAME-2.rrd``,
+    ``NAME-3.rrd``, ... beside it), so that the command runs as printed next to the file it
+    made instead of being refused for an existing output; unchanged without ``--out`` or when
+    it cannot be parsed."""
+    try:
+        argv = shlex.split(command)
+    except ValueError:
+        return command
+    if "--out" not in argv[:-1]:
+        return command
+    i = argv.index("--out") + 1
+    out = Path(argv[i])
+    n = 2
+    while (candidate := out.with_name(f"{out.stem}-{n}{out.suffix}")).exists():
+        n += 1
+    argv[i] = str(candidate)
+    return shlex.join(argv)

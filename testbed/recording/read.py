@@ -12,6 +12,7 @@ import numpy as np
 import pyarrow as pa
 from rerun.chunk import RrdReader
 
+from testbed.recording.provenance import command_writing_elsewhere
 from testbed.recording.schema import check_property
 from testbed.recording.streams import PROPERTY, TIMELINE
 from testbed.run.results import summary_lines
@@ -172,6 +173,13 @@ def _time_range(column: pa.ListArray) -> dict:
     return {"start": boundary(struct.field("start")), "end": boundary(struct.field("end"))}
 
 
+def compared_lines(summary: dict) -> list[str]:
+    """A line per run of a comparison's summary: what ran and its final errors."""
+    return [f"  {label}: {v['scenario']} on {v['plant']}, seed {v['seed']}, final |theta_hat - theta| "
+            f"{v['param_error_norm']:.4g}, worst axis error {max(v['axis_error_deg']):.3g} deg"
+            for label, v in summary.items()]
+
+
 def describe(rec: Recording) -> str:
     """A few lines about a recording for ``testbed info``."""
     size_mib = rec.path.stat().st_size / 2**20
@@ -181,10 +189,11 @@ def describe(rec: Recording) -> str:
             f"{size_mib:.2f} MiB, {len(rec.entities)} entities, {len(rec.views)} views in the blueprint"]
     s = rec.summary
     if rec.kind == "run":
-        samples = len(rec.scalars["telemetry/nu"][0]) if "telemetry/nu" in rec.scalars else 0
+        t_nu = rec.scalars["telemetry/nu"][0] if "telemetry/nu" in rec.scalars else np.zeros(0)
         head += [
             f"  scenario {s['scenario']} on {s['plant']}, seed {s['seed']}, status {s['status']}",
-            f"  simulated {s['completed_s']:g} s of {s['duration_s']:g} s ({samples} samples, {span_txt})",
+            f"  simulated {s['completed_s']:g} s of {s['duration_s']:g} s ({len(t_nu)} samples, "
+            f"{int((t_nu > 0).sum())} absorbed after t = 0; {span_txt})",
             *summary_lines(s),
         ]
     elif rec.kind == "crosscheck":
@@ -193,10 +202,9 @@ def describe(rec: Recording) -> str:
                  f"max nu err {v['max_nu_err']:.3e} rad/s, attitude err {v['max_attitude_err']:.3e} rad"
                  for start, v in s.items()]
     elif rec.kind == "compare":
-        head += [f"  {label}: {v['scenario']} on {v['plant']}, seed {v['seed']}, final |theta_hat - theta| "
-                 f"{v['param_error_norm']:.4g}" for label, v in s.items()]
+        head += compared_lines(s)
     else:
         head.append(f"  {span_txt}")
     if rec.command:
-        head.append(f"  reproduce: {rec.command}")
+        head.append(f"  reproduce: {command_writing_elsewhere(rec.command)}")
     return "\n".join(head)

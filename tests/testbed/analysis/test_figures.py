@@ -1,5 +1,6 @@
 """Figures from recordings: the same at run time and from the file, the run's own arrays, the layout."""
 
+import dataclasses
 import struct
 
 import numpy as np
@@ -132,6 +133,31 @@ def test_several_runs_overlay_a_colour_per_run_and_match_the_compare_recording(t
     for a, b in zip(ours, theirs):
         np.testing.assert_array_equal(a.get_ydata(), b.get_ydata())
         assert a.get_label() == b.get_label()
+    assert from_runs._suptitle.get_text() == "2 runs overlaid, a colour per run"
+
+    # One truth for both runs (the paper's spacecraft): one dashed line per component, black, as the legend says.
+    axes_fig = figs[f"{prefix}_axes"]
+    dashed = [ln for ln in lines(axes_fig) if ln.get_linestyle() == "--"]
+    assert len(dashed) == 12 and {to_rgb(ln.get_color()) for ln in dashed} == {(0.0, 0.0, 0.0)}
+    np.testing.assert_allclose([ln.get_ydata()[0] for ln in dashed], result3.series.theta_true, **F32)
+    legend = {t.get_text(): h for t, h in zip(axes_fig.legends[0].get_texts(), axes_fig.legends[0].legend_handles)}
+    assert to_rgb(legend["true (dashed)"].get_color()) == (0.0, 0.0, 0.0)
+
+
+@pytest.mark.parametrize("rho", [1e-5, 1 - 3e-5])
+def test_rho_reads_as_its_value_without_an_offset(case3, rho):
+    # A nearly constant rho on a linear axis read as 1 with a "1e-5" offset beside the ticks.
+    _, rec = case3
+    t_s, _ = rec.scalars["excitation/rho"]
+    rec = dataclasses.replace(rec, scalars={**rec.scalars, "excitation/rho": (
+        t_s, np.full((len(t_s), 1), rho) + 1e-9 * np.arange(len(t_s))[:, None])})
+    fig = build_figures([rec])[f"{rec.path.stem}_rho"]
+    (ax,) = [a for a in fig.axes if a.get_visible()]
+    assert ax.get_yscale() == "log"
+    FigureCanvasAgg(fig).draw()
+    assert ax.yaxis.get_offset_text().get_text() == ""
+    labels = [t.get_text() for t in ax.get_yticklabels() + ax.get_yticklabels(minor=True) if t.get_text()]
+    assert labels, "no tick label on the rho axis"
 
 
 def test_crosscheck_figure_plots_the_errors_against_the_targets(tmp_path):

@@ -1,5 +1,6 @@
 import json
 import re
+import shlex
 import subprocess
 import sys
 
@@ -196,9 +197,17 @@ def test_cli_run_writes_a_recording_that_info_summarises(tmp_path):
     info = run_cli("info", str(out))
     assert info.returncode == 0, info.stderr
     for needle in ("run recording", "scenario paper-case3 on mujoco, seed 2, status completed",
-                   "simulated 5 s of 5 s (6 samples", "final |theta_hat - theta|", "final trace P",
-                   f"reproduce: testbed run paper-case3 --seed 2 --duration 5.0 --plant mujoco --out {out}"):
+                   "simulated 5 s of 5 s (6 samples, 5 absorbed after t = 0", "final |theta_hat - theta|",
+                   "final trace P"):
         assert needle in info.stdout, needle
+    # The reproduce line runs as printed, beside the file (the original is not overwritten), same bits.
+    again = tmp_path / "r-2.rrd"
+    (line,) = [ln for ln in info.stdout.splitlines() if ln.startswith("  reproduce: ")]
+    assert line == f"  reproduce: testbed run paper-case3 --seed 2 --duration 5.0 --plant mujoco --out {again}"
+    r2 = run_cli(*shlex.split(line.removeprefix("  reproduce: "))[1:])
+    assert r2.returncode == 0, r2.stderr
+    first, second = (json.loads(p.with_suffix(".json").read_text()) for p in (out, again))
+    assert {k: v for k, v in first.items() if k != "wall_s"} == {k: v for k, v in second.items() if k != "wall_s"}
 
 
 @pytest.fixture(scope="module")
