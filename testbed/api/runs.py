@@ -86,6 +86,7 @@ class RunPlan:
 
     recording : the ``.rrd``; summary : the JSON beside it; figures : a folder for the
     figures, or None; command : the shell command that reproduces the run (in the recording).
+    The parts keep their state, so a plan is run once; plan again for another run.
     """
 
     scenario: Scenario
@@ -160,9 +161,7 @@ def run_and_record(plan: RunPlan, progress=None) -> RecordedRun:
     A stopped run (``summary["status"]`` not "completed") is recorded too, as far as it went.
     ``progress(k, N)`` is called after each command (:func:`testbed.run.run`).
     """
-    p = plan.parts
-    result = run(plan.scenario, plant=p.plant, estimator=p.estimator, planner=p.planner, sensors=p.sensors,
-                 progress=progress)
+    result = run(plan.scenario, plan.parts, progress=progress)
     summary = result.summary.to_dict()
     with AtomicFiles() as files:
         files.stage(plan.recording, run_recording_bytes(result, plan.scenario, plan.command))

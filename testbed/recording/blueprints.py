@@ -26,7 +26,8 @@ def series_view(entity: str, title: str, end_s: float):
     return rrb.TimeSeriesView(origin=entity, name=title, axis_x=rrb.TimeAxis(view_range=whole_run))
 
 
-def _blueprint(layout):
+def blueprint_of(layout):
+    """``layout`` (a container of views) as a recording's blueprint, with the testbed's panels."""
     # The side panels collapsed and the time panel down to its controls (timeline, time, play):
     # the views get the window. Each opens again from the viewer's top bar.
     return rrb.Blueprint(layout, rrb.BlueprintPanel(state="collapsed"), rrb.SelectionPanel(state="collapsed"),
@@ -62,7 +63,7 @@ def run_blueprint(logged: set[str], end_s: float, drift_unit: str = "N m s"):
         rrb.Spatial3DView(origin="world", name="bus, spin axes (true green, estimated orange), momenta"),
         rrb.TextDocumentView(origin="run/metadata", name="run"), row_shares=[3, 2])
     right = rrb.Vertical(estimate, motion, details, row_shares=[3, 3, 2])
-    return _blueprint(rrb.Horizontal(left, right, column_shares=[2, 3]))
+    return blueprint_of(rrb.Horizontal(left, right, column_shares=[2, 3]))
 
 
 def crosscheck_blueprint(starts: list[str], end_s: float):
@@ -74,7 +75,7 @@ def crosscheck_blueprint(starts: list[str], end_s: float):
             ("nu", "ν [rad/s], MuJoCo wide, analytic thin"), ("error/omega_BN_B", "ω error [rad/s]"),
             ("error/nu", "ν error [rad/s]"), ("error/attitude_rad", "attitude error [rad]"),
             ("error/momentum_drift", "momentum drift |H_N − H_N(0)| [N m s]"))), grid_columns=2, name=start))
-    return _blueprint(rrb.Horizontal(rrb.Tabs(*tabs), rrb.TextDocumentView(origin="crosscheck/metadata",
+    return blueprint_of(rrb.Horizontal(rrb.Tabs(*tabs), rrb.TextDocumentView(origin="crosscheck/metadata",
                                                                           name="cross-check"),
                                      column_shares=[3, 1]))
 
@@ -82,6 +83,6 @@ def crosscheck_blueprint(starts: list[str], end_s: float):
 def compare_blueprint(present: list[str], end_s: float):
     """The compared quantities in a grid over the document's table of runs."""
     plots = [series_view(f"compare/{q}", COMPARE_TITLES[q], end_s) for q in present]
-    return _blueprint(rrb.Vertical(rrb.Grid(*plots, grid_columns=2),
+    return blueprint_of(rrb.Vertical(rrb.Grid(*plots, grid_columns=2),
                                    rrb.TextDocumentView(origin="compare/metadata", name="runs"),
                                    row_shares=[4, 1]))

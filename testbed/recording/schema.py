@@ -19,7 +19,8 @@ import math
 from testbed.run.crosscheck import SUMMARY_TYPES
 from testbed.run.results import RunSummary
 
-WRITERS = {"run": "`testbed run`", "crosscheck": "`testbed crosscheck --out`", "compare": "`testbed compare`"}
+WRITERS = {"run": "`testbed run`", "crosscheck": "`testbed crosscheck --out`", "compare": "`testbed compare`",
+           "identify": "`testbed identify --out`"}
 NUMBER, NUMBERS = "number", "list of numbers"
 
 
@@ -108,6 +109,8 @@ def property_problem(kind, summary, command, properties: dict, scalars=()) -> st
         if problem is None and not (isinstance(scenario, dict) and isinstance(scenario.get("name"), str)):
             problem = "the recording's scenario is missing or has no name"
         return problem
+    if kind == "identify":  # the report of testbed.analysis.log_report: what ran on which log
+        return _check_table(summary, {"log": ("text", False), "estimator": ("text", False)}, "the recording's summary")
     if not isinstance(summary, dict) or not summary:
         return f"the recording's summary is {'empty' if summary == {} else repr(summary)[:40]}, not a table"
     for label, table in summary.items():
