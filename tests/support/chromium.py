@@ -21,7 +21,7 @@ import time
 import urllib.request
 from pathlib import Path
 
-from tests.support.processes import kill_matching, process_tree, wait_gone
+from tests.support.processes import Managed, kill_matching, process_tree, wait_gone
 from testbed.recording.viewer import stop_process_group
 
 # Flags that render WebGL on the CPU in a container: no sandbox (root, no user namespaces),
@@ -152,7 +152,7 @@ class _WebSocket:
         self._sock.close()
 
 
-class HeadlessChromium:
+class HeadlessChromium(Managed):
     """Headless Chromium with one page, driven over the DevTools protocol.
 
     Use as a context manager: leaving it kills the browser's whole process group and
@@ -192,17 +192,6 @@ class HeadlessChromium:
         self._profile = None
         self._next_id = 0
 
-    def __enter__(self) -> HeadlessChromium:
-        try:
-            self.start()
-        except BaseException:
-            self.close()
-            raise
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()
-
     def start(self) -> None:
         """Launch the browser and connect to its page.
 
@@ -218,8 +207,8 @@ class HeadlessChromium:
         log = open(self._profile / "chromium.log", "wb")
         with log:
             # Own session: the launcher, the browser and its zygote, GPU and renderer processes
-            # share one process group that close() kills at once. The crash handlers setsid
-            # out of it; with HOME in the profile their command lines name it, so close()
+            # share one process group that stop() kills at once. The crash handlers setsid
+            # out of it; with HOME in the profile their command lines name it, so stop()
             # finds them too (and nothing is written to the real home).
             env = dict(os.environ, HOME=str(self._profile), XDG_CONFIG_HOME=str(self._profile / "config"),
                        XDG_CACHE_HOME=str(self._profile / "cache"))
@@ -308,7 +297,7 @@ class HeadlessChromium:
         r = self.call("Page.captureScreenshot", format="png", optimizeForSpeed=True)
         return base64.b64decode(r["data"])
 
-    def close(self) -> None:
+    def stop(self) -> None:
         """Kill the browser's process group and remove its profile (safe to call twice)."""
         if self._ws is not None:
             self._ws.close()

@@ -123,7 +123,23 @@ def wait_gone(pids, timeout_s: float) -> set[int]:
     return {p for p in pids if pid_alive(p)}
 
 
-class BackgroundServer:
+class Managed:
+    """A context manager that calls ``start()`` on entering and ``stop()`` on leaving, also when
+    ``start`` fails half-way (``stop`` must then clean up what there is)."""
+
+    def __enter__(self):
+        try:
+            self.start()
+        except BaseException:
+            self.stop()
+            raise
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+
+class BackgroundServer(Managed):
     """A command that serves on TCP ports, run in its own session, stopped with all it started.
 
     Use as a context manager. Its output (stdout and stderr) goes to a log file, so a chatty
@@ -159,17 +175,6 @@ class BackgroundServer:
         self.survivors = set()
         self._log = None
         self._output = ""
-
-    def __enter__(self) -> BackgroundServer:
-        try:
-            self.start()
-        except BaseException:
-            self.stop()
-            raise
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.stop()
 
     def start(self) -> None:
         """Start the command and wait for its ports.
