@@ -1,4 +1,5 @@
-"""Reading recordings back: entities, series, blueprint views and the ``testbed`` property."""
+"""Reading recordings back: entities, series, blueprint views and the ``testbed`` property,
+which is checked against its schema (:mod:`testbed.recording.schema`) before anything uses it."""
 
 from __future__ import annotations
 
@@ -11,6 +12,8 @@ import numpy as np
 import pyarrow as pa
 from rerun.chunk import RrdReader
 
+from testbed.recording.provenance import command_writing_elsewhere
+from testbed.recording.schema import check_property
 from testbed.recording.streams import PROPERTY, TIMELINE
 from testbed.run.results import summary_lines
 
@@ -79,7 +82,8 @@ def read_recording(path) -> Recording:
     FileNotFoundError
         No such file.
     ValueError
-        Not a Rerun recording, corrupt, or truncated (no footer: the writer did not finish).
+        Not a Rerun recording, corrupt, or truncated (no footer: the writer did not finish), or a
+        ``testbed`` property that does not fit its schema (:func:`~testbed.recording.schema.check_property`).
     """
     path = Path(path)
     if not path.is_file():
@@ -106,7 +110,7 @@ def read_recording(path) -> Recording:
         entity = rb.schema.metadata[b"rerun:entity_path"].decode().lstrip("/")
         data = [f for f in rb.schema if (f.metadata or {}).get(b"rerun:kind") == b"data"]
         if entity == f"__properties/{PROPERTY}":
-            props = {f.name: rb.column(f.name).to_pylist()[0][0] for f in data}
+            props = {f.name: (rb.column(f.name).to_pylist()[0] or [None])[0] for f in data}
             continue
         if TIMELINE not in rb.schema.names:
             for f in data:
@@ -145,7 +149,11 @@ def read_recording(path) -> Recording:
     for entity, view in views.items():
         view["view_range"] = ranges.get(entity)
 
-    decoded = {k.removesuffix("_json"): json.loads(v) if k.endswith("_json") else v for k, v in props.items()}
+    try:
+        decoded = {k.removesuffix("_json"): json.loads(v) if k.endswith("_json") else v for k, v in props.items()}
+    except (TypeError, ValueError) as e:
+        raise ValueError(f"{path}: the recording's testbed property is not valid JSON ({e}); record it again") from None
+    check_property(path, decoded.get("kind"), decoded.get("summary"), decoded.get("command"), decoded, scalars)
     return Recording(path=path, application_id=store.application_id, recording_id=store.recording_id,
                      kind=decoded.get("kind"), summary=decoded.get("summary"), command=decoded.get("command"),
                      properties=decoded, scalars=scalars, temporal=temporal, static=static,
@@ -175,6 +183,13 @@ def flight_model(scenario: dict) -> dict:
             "sigma_wheel": model.get("sigma_wheel", se["sigma_wheel"])}
 
 
+def compared_lines(summary: dict) -> list[str]:
+    """A line per run of a comparison's summary: what ran and its final errors."""
+    return [f"  {label}: {v['scenario']} on {v['plant']}, seed {v['seed']}, final |theta_hat - theta| "
+            f"{v['param_error_norm']:.4g}, worst axis error {max(v['axis_error_deg']):.3g} deg"
+            for label, v in summary.items()]
+
+
 def describe(rec: Recording) -> str:
     """A few lines about a recording for ``testbed info``."""
     size_mib = rec.path.stat().st_size / 2**20
@@ -184,10 +199,11 @@ def describe(rec: Recording) -> str:
             f"{size_mib:.2f} MiB, {len(rec.entities)} entities, {len(rec.views)} views in the blueprint"]
     s = rec.summary
     if rec.kind == "run":
-        samples = len(rec.scalars["telemetry/nu"][0]) if "telemetry/nu" in rec.scalars else 0
+        t_nu = rec.scalars["telemetry/nu"][0] if "telemetry/nu" in rec.scalars else np.zeros(0)
         head += [
             f"  scenario {s['scenario']} on {s['plant']}, seed {s['seed']}, status {s['status']}",
-            f"  simulated {s['completed_s']:g} s of {s['duration_s']:g} s ({samples} samples, {span_txt})",
+            f"  simulated {s['completed_s']:g} s of {s['duration_s']:g} s ({len(t_nu)} samples, "
+            f"{int((t_nu > 0).sum())} absorbed after t = 0; {span_txt})",
             *summary_lines(s),
         ]
     elif rec.kind == "crosscheck":
@@ -196,10 +212,9 @@ def describe(rec: Recording) -> str:
                  f"max nu err {v['max_nu_err']:.3e} rad/s, attitude err {v['max_attitude_err']:.3e} rad"
                  for start, v in s.items()]
     elif rec.kind == "compare":
-        head += [f"  {label}: {v['scenario']} on {v['plant']}, seed {v['seed']}, final |theta_hat - theta| "
-                 f"{v['param_error_norm']:.4g}" for label, v in s.items()]
+        head += compared_lines(s)
     else:
         head.append(f"  {span_txt}")
     if rec.command:
-        head.append(f"  reproduce: {rec.command}")
+        head.append(f"  reproduce: {command_writing_elsewhere(rec.command)}")
     return "\n".join(head)
