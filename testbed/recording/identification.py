@@ -5,7 +5,7 @@
 ``identify/axis_error_deg``   angle between estimated and true axis per wheel (with a truth file)
 ``identify/metadata``         the report as a document, with the command that reproduces it
 
-The time is the log's own (``sim_time``, ``sim_seconds``); a long log is thinned to at most
+The time is the log's own (``sim_time``); a long log is thinned to at most
 :data:`HISTORY_POINTS` estimates, the last always kept.
 """
 
@@ -16,10 +16,9 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from testbed.geometry import axes_from_theta, axis_angles_deg
-from testbed.recording.blueprints import series_view
+from testbed.recording.blueprints import blueprint_of, series_view
 from testbed.recording.documents import table
-from testbed.recording.streams import SECONDS_TIMELINE, axis_component_colors, close_stream, open_stream, \
-    send_scalars, wheel_colors
+from testbed.recording.streams import axis_component_colors, close_stream, open_stream, send_scalars, wheel_colors
 
 APP_IDENTIFY = "testbed-identify"
 HISTORY_POINTS = 5000
@@ -49,14 +48,15 @@ def identification_recording_bytes(report: dict, t_s: np.ndarray, theta_hat: np.
     n = theta_hat.shape[1] // 3
     wheels = [f"{i + 1}" for i in range(n)]
     components = [f"a{w}{c}" for w in wheels for c in "xyz"]
-    views = [series_view("identify/theta_hat", "θ̂ components")]
+    end_s = float(t_s[-1]) if len(t_s) else 0.0
+    views = [series_view("identify/theta_hat", "θ̂ components", end_s)]
     if P_diag is not None:
-        views.append(series_view("identify/sigma", "1σ per component"))
+        views.append(series_view("identify/sigma", "1σ per component", end_s))
     if theta_true is not None:
-        views.append(series_view("identify/axis_error_deg", "axis errors [deg]"))
-    blueprint = rrb.Blueprint(rrb.Horizontal(rrb.Vertical(*views),
-                                             rrb.TextDocumentView(origin="identify/metadata", name="identification"),
-                                             column_shares=[3, 2]), rrb.TimePanel(timeline=SECONDS_TIMELINE))
+        views.append(series_view("identify/axis_error_deg", "axis errors [deg]", end_s))
+    blueprint = blueprint_of(rrb.Horizontal(rrb.Vertical(*views), rrb.TextDocumentView(origin="identify/metadata",
+                                                                                        name="identification"),
+                                            column_shares=[3, 2]))
     rec, stream = open_stream(APP_IDENTIFY, f"identify {report['log']} ({report['estimator']})", blueprint,
                               kind="identify", summary=report, command=command)
     send_scalars(rec, "identify/theta_hat", t_s, theta_hat, components, colors=axis_component_colors(n))
