@@ -100,6 +100,10 @@ class LogIdentification:
     record_every : int, optional
         Keep ``theta_hat`` and the diagonal of ``P`` after every ``record_every``-th absorbed
         sample (0: keep none), so that a long log leaves a bounded history.
+    max_history : int, optional
+        At most this many kept estimates (None: no limit): when one more would exceed it,
+        every other one is dropped and ``record_every`` doubles, so a log of unknown length
+        leaves an evenly spaced history of bounded size.
 
     Attributes
     ----------
@@ -115,11 +119,14 @@ class LogIdentification:
         The diagonals of their covariances (absent for an estimator without one).
     """
 
-    def __init__(self, estimator: Estimator, record_every: int = 0):
+    def __init__(self, estimator: Estimator, record_every: int = 0, max_history: int | None = None):
         if isinstance(record_every, bool) or not isinstance(record_every, (int, np.integer)) or record_every < 0:
             raise ValueError(f"record_every must be an integer >= 0, got {record_every!r}")
+        if max_history is not None and (isinstance(max_history, bool) or not isinstance(max_history, int)
+                                        or max_history < 2):
+            raise ValueError(f"max_history must be None or an integer >= 2, got {max_history!r}")
         self.estimator = estimator
-        self.record_every = int(record_every)
+        self.record_every, self.max_history = int(record_every), max_history
         self.n_rows_ = 0
         self._absorbed = self._lost = self._repairs = 0
         self._pending_change: np.ndarray | None = None  # carried over lost rows, as a run carries it
@@ -191,6 +198,13 @@ class LogIdentification:
         self.n_rows_ += k
 
     def _record(self, row: int) -> None:
+        if self.max_history is not None and len(self.history_rows_) == self.max_history:
+            # Kept at absorbed counts r, 2r, 3r, ...: keep 2r, 4r, ... and go on every 2r.
+            for history in (self.history_rows_, self.history_theta_, self.history_P_diag_):
+                history[:] = history[1::2]
+            self.record_every *= 2
+            if self._absorbed % self.record_every:
+                return
         self.history_rows_.append(row)
         self.history_theta_.append(self.estimator.theta_)
         P = self.estimator.P_

@@ -360,7 +360,7 @@ def format_table(out: dict) -> str:
                 "physics_floor_s", "case3_over_floor", "case3_peak_rss_mb", "paper_case3_wall_s",
                 "paper_case3_floor_s", "paper_case3_over_floor", "loop_overhead_ms", "loop_wall_s", "loop_truth_s",
                 "mujoco_truth_s", "basilisk_truth_s", "case3_over_basilisk", "identify_rows", "identify_1e6_s",
-                "identify_peak_rss_mb", "identify_max_axis_error_deg"):
+                "identify_cpu_s", "identify_peak_rss_mb", "identify_max_axis_error_deg"):
         value = "n/a" if out[key] is None else f"{out[key]:.4g}"
         verdict = {True: "met", False: "NOT met", None: "not measured"}[ok.get(key)]
         target = f"{TARGETS[key][1]} {TARGETS[key][0]:g} {verdict}" if key in TARGETS else ""

@@ -2,8 +2,8 @@
 
 A synthetic log (:func:`write_synthetic_log`: its own seeded axes, wheel rates and sensor
 noise, the bus reacting to the wheels at zero total momentum) is written block by block, then
-``testbed identify`` runs on it in a child process, whose wall time and peak resident memory
-(``os.wait4``: that child's own) are reported with the largest axis error it reached.
+``testbed identify`` runs on it in a child process, whose wall time, CPU time and peak resident
+memory (``os.wait4``: that child's own) are reported with the largest axis error it reached.
 """
 
 from __future__ import annotations
@@ -75,5 +75,5 @@ def identify_benchmark(n_rows: int = 10**6) -> dict:
     theta_hat = np.array(report["theta_hat"]).reshape(-1, 3)
     cos = np.sum(theta_hat * theta.reshape(-1, 3), axis=1) / np.linalg.norm(theta_hat, axis=1)
     return {"identify_rows": n_rows, "identify_wheels": N_WHEELS, "identify_1e6_s": wall,
-            "identify_peak_rss_mb": usage.ru_maxrss / 1024.0,
+            "identify_cpu_s": usage.ru_utime + usage.ru_stime, "identify_peak_rss_mb": usage.ru_maxrss / 1024.0,
             "identify_max_axis_error_deg": float(np.degrees(np.arccos(np.clip(cos, -1, 1))).max())}

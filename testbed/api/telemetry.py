@@ -252,8 +252,7 @@ def identify_log_file(log, *, estimator: str | None = None, truth=None, out=None
         command = shell_command(["identify", str(path), "--estimator", kind, "--out", str(rrd),
                                  *(["--truth", str(truth)] if truth is not None else [])])
     est, R = build_estimator(kind, h)
-    every = max(1, (lg.n_rows or 0) // HISTORY_POINTS)
-    run = LogIdentification(est, record_every=every)
+    run = LogIdentification(est, record_every=max(1, (lg.n_rows or 0) // HISTORY_POINTS), max_history=HISTORY_POINTS)
     times, done = [], 0
     for rows, block in _blocks(lg, est.estimates_momentum):
         run.absorb(**block)

@@ -109,6 +109,14 @@ def test_chunks_equal_one_call_and_lost_rows_carry_their_commands():
     np.testing.assert_array_equal(chunked.posterior().P, whole.P)
     np.testing.assert_array_equal(chunked.posterior().regressor_gram, whole.regressor_gram)
     assert len(chunked.history_rows_) == whole.n_absorbed // 4
+    # A bounded history of a log of unknown length: evenly spaced, the newest kept.
+    capped = LogIdentification(make_estimator(scn, noise_covariance(scn)), record_every=1, max_history=5)
+    capped.absorb(log["nu"], log["y"], log["dt"], nu_cmd_change=log["nu_cmd_change"], C_BN=log["C_BN"],
+                  lost=log["lost"])
+    assert 3 <= len(capped.history_rows_) <= 5 and capped.record_every >= whole.n_absorbed // 5
+    absorbed_rows = np.flatnonzero(~log["lost"])  # absorbed sample m (from 1) is row absorbed_rows[m - 1]
+    np.testing.assert_array_equal(capped.history_rows_,
+                                  absorbed_rows[np.arange(1, len(capped.history_rows_) + 1) * capped.record_every - 1])
     # The same log with its lost rows removed: their commands and time moved into the next kept row.
     keep = ~log["lost"]
     group = np.concatenate([[0], np.cumsum(keep)[:-1]])  # the kept row each row's interval ends in
