@@ -173,16 +173,18 @@ def _check_inputs(log, kind: str, where: str) -> list[str]:
     if not momentum and h.H_N is None:
         raise ValueError(f"{where}: the header has no H_N (the total momentum), which --estimator {kind} needs for "
                          "y = C(q)^T H_N - J omega (eq. 8); add it, or use --estimator rls-unknown-H")
-    needs_attitude = momentum or bool(np.any(h.H_N))
-    if needs_attitude and not layout.has_attitude:
-        raise ValueError(f"{where} has no attitude (q_BN_w .. q_BN_z), which {'--estimator rls-unknown-H' if momentum else f'its nonzero H_N'} "
-                         "needs (the momentum is known in N, the rates are measured in B)")
+    if (momentum or np.any(h.H_N)) and not layout.has_attitude:
+        who = "--estimator rls-unknown-H" if momentum else "its nonzero H_N"
+        raise ValueError(f"{where} has no attitude (q_BN_w .. q_BN_z), which {who} needs (the momentum is in N, "
+                         "the rates are measured in B)")
     if kind in RATE_ESTIMATORS:
         notes.append("the commanded accelerations of the log drive the wheel-rate estimate")
     elif not layout.has_commands:
         notes.append(f"the log has no commanded accelerations; {kind} does not use them")
     if momentum:
         notes.append("the total momentum is estimated (the header's H_N, if any, is not used)")
+    if kind not in RATE_ESTIMATORS:
+        notes.append("g true below: the Gram of the measured rates less k sigma_wheel^2 I (a log has no true rates)")
     return notes
 
 
