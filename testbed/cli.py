@@ -57,9 +57,15 @@ def _progress(label: str, quiet: bool, unit: str = "step"):
 
 def _cmd_crosscheck(args: argparse.Namespace) -> int:
     from testbed.api import crosscheck
+    from testbed.cli_parser import CROSSCHECK_FULL_S
 
+    duration = args.duration or CROSSCHECK_FULL_S
+    if not args.quiet:  # the bar is drawn on a terminal only: a log or a pipe is told what runs
+        print(f"testbed crosscheck: {'Basilisk, ' if args.engine == 'basilisk' else ''}MuJoCo and the analytic twin, "
+              f"{duration:g} s from rest and from a tumble{', at each step of the sweep' if args.dt_sweep else ''}"
+              f"{'' if args.duration else ' (--quick for a shorter check)'}", file=sys.stderr, flush=True)
     with _progress("crosscheck", args.quiet) as progress:
-        report = crosscheck(args.duration, engine=args.engine, mjcf=args.mjcf, spacecraft=args.spacecraft, dt=args.dt,
+        report = crosscheck(duration, engine=args.engine, mjcf=args.mjcf, spacecraft=args.spacecraft, dt=args.dt,
                             dt_sweep=args.dt_sweep, out=args.out, force=args.force, progress=progress)
     if report.recording is not None:
         print(f"wrote {report.recording}", file=sys.stderr)

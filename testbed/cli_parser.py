@@ -12,6 +12,7 @@ import ipaddress
 import math
 
 FIGURE_FORMATS = ("png", "svg", "pdf")  # testbed.analysis.figures.FORMATS, without importing matplotlib
+CROSSCHECK_FULL_S, CROSSCHECK_QUICK_S = 5000.0, 300.0  # testbed crosscheck's default and --quick durations [s]
 
 
 def _positive_seconds(text: str) -> float:
@@ -126,7 +127,11 @@ the realizable spacecraft unless told otherwise: Basilisk refuses the paper's in
 --dt-sweep runs the cross-check at each physics step 0.005 .. 0.1 s with the observed order
 of convergence and the largest step 100x inside the targets.
 
+It says on stderr what it simulates before it starts (the progress bar follows where stderr
+is a terminal; --quiet for neither).
+
 examples:
+  testbed crosscheck --quick
   testbed crosscheck --duration 1000
   testbed crosscheck --duration 1000 --out runs/crosscheck.rrd
   testbed crosscheck --json --quiet > crosscheck.json
@@ -184,7 +189,11 @@ def build_parser() -> argparse.ArgumentParser:
             c.add_argument("--quiet", action="store_true", help="no progress bar")
 
     c = command("crosscheck", "the truth engines vs the analytic twin, from rest and from a tumble")
-    c.add_argument("--duration", type=_positive_seconds, default=5000.0, metavar="S", help="seconds to simulate (default 5000)")
+    length = c.add_mutually_exclusive_group()
+    length.add_argument("--duration", type=_positive_seconds, default=None, metavar="S",
+                        help=f"seconds to simulate (default {CROSSCHECK_FULL_S:g}, the paper's run length)")
+    length.add_argument("--quick", action="store_const", dest="duration", const=CROSSCHECK_QUICK_S,
+                        help=f"a quick check: {CROSSCHECK_QUICK_S:g} s (the same targets)")
     c.add_argument("--engine", choices=["mujoco", "basilisk"], default="mujoco",
                    help="mujoco (default): MuJoCo vs the twin; basilisk: Basilisk, MuJoCo and the twin, pair by pair "
                    '(needs pip install -e ".[basilisk]")')

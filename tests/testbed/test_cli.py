@@ -137,6 +137,17 @@ def test_crosscheck_text_output_is_a_table_with_units(capsys):
     assert "<= 1e-06" in lines[4] and lines[-1].split()[-2:] == ["True", "True"]
 
 
+def test_crosscheck_says_what_it_simulates_and_offers_a_quick_check(capsys):
+    # stderr is not a terminal here: no progress bar, so the opening line is all a log gets until the table.
+    assert cli.main(["crosscheck", "--duration", "2"]) == 0
+    assert capsys.readouterr().err == "testbed crosscheck: MuJoCo and the analytic twin, 2 s from rest and from a tumble\n"
+    parse = cli_parser.build_parser().parse_args
+    assert parse(["crosscheck", "--quick"]).duration == cli_parser.CROSSCHECK_QUICK_S == 300.0
+    assert parse(["crosscheck"]).duration is None and cli_parser.CROSSCHECK_FULL_S == 5000.0
+    assert cli.main(["crosscheck", "--duration", "2", "--quiet"]) == 0
+    assert capsys.readouterr().err == ""
+
+
 def test_figure_formats_of_the_parser_are_the_library_formats():
     assert cli_parser.FIGURE_FORMATS == FORMATS
 
