@@ -294,7 +294,7 @@ class HeadlessChromium(Managed):
     def screenshot_png(self) -> bytes:
         """A PNG of the viewport (``width`` x ``height`` pixels)."""
         # optimizeForSpeed: zlib level 1 and one PNG filter, several times faster to encode and decode.
-        r = self.call("Page.captureScreenshot", format="png", optimizeForSpeed=True)
+        r = self.call("Page.captureScreenshot", timeout_s=90.0, format="png", optimizeForSpeed=True)
         return base64.b64decode(r["data"])
 
     def stop(self) -> None:

@@ -163,3 +163,40 @@ def test_web_server_is_gone_when_the_command_stops(rrd, stop):
             if pid_alive(p):
                 os.kill(p, signal.SIGKILL)
         proc.wait(timeout=5)
+
+
+def test_viewer_output_loses_its_banner_blank_lines_and_is_asked_for_no_colours_or_info_log():
+    banner = ["\n", "    Welcome to Rerun!\n", "\n", "    This open source library collects anonymous usage data to\n",
+              "      rerun analytics details\n", "    Happy Rerunning!\n", "\n"]
+    warning = "[2026-01-01T00:00:00Z WARN re_viewer] something the user should see\n"
+    assert list(viewer.viewer_output_filter([*banner, warning, "\n"])) == [viewer.ANALYTICS_NOTE + "\n", warning]
+    assert list(viewer.viewer_output_filter([warning])) == [warning]
+    env = viewer.viewer_environment({"PATH": "/bin"}, terminal=False)
+    assert env["RUST_LOG"] == "warn" and env["NO_COLOR"] == "1"
+    env = viewer.viewer_environment({"RUST_LOG": "debug"}, terminal=True)
+    assert env["RUST_LOG"] == "debug" and "NO_COLOR" not in env
+
+
+def test_web_viewer_prints_one_url_and_passes_on_no_info_log(rrd, tmp_path):
+    # A fresh HOME: the wheel's first-session analytics banner is printed to such a user.
+    web_port, grpc_port = free_port(), free_port()
+    env = dict(os.environ, PYTHONPATH=str(ROOT), HOME=str(tmp_path), XDG_CONFIG_HOME=str(tmp_path / "config"),
+               XDG_DATA_HOME=str(tmp_path / "data"))
+    proc = subprocess.Popen([sys.executable, "-m", "testbed", "view", str(rrd), "--web", "--port", str(web_port),
+                             "--grpc-port", str(grpc_port)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            env=env, start_new_session=True, text=True)
+    try:
+        wait_for_port(web_port, 30, process=proc)
+        wait_for_port(grpc_port, 30, process=proc)
+        time.sleep(1.0)  # the server's start-up lines
+        os.kill(proc.pid, signal.SIGTERM)
+        out, err = proc.communicate(timeout=15)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    text = out + err
+    assert [line for line in text.splitlines() if "http" in line] == [
+        f"serving the web viewer at http://127.0.0.1:{web_port}/?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A{grpc_port}"
+        "%2Fproxy (Ctrl-C stops it)"]
+    assert "\x1b[" not in text and "INFO" not in text and "Welcome to Rerun" not in text
+    assert set(err.splitlines()) <= {viewer.ANALYTICS_NOTE}
