@@ -16,6 +16,7 @@ PROBLEM line) or a server process outlived the stop, 2 on bad usage. Needs Chrom
 """
 
 import argparse
+import os
 import re
 import subprocess
 import sys
@@ -46,10 +47,13 @@ def main(argv=None) -> int:
     args.out = args.paths[-1]
     if not args.scenario:
         return shoot(args.paths[0], args, p)
-    with tempfile.TemporaryDirectory() as tmp:
-        run = Path(tmp) / f"{args.scenario}-seed0-{args.duration:g}s.rrd"
-        subprocess.run([sys.executable, "-m", "testbed", "run", args.scenario, "--duration", repr(args.duration),
-                        "--out", str(run), "--quiet"], check=True, stdout=subprocess.DEVNULL)
+    root = Path(__file__).resolve().parents[2]
+    with tempfile.TemporaryDirectory() as tmp:  # run there: the document shows the default runs/... name
+        done = subprocess.run([sys.executable, "-m", "testbed", "run", args.scenario, "--duration", repr(args.duration),
+                               "--quiet", "--json"], check=True, capture_output=True, text=True, cwd=tmp,
+                              env=dict(os.environ, PYTHONPATH=str(root)))
+        (run,) = Path(tmp, "runs").glob("*.rrd")
+        print(done.stderr.strip())
         return shoot(run, args, p)
 
 
