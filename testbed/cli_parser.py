@@ -12,6 +12,7 @@ import ipaddress
 import math
 
 FIGURE_FORMATS = ("png", "svg", "pdf")  # testbed.analysis.figures.FORMATS, without importing matplotlib
+PLANTS = ("mujoco", "analytic", "basilisk")  # testbed.config.kinds.KINDS["plant"].names, without importing NumPy
 
 
 def _positive_seconds(text: str) -> float:
@@ -209,7 +210,7 @@ def build_parser() -> argparse.ArgumentParser:
         c.add_argument("--duration", type=_positive_seconds, default=None, metavar="S",
                        help="seconds (default: the scenario's, 5000)")
         c.add_argument("--seed", type=_seed, default=None, metavar="N", help="noise seed (default: the scenario's, 0)")
-        c.add_argument("--plant", choices=["mujoco", "analytic", "basilisk"],
+        c.add_argument("--plant", choices=PLANTS,
                        help='truth plant (default: the scenario\'s, mujoco; basilisk needs pip install -e ".[basilisk]")')
         c.add_argument("--mjcf", metavar="PATH.xml", help=MJCF_HELP + " (default: the scenario's spacecraft)")
         c.add_argument("--figures", metavar="DIR", help="also write the run's figures (PNG) into DIR")
@@ -266,7 +267,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="scenarios to run (several: compared side by side) or run recordings to read")
     d.add_argument("--duration", type=_positive_seconds, default=None, metavar="S", help="seconds (default: the scenario's)")
     d.add_argument("--seed", type=_seed, default=None, metavar="N", help="noise seed (default: the scenario's)")
-    d.add_argument("--plant", choices=["mujoco", "analytic", "basilisk"], help="truth plant (default: the scenario's, "
+    d.add_argument("--plant", choices=PLANTS, help="truth plant (default: the scenario's, "
                    "mujoco)")
     d.add_argument("--mjcf", metavar="PATH.xml", help=MJCF_HELP + " for the scenarios run (default: theirs)")
     d.add_argument("--json", action="store_true", help="print a JSON list, one object per source")

@@ -90,12 +90,23 @@ def _theta0(scn: Scenario) -> np.ndarray:
     return theta_from_axes(axes_from_rows(scn.estimator.theta0))
 
 
+def _rls(scn: Scenario, R: np.ndarray) -> Estimator:
+    e, theta0 = scn.estimator, _theta0(scn)
+    return RecursiveLeastSquares(theta0, e.p0 * np.eye(theta0.size), R, scn.model_I_w)
+
+
+def _augmented_momentum(scn: Scenario, R: np.ndarray) -> Estimator:
+    e, theta0 = scn.estimator, _theta0(scn)
+    return AugmentedMomentumRLS(theta0, e.p0 * np.eye(theta0.size), R, scn.model_I_w, pH0=e.pH0)
+
+
 def _bias_compensated(scn: Scenario, R: np.ndarray) -> Estimator:
     sigma = scn.model_sensors.sigma_wheel if scn.estimator.regressor_rates == "measured" else 0.0  # true rates: no noise
     return BiasCompensatedLeastSquares(_theta0(scn), scn.estimator.p0, R, scn.model_I_w, sigma)
 
 
 def _rate_estimator(cls: type) -> Callable[[Scenario, np.ndarray], Estimator]:
+    """An estimator of the axes and the wheel rates, from the model's J, noise levels and drive error."""
     def build(scn: Scenario, R: np.ndarray) -> Estimator:
         e, se, theta0 = scn.estimator, scn.model_sensors, _theta0(scn)
         return cls(theta0, e.p0 * np.eye(theta0.size), scn.model_J_B, se.sigma_gyro, se.sigma_wheel, e.sigma_drive,
@@ -105,12 +116,10 @@ def _rate_estimator(cls: type) -> Callable[[Scenario, np.ndarray], Estimator]:
 
 #: Estimators, built from (scenario, R of eq. 8).
 ESTIMATORS: Registry[Estimator] = Registry(KINDS["estimator"], {
-    "rls": lambda scn, R: RecursiveLeastSquares(_theta0(scn), scn.estimator.p0 * np.eye(_theta0(scn).size), R,
-                                                scn.model_I_w),
+    "rls": _rls,
     "gradient": lambda scn, R: GradientAdaptation(_theta0(scn), scn.model_I_w, gamma=scn.estimator.gamma),
     "rls-bc": _bias_compensated,
-    "rls-unknown-H": lambda scn, R: AugmentedMomentumRLS(_theta0(scn), scn.estimator.p0 * np.eye(_theta0(scn).size),
-                                                         R, scn.model_I_w, pH0=scn.estimator.pH0),
+    "rls-unknown-H": _augmented_momentum,
     "rls-rate-filter": _rate_estimator(RateFilteredRLS),
     "ekf-axes-rates": _rate_estimator(AxesRatesEKF),
 })

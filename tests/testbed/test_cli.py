@@ -141,6 +141,12 @@ def test_figure_formats_of_the_parser_are_the_library_formats():
     assert cli_parser.FIGURE_FORMATS == FORMATS
 
 
+def test_plant_choices_of_the_parser_are_the_registrys():
+    from testbed.config.kinds import KINDS
+
+    assert cli_parser.PLANTS == KINDS["plant"].names
+
+
 def test_every_subcommand_of_the_grammar_has_a_command_and_no_other():
     subparsers = next(a for a in cli_parser.build_parser()._actions if a.dest == "command").choices
     assert set(subparsers) == set(cli.COMMANDS)
