@@ -255,15 +255,16 @@ def identify_log_file(log, *, estimator: str | None = None, truth=None, out=None
                                  *(["--truth", str(truth)] if truth is not None else [])])
     est, R = build_estimator(kind, h)
     run = LogIdentification(est, record_every=max(1, (lg.n_rows or 0) // HISTORY_POINTS), max_history=HISTORY_POINTS)
-    times, done = [], 0
+    t_of_row, done = {}, 0  # the time of each kept estimate, by its absorbed row
     for rows, block in _blocks(lg, est.estimates_momentum):
         run.absorb(**block)
         # Absorbed row r is the file's row r + 1 (its first row is not absorbed).
-        times += [float(rows.t[r + 1 - rows.first]) for r in run.history_rows_[len(times):]]
+        t_of_row = {r: t_of_row[r] if r in t_of_row else float(rows.t[r + 1 - rows.first]) for r in run.history_rows_}
         done += len(rows.t)
         if progress is not None:
             progress(done, lg.n_rows)
     posterior = run.posterior()
+    times = [t_of_row[r] for r in run.history_rows_]
     history, P_diag = run.history_theta_, run.history_P_diag_
     if not times or times[-1] != rows.t[-1]:  # the final estimate, always shown
         times, history = times + [float(rows.t[-1])], history + [posterior.theta_hat]

@@ -129,6 +129,22 @@ def test_refusals_of_identify_and_export(tmp_path, capsys, exported_log):
     assert "exists; pass --force" in refused(capsys, "export", rrd, "--format", "csv")
 
 
+def test_a_long_log_leaves_a_thinned_history_at_the_right_times(tmp_path, exported_log, monkeypatch):
+    """A CSV's length is not known ahead: the history is thinned as it grows, each estimate kept
+    at its own row's time (here at most 4 of 29, then the final one)."""
+    import testbed.api.telemetry as workflow
+    from testbed.recording import read_recording
+
+    monkeypatch.setattr(workflow, "HISTORY_POINTS", 4)
+    log = copy_log(exported_log, tmp_path)
+    done = identify_log_file(log)
+    t, theta = read_recording(done.recording).scalars["identify/theta_hat"]
+    assert 3 <= len(t) <= 5 and t[-1] == pytest.approx(30.0) and np.all(np.diff(t) > 0)
+    step = round(t[0])  # kept every 8th absorbed sample: rows 8, 16, 24 at 1 s per row, then the last
+    np.testing.assert_allclose(t[:-1], step * np.arange(1, len(t)), atol=1e-9)
+    np.testing.assert_array_equal(theta[-1], done.report["theta_hat"])
+
+
 def test_identify_prints_and_writes_its_summary(tmp_path, capsys, exported_log):
     log = copy_log(exported_log, tmp_path)
     assert main(["identify", str(log), "--truth", str(exported_log.truth), "--json", "--quiet"]) == 0
