@@ -75,8 +75,10 @@ def log_report(posterior: Posterior, *, label: str, estimator: str, n_rows: int,
     I_ref, scale = spin_inertia_scale(I_w)
     k = posterior.n_absorbed
     G_reg = posterior.regressor_gram * np.outer(scale, scale) if np.ndim(scale) else posterior.regressor_gram
-    # The measured rates' Gram holds k sigma^2 I of noise: the true one is that much smaller.
-    G_true = G_reg - k * sigma_regressor**2 * np.eye(n)
+    # The measured rates' Gram holds k sigma^2 I of noise: the true one is that much smaller, and
+    # semi-definite (a direction the rates never visit comes out below 0 by the noise: it is 0).
+    g, U = np.linalg.eigh(G_reg - k * sigma_regressor**2 * np.eye(n))
+    G_true = (U * np.maximum(g, 0.0)) @ U.T
     ident = analyse_gram(G_true, G_reg, k, R, I_ref, prior_precision, sigma_regressor)
     report = {"log": label, "estimator": estimator, "rows": n_rows, "samples_absorbed": k,
               "samples_lost": posterior.n_lost, "covariance_repairs": posterior.covariance_repairs, "notes": notes,
