@@ -160,10 +160,16 @@ def viewer_output_filter(lines):
 
 
 def _forward(stream, out) -> None:
-    with contextlib.suppress(OSError, ValueError):
+    """Copy the viewer's filtered output to ``out`` until it closes; once ``out`` fails (a closed
+    stderr), keep reading and drop it, so the viewer never blocks on a full pipe."""
+    with contextlib.suppress(OSError, ValueError):  # the pipe itself closed: the viewer is gone
         for line in viewer_output_filter(stream):
-            out.write(line)
-            out.flush()
+            if out is not None:
+                try:
+                    out.write(line)
+                    out.flush()
+                except (OSError, ValueError):
+                    out = None
 
 
 def run_viewer(argv: list[str], stop_timeout_s: float = 5.0) -> int:

@@ -1,5 +1,6 @@
 """``testbed view`` fails loudly and leaves nothing running: no display, a busy port, the stop."""
 
+import io
 import os
 import signal
 import socket
@@ -200,3 +201,14 @@ def test_web_viewer_prints_one_url_and_passes_on_no_info_log(rrd, tmp_path):
         "%2Fproxy (Ctrl-C stops it)"]
     assert "\x1b[" not in text and "INFO" not in text and "Welcome to Rerun" not in text
     assert set(err.splitlines()) <= {viewer.ANALYTICS_NOTE}
+
+
+def test_viewer_output_is_drained_after_stderr_fails():
+    # A viewer that writes more than a pipe holds, into a closed stderr: it must still run to its end.
+    class Closed(io.StringIO):
+        def write(self, text):
+            raise OSError(5, "Input/output error")
+
+    stream = io.StringIO("".join(f"line {i} of the viewer's output\n" for i in range(20000)))
+    viewer._forward(stream, Closed())
+    assert stream.read() == ""  # everything was read
