@@ -38,6 +38,24 @@ def port_open(port: int, host: str = "127.0.0.1") -> bool:
         return s.connect_ex((host, port)) == 0
 
 
+def listeners(port: int) -> str:
+    """What listens on TCP ``port`` (``ss`` lines with the owning processes), empty when nothing does."""
+    try:
+        return subprocess.run(["ss", "-Hltnp", f"sport = :{port}"], capture_output=True, text=True,
+                              timeout=10).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return "unknown (no ss)" if port_open(port) else ""
+
+
+def wait_ports_closed(ports, timeout_s: float = 5.0) -> dict[int, str]:
+    """Wait up to ``timeout_s`` [s] until nothing accepts connections on ``ports``; ``{port: listeners}``
+    of those still open."""
+    deadline = time.monotonic() + timeout_s
+    while any(map(port_open, ports)) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    return {p: listeners(p) for p in ports if port_open(p)}
+
+
 def wait_for_port(port: int, timeout_s: float, host: str = "127.0.0.1", process=None) -> None:
     """Wait until ``host:port`` accepts connections.
 

@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 
 from tests.support.chromium import HeadlessChromium, find_chromium
-from tests.support.processes import BackgroundServer, free_port, pid_alive, port_open
+from tests.support.processes import BackgroundServer, free_port, pid_alive, wait_ports_closed
 from tests.support.rerun_web import capture_viewer
 from testbed.recording import read_recording
 from testbed.recording.viewer import RERUN_CLI
@@ -71,7 +71,7 @@ def load(browser, argv, rec, ports, url=None):
     assert capture.state.active_store_id == f"Recording:{rec.application_id}:{rec.recording_id}"
     # The server and everything it started are gone, both ports free.
     assert len(server.tree) >= 2 and server.survivors == set() and not any(map(pid_alive, server.tree))
-    assert not any(map(port_open, ports))
+    assert wait_ports_closed(ports) == {}
     return capture
 
 
