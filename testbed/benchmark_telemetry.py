@@ -3,7 +3,9 @@
 A synthetic log (:func:`write_synthetic_log`: its own seeded axes, wheel rates and sensor
 noise, the bus reacting to the wheels at zero total momentum) is written block by block, then
 ``testbed identify`` runs on it in a child process, whose wall time, CPU time and peak resident
-memory (``os.wait4``: that child's own) are reported with the largest axis error it reached.
+memory are reported with the largest axis error it reached. The peak is the child's own
+``VmHWM`` (Linux), read by the child as it ends: ``getrusage`` and ``wait4`` count a child's
+memory before its ``exec``, which is the parent's (several hundred MB inside ``testbed bench``).
 """
 
 from __future__ import annotations
@@ -21,6 +23,10 @@ import numpy as np
 from testbed.telemetry import EstimatorSettings, Layout, Rows, TelemetryHeader, write_log
 from testbed.telemetry.files import ROW_GROUP
 
+#: ``testbed`` with its arguments in-process, then the peak memory [kB] of this process alone.
+CHILD = ("import sys\nfrom testbed.cli import main\ncode = main(sys.argv[1:])\n"
+         "peak = [l.split()[1] for l in open('/proc/self/status') if l.startswith('VmHWM:')]\n"
+         "print('peak_kb', peak[0] if peak else '', file=sys.stderr)\nsys.exit(code)")
 N_WHEELS = 10
 J_B = np.diag([40.0, 45.0, 50.0])  # [kg m^2]
 I_W = 0.02  # [kg m^2]
@@ -63,17 +69,19 @@ def identify_benchmark(n_rows: int = 10**6) -> dict:
         errors = Path(tmp) / "stderr.txt"
         start = time.perf_counter()
         with open(errors, "w") as err:
-            proc = subprocess.Popen([sys.executable, "-m", "testbed", "identify", str(log), "--json", "--quiet"],
+            proc = subprocess.Popen([sys.executable, "-c", CHILD, "identify", str(log), "--json", "--quiet"],
                                     stdout=subprocess.PIPE, stderr=err, text=True)
             out = proc.stdout.read()
-            _, status, usage = os.wait4(proc.pid, 0)  # this child's own peak memory, not the largest child's
+            _, status, usage = os.wait4(proc.pid, 0)
         wall = time.perf_counter() - start
         proc.returncode = os.waitstatus_to_exitcode(status)
         if proc.returncode != 0:
             raise RuntimeError(f"benchmark child `testbed identify` failed: {errors.read_text().strip()[-400:]}")
         report = json.loads(out)
+        peak = [line.split()[1:] for line in errors.read_text().splitlines() if line.startswith("peak_kb")]
+    peak_mb = float(peak[-1][0]) / 1024.0 if peak and peak[-1] else usage.ru_maxrss / 1024.0  # no /proc: an upper bound
     theta_hat = np.array(report["theta_hat"]).reshape(-1, 3)
     cos = np.sum(theta_hat * theta.reshape(-1, 3), axis=1) / np.linalg.norm(theta_hat, axis=1)
     return {"identify_rows": n_rows, "identify_wheels": N_WHEELS, "identify_1e6_s": wall,
-            "identify_cpu_s": usage.ru_utime + usage.ru_stime, "identify_peak_rss_mb": usage.ru_maxrss / 1024.0,
+            "identify_cpu_s": usage.ru_utime + usage.ru_stime, "identify_peak_rss_mb": peak_mb,
             "identify_max_axis_error_deg": float(np.degrees(np.arccos(np.clip(cos, -1, 1))).max())}
