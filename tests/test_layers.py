@@ -17,7 +17,7 @@ LAYERS = [
     {"testbed.geometry", "testbed.outputs"},
     {"testbed.config"},
     {"testbed.physics"},
-    {"testbed.planning"},
+    {"testbed.planning", "testbed.control"},
     {"testbed.run"},
     {"testbed.recording"},
     {"testbed.analysis"},

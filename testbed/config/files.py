@@ -12,7 +12,8 @@ Example (``examples/my_scenario.toml``)::
 
 Top-level keys: ``base`` (required), ``name``, ``description``, ``duration``, ``seed``,
 ``control_dt``, ``physics_dt``, ``omega0_BN_B``, ``nu0``, ``plant``. Tables:
-``[spacecraft]``, ``[wheels]``, ``[sensors]``, ``[estimator]``, ``[planner]``, ``[model]``;
+``[spacecraft]``, ``[wheels]``, ``[sensors]``, ``[estimator]``, ``[planner]``, ``[model]``,
+``[control]``, ``[reference]`` (:mod:`testbed.config.control`);
 their keys are the fields of the matching configuration dataclasses. ``[wheels]`` holds
 ``axes`` and ``positions`` (spin axes and wheel centres; new axes without positions put the
 wheels at the centre of mass),
@@ -37,6 +38,7 @@ import re
 import tomllib
 from pathlib import Path
 
+from testbed.config.control import ControlConfig, ReferenceConfig
 from testbed.config.registry import get_scenario
 from testbed.config.scenario import EstimatorConfig, ModelConfig, PlannerConfig, Scenario, SensorConfig
 from testbed.config.spacecraft import PRESETS, SpacecraftConfig
@@ -52,6 +54,8 @@ TABLES = {
     "estimator": tuple(f.name for f in dataclasses.fields(EstimatorConfig)),
     "planner": tuple(f.name for f in dataclasses.fields(PlannerConfig)),
     "model": tuple(f.name for f in dataclasses.fields(ModelConfig)),
+    "control": tuple(f.name for f in dataclasses.fields(ControlConfig)),
+    "reference": tuple(f.name for f in dataclasses.fields(ReferenceConfig)),
 }
 
 
@@ -137,7 +141,7 @@ def scenario_from_toml(path: str | Path) -> Scenario:
         spacecraft = validated(str(path), lambda: dataclasses.replace(sc_base, **sc_changes))
 
     parts = {name: validated(str(path), lambda n=name: dataclasses.replace(getattr(base, n), **_table(doc, n, path)))
-             for name in ("sensors", "estimator", "planner", "model")}
+             for name in ("sensors", "estimator", "planner", "model", "control", "reference")}
     top = {k: doc[k] for k in TOP_LEVEL if k in doc and k != "base"}
     if "name" not in top:
         top["name"] = default_name(path)

@@ -11,6 +11,7 @@ from estimators.covariance import CRITERIA
 from testbed.config.validation import (MAX_CONTROL_STEPS, MAX_SEED, RANGES, file_key, number_text, require_choice,
                                        require_file_stem, require_in_range, require_integer, require_limit, require_matrix,
                                        require_per_wheel, require_rows, require_text, require_vector)
+from testbed.config.control import ControlConfig, ReferenceConfig, require_deliverable
 from testbed.config.spacecraft import PAPER, PAPER_AXES_ESTIMATE_0, SpacecraftConfig
 from testbed.geometry import inertia_problem
 
@@ -183,7 +184,8 @@ class Scenario:
     """Everything one run needs. ``duration``, ``control_dt`` and ``physics_dt`` in seconds;
     ``plant`` is the truth engine ("mujoco", "basilisk", or "analytic" for the twin).
     ``spacecraft`` and ``sensors`` are the truth; ``model`` is what the estimator and the
-    planner believe of them. ``name`` is a safe file stem (it names the outputs); every
+    planner believe of them; ``control`` and ``reference`` the attitude controller (kind 'none':
+    the nominal D(t) of eq. 5). ``name`` is a safe file stem (it names the outputs); every
     number has its range (:data:`testbed.config.validation.RANGES`).
 
     ``physics_dt`` is the truth's integration step (RK4, MuJoCo and Basilisk; the twin chooses
@@ -198,6 +200,8 @@ class Scenario:
     estimator: EstimatorConfig = EstimatorConfig()
     planner: PlannerConfig = PlannerConfig()
     model: ModelConfig = ModelConfig()
+    control: ControlConfig = ControlConfig()
+    reference: ReferenceConfig = ReferenceConfig()
     duration: float = 5000.0
     control_dt: float = 1.0
     physics_dt: float | None = None
@@ -211,7 +215,8 @@ class Scenario:
         require_file_stem(self.name, "name")
         require_text(self.description, "description")
         for part, cls in (("spacecraft", SpacecraftConfig), ("sensors", SensorConfig), ("estimator", EstimatorConfig),
-                          ("planner", PlannerConfig), ("model", ModelConfig)):
+                          ("planner", PlannerConfig), ("model", ModelConfig), ("control", ControlConfig),
+                          ("reference", ReferenceConfig)):
             if not isinstance(getattr(self, part), cls):
                 raise ValueError(f"{part} must be a {cls.__name__}, got {getattr(self, part)!r}")
         require_in_range(self.duration, "duration")
@@ -240,6 +245,12 @@ class Scenario:
                                  f"{number_text(limit)} rad/s")
         if self.model.I_w is not None and np.ndim(self.model.I_w) != 0 and len(self.model.I_w) != n:
             raise ValueError(f"{file_key('model.I_w')} has {len(self.model.I_w)} spin inertias for {n} wheels")
+        if self.control.kind != "none" and self.planner.dither_max_bus_rate > 0:
+            raise ValueError(f"{file_key('planner.dither_max_bus_rate')} needs {file_key('control.kind')} = 'none': the "
+                             "dither moves the bus along what it predicts of the nominal D(t), which a controller "
+                             "replaces (set it to 0)")
+        require_deliverable(self.control, self.reference, self.model_J_B, self.spacecraft.G_B, self.model_I_w,
+                            self.spacecraft.max_wheel_speed, self.spacecraft.max_wheel_torque)
         if not isinstance(self.paper_figures, dict):
             raise ValueError(f"paper_figures must be a dict, got {self.paper_figures!r}")
 
