@@ -9,6 +9,7 @@ import pytest
 
 from testbed.campaign.spec import Campaign, Dispersions
 from testbed.config import SCENARIOS, EstimatorConfig, ModelConfig, PlannerConfig, SensorConfig
+from testbed.config.control import ControlConfig, ReferenceConfig
 from testbed.config.files import ScenarioFileError, scenario_from_toml
 from testbed.config.spacecraft import PAPER
 from testbed.config.validation import RANGES, WHEEL_KEYS, file_key, number_text
@@ -30,7 +31,7 @@ def numeric_fields():
     campaign = Campaign("c", (SCENARIOS["paper-case1"],), runs=1, seed=0)
     instances = [("", SCENARIOS["tumble-unknown-H"]), ("", campaign), ("spacecraft", PAPER),
                  ("sensors", SensorConfig()), ("estimator", EstimatorConfig()), ("planner", PlannerConfig()),
-                 ("dispersions", Dispersions()),
+                 ("dispersions", Dispersions()), ("control", ControlConfig()), ("reference", ReferenceConfig()),
                  ("model", ModelConfig(J_B=PAPER.J_B, I_w=0.001, sigma_gyro=5e-4, sigma_wheel=2.0))]
     paths = set()
     for table, obj in instances:
