@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 
+from testbed.config.control import ControlConfig, ReferenceConfig
 from testbed.config.scenario import EstimatorConfig, PlannerConfig, Scenario
 
 REST_STEP = 0.1  # [s] physics step of a scenario that starts from rest
@@ -73,6 +74,25 @@ SCENARIOS["case3-best"] = SCENARIOS["paper-case3"].replace(
                                 rho_floor=1e-5, max_excitation=0.3, dither_max_bus_rate=0.019, dither_period=2000.0,
                                 dither_start=500.0),
     physics_dt=REST_STEP, paper_figures={})
+
+# The testbed's recommendation calibrating while the attitude controller works (Basilisk's
+# mrpFeedback law, the torque allocated through the live estimate): an inertial hold, and a
+# sequence of slews about each body axis and back, twice. The complement dither is off: it moves
+# the bus along what it predicts of the open-loop D(t), which the controller replaces; under
+# control, the slews move the wheels along the directions null motion cannot reach.
+CONTROL_SLEWS = ((30.0, 0.0, 0.0), (0.0, 20.0, 0.0), (0.0, 0.0, 30.0), (-30.0, 0.0, 0.0), (0.0, -20.0, 0.0),
+                 (0.0, 0.0, -30.0)) * 2
+SCENARIOS.update({s.name: s for s in (
+    SCENARIOS["case3-best"].replace(
+        name=f"control-{kind}-case3-best",
+        description=f"case3-best's estimator and RH-NME (no dither) under MRP feedback control: {what}",
+        planner=dataclasses.replace(SCENARIOS["case3-best"].planner, dither_max_bus_rate=0.0),
+        control=ControlConfig(kind="mrp-pd"), reference=reference)
+    for kind, what, reference in (
+        ("hold", "inertial attitude hold", ReferenceConfig(kind="hold")),
+        ("slews", "twelve 20-30 deg eigenaxis slews about the body axes, 300 s apart",
+         ReferenceConfig(kind="slews", slews=CONTROL_SLEWS)))
+)})
 
 
 def get_scenario(name: str) -> Scenario:

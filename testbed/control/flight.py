@@ -17,8 +17,15 @@ from testbed.control.allocation import spin_jacobian
 from testbed.control.attitude import pointing_error
 from testbed.control.controller import AttitudeController
 from testbed.geometry import axes_from_theta, nullspace_projector
-from testbed.physics.plant import Plant
-from testbed.physics.sensors import Sensors
+from testbed.physics.plant import Plant, PlantState
+from testbed.physics.sensors import Measurement, Sensors
+
+
+class ExactSensors:
+    """The true state as the measurement: a flight whose differences are the allocation's alone."""
+
+    def measure(self, s: PlantState) -> Measurement:
+        return Measurement(s.t, s.omega_BN_B.copy(), s.nu.copy(), s.q_BN.copy())
 
 
 @dataclass(frozen=True)
@@ -40,7 +47,7 @@ class Flight:
     leak_B: np.ndarray
 
 
-def fly(plant: Plant, sensors: Sensors, controller: AttitudeController, theta_alloc: np.ndarray, duration: float,
+def fly(plant: Plant, sensors: Sensors | ExactSensors, controller: AttitudeController, theta_alloc: np.ndarray, duration: float,
         dt: float, I_w, null_motion: Callable[[float], np.ndarray] | None = None,
         inertia_scale: float | np.ndarray = 1.0) -> Flight:
     """Fly ``controller.reference`` for ``duration`` [s] in commands of ``dt`` [s] from rest, allocating

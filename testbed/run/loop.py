@@ -37,7 +37,8 @@ from testbed.geometry import axes_from_theta, axis_angles_deg, nullspace_project
 from testbed.physics.plant import Plant, PlantInstability
 from testbed.physics.sensors import Sensors
 from testbed.planning import Planner, limit_excitation
-from testbed.run.parts import build_parts, noise_covariance, nominal_command
+from testbed.control.attitude import pointing_error
+from testbed.run.parts import build_parts, make_controller, noise_covariance, nominal_command
 from testbed.run.results import RunResult, RunSeries, RunSummary
 
 # What a planner may fail with numerically; anything else is a bug and propagates.
@@ -86,6 +87,9 @@ def run(scenario: Scenario, *, plant: Plant | None = None, estimator: Estimator 
         estimator = built.estimator if estimator is None else estimator
         planner = built.planner if planner is None else planner
         sensors = built.sensors if sensors is None else sensors
+        controller = built.controller
+    else:
+        controller = make_controller(scn, plant.G_B)
     J = scn.model_J_B
     I_w = scn.model_I_w
     I_ref, inertia_scale = spin_inertia_scale(I_w)
@@ -105,6 +109,7 @@ def run(scenario: Scenario, *, plant: Plant | None = None, estimator: Estimator 
         "drive_error": np.zeros(N), "planner_fallback": np.zeros(N, dtype=bool),
         "covariance_repaired": np.zeros(N + 1, dtype=bool),
         "nu_regressor": np.full((N + 1, n_w), np.nan), "H_N_hat": np.full((N + 1, 3), np.nan),
+        "pointing_error": np.full(N + 1, np.nan), "control_torque_B": np.full((N, 3), np.nan),
     }
     P_diag = None  # (N + 1, dim P) diagonals of P: trace_P and max_sigma come from them after the loop
     # The commanded change of the wheel rates since the last absorbed sample (what the flight
@@ -137,6 +142,8 @@ def run(scenario: Scenario, *, plant: Plant | None = None, estimator: Estimator 
             S["t"][k] = k * dt
             S["omega_BN_B"][k], S["nu"][k], S["theta_hat"][k] = state.omega_BN_B, state.nu, theta_hat
             S["q_BN"][k] = state.q_BN
+            if controller is not None:
+                S["pointing_error"][k] = pointing_error(state.q_BN, controller.reference(k * dt).q_RN)
             if estimates_H:
                 S["H_N_hat"][k] = estimator.H_N_
             if P is not None:
@@ -147,7 +154,13 @@ def run(scenario: Scenario, *, plant: Plant | None = None, estimator: Estimator 
             if k == N:
                 break
             t = k * dt
-            D = nominal(t)
+            if controller is None:
+                D = nominal(t)
+            elif last_valid is None:  # nothing measured yet: nothing to control on
+                D = np.zeros(n_w)
+            else:  # the controller's command in place of D (eq. 5), from what was measured
+                command = controller.command(t, last_valid.q_BN, last_valid.omega_BN_B, last_valid.nu, theta_hat)
+                D, S["control_torque_B"][k] = command.nu_dot, command.L_B
             # Plan from the estimator's own rates where it has them, else from the last sample that
             # arrived (the nominal rates before any did).
             nu_meas = last_valid.nu if last_valid is not None else np.zeros(n_w)

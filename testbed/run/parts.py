@@ -28,6 +28,7 @@ from testbed.config import Scenario
 from testbed.config.scenario import PLANTS, RATE_ESTIMATORS
 from testbed.config.spacecraft import SpacecraftConfig
 from testbed.config.validation import file_key
+from testbed.control import AttitudeController, HoldReference, MrpFeedback, SlewSequence, allocation_axes
 from testbed.geometry import axes_from_rows, theta_from_axes, unit_axes
 from testbed.physics.analytic_plant import AnalyticPlant
 from testbed.physics.mujoco_plant import MujocoPlant
@@ -120,6 +121,25 @@ def make_planner(scn: Scenario, R: np.ndarray) -> Planner:
     return planner
 
 
+def make_reference(scn: Scenario):
+    """The attitude reference of ``scn`` from its initial attitude (identity), slews on the control grid."""
+    r = scn.reference
+    if r.kind == "slews":
+        return SlewSequence(r.slews, r.slew_max_rate, r.slew_max_accel, r.slew_dwell, grid=scn.control_dt)
+    return HoldReference()
+
+
+def make_controller(scn: Scenario, G_true_B: np.ndarray) -> AttitudeController | None:
+    """The attitude controller of ``scn`` (None for ``[control] kind = "none"``: the nominal D(t)).
+    ``G_true_B`` (3, n) serves the allocation 'true' only (a reference, not a flight option)."""
+    c = scn.control
+    if c.kind == "none":
+        return None
+    G0 = axes_from_rows(scn.estimator.theta0)
+    return AttitudeController(make_reference(scn), MrpFeedback(c.K, c.P, c.Ki, c.integral_limit), scn.model_J_B,
+                              scn.model_I_w, allocation_axes(c.allocation, G0, G_true_B))
+
+
 MAX_PHYSICS_STEPS = 10**8  # duration / physics step: about 20 min of MuJoCo at 11.5 us per RK4 step
 
 
@@ -131,6 +151,7 @@ class Parts:
     sensors: Sensors
     estimator: Estimator
     planner: Planner
+    controller: AttitudeController | None = None
 
 
 def _noise_keys(scn: Scenario) -> str:
@@ -188,4 +209,4 @@ def build_parts(scn: Scenario) -> Parts:
                              f"{I_w / sc.wheel_viscous_friction:.3g} s, shorter than the {plant.engine} plant's "
                              f"{dt:g} s physics step: at most I_w / {dt:g} s = {I_w / dt:.3g} N m s/rad")
     return Parts(plant=plant, sensors=make_sensors(scn), estimator=make_estimator(scn, R),
-                 planner=make_planner(scn, R))
+                 planner=make_planner(scn, R), controller=make_controller(scn, plant.G_B))

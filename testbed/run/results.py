@@ -92,12 +92,15 @@ class RunSeries:
     (NaN at k = 0 and at dropouts); gram_eig (., n) [rad^2/s^2] eigenvalues of the true-rate
     Gram of the absorbed samples and info_min_eig (., n) the weakest information eigenvalue of
     each of its directions (:mod:`estimators.identifiability`), both ascending; H_N_hat (., 3)
-    [N m s] (NaN unless the estimator estimates H_N); covariance_repaired (.,) flags.
+    [N m s] (NaN unless the estimator estimates H_N); covariance_repaired (.,) flags;
+    pointing_error (.,) [rad] of the true attitude against the controller's reference (NaN
+    without a controller).
 
     Per command (N rows, the interval [t_k, t_k+1)): n (., n) [rad/s^2] the applied
     excitation; rho (.,) the planner's excitation weight (NaN for a planner without one);
     drive_error (.,) [rad/s^2] |achieved - commanded| mean wheel acceleration;
-    planner_fallback (.,) flags.
+    planner_fallback (.,) flags; control_torque_B (., 3) [N m] the torque the controller wanted on
+    the bus (NaN without a controller).
 
     theta_true (3n,): the truth's axes, as the engine has them.
     """
@@ -122,8 +125,10 @@ class RunSeries:
     h_error: np.ndarray
     gram_eig: np.ndarray
     info_min_eig: np.ndarray
+    pointing_error: np.ndarray
+    control_torque_B: np.ndarray
 
-    PER_COMMAND = ("n", "rho", "drive_error", "planner_fallback")
+    PER_COMMAND = ("n", "rho", "drive_error", "planner_fallback", "control_torque_B")
 
     def to_dict(self) -> dict[str, np.ndarray]:
         return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}

@@ -24,13 +24,12 @@ from Basilisk.fswAlgorithms import attTrackingError, mrpFeedback, rwMotorTorque 
 from Basilisk.simulation import reactionWheelStateEffector, simpleNav, spacecraft, svIntegrators  # noqa: E402
 from Basilisk.utilities import RigidBodyKinematics, SimulationBaseClass, simIncludeRW  # noqa: E402
 
-from testbed.config import REALIZABLE, SensorConfig  # noqa: E402
+from testbed.config import REALIZABLE  # noqa: E402
 from testbed.control import AttitudeController, HoldReference, MrpFeedback, SlewSequence  # noqa: E402
 from testbed.control.attitude import mrp_from_quat, pointing_error, quat_from_rotation_vector  # noqa: E402
-from testbed.control.flight import fly  # noqa: E402
+from testbed.control.flight import ExactSensors, fly  # noqa: E402
 from testbed.geometry import axes_from_theta, quat_to_dcm, theta_from_axes  # noqa: E402
 from testbed.physics.basilisk_plant import BasiliskPlant  # noqa: E402
-from testbed.physics.sensors import Sensors  # noqa: E402
 
 K, P, DT, PHYSICS_DT = 0.5, 10.0, 1.0, 0.01
 NANO = 1_000_000_000
@@ -109,8 +108,7 @@ def basilisk_flight(cfg, reference, duration):
 def project_flight(cfg, reference, duration):
     plant = BasiliskPlant(cfg, PHYSICS_DT)
     ctl = AttitudeController(reference, MrpFeedback(K, P), cfg.J_B_array, cfg.I_w, axes_from_theta)
-    quiet = Sensors(SensorConfig(sigma_gyro=0.0, sigma_wheel=1e-300), np.random.default_rng(0))
-    return fly(plant, quiet, ctl, theta_from_axes(plant.G_B), duration, DT, cfg.I_w).pointing_error
+    return fly(plant, ExactSensors(), ctl, theta_from_axes(plant.G_B), duration, DT, cfg.I_w).pointing_error
 
 
 @pytest.mark.parametrize("case", ["hold", "slew"])

@@ -4,17 +4,15 @@ settling time and overshoot of a small slew about each principal axis."""
 import numpy as np
 import pytest
 
-from testbed.config import PAPER, SensorConfig
+from testbed.config import PAPER
 from testbed.control import AttitudeController, HoldReference, MrpFeedback, linear_poles
 from testbed.control.attitude import quat_from_rotation_vector
-from testbed.control.flight import fly
+from testbed.control.flight import ExactSensors, fly
 from testbed.geometry import axes_from_theta, theta_from_axes
 from testbed.physics.mujoco_plant import MujocoPlant
-from testbed.physics.sensors import Sensors
 
 STEP = np.radians(0.1)  # [rad] the small slew: sigma = tan(phi / 4) within 1e-7 of phi / 4
 DT = 0.1  # [s] commands held this long: omega_n DT <= 0.03, so the hold costs under 2 % of the response
-NOISELESS = SensorConfig(sigma_gyro=0.0, sigma_wheel=1e-300)
 
 
 def linear_response(s1, s2, t):
@@ -41,7 +39,7 @@ def test_small_slew_matches_the_linear_poles(K, P, axis):
     plant = MujocoPlant(PAPER, 0.01)
     ctl = AttitudeController(HoldReference(quat_from_rotation_vector(phi)), MrpFeedback(K, P), J, PAPER.I_w,
                              axes_from_theta)
-    f = fly(plant, Sensors(NOISELESS, np.random.default_rng(0)), ctl, theta_from_axes(plant.G_B), duration, DT,
+    f = fly(plant, ExactSensors(), ctl, theta_from_axes(plant.G_B), duration, DT,
             PAPER.I_w)
     # Signed error about the slew axis: the sign flips where the unsigned error passes its minimum.
     err = f.pointing_error / STEP
