@@ -74,10 +74,13 @@ def run_specs(campaign: Campaign) -> list[RunSpec]:
 
 
 def _flatten(summary: dict) -> dict:
-    """Run-summary values as table columns: lists become ``name_1..name_n``."""
+    """Run-summary values as table columns: lists become ``name_1..name_n``, a section (dict)
+    ``name_key``."""
     out = {}
     for k, v in summary.items():
-        if isinstance(v, list):
+        if isinstance(v, dict):
+            out |= {f"{k}_{key}": x for key, x in v.items()}
+        elif isinstance(v, list):
             out |= {f"{k}_{i + 1}": x for i, x in enumerate(v)}
         else:
             out[k] = v

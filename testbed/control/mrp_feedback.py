@@ -22,6 +22,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from testbed.geometry import skew  # skew(a) @ b: a x b at a tenth of numpy.cross's cost on 3-vectors
+
 
 def linear_poles(J_B: np.ndarray, K: float, P: float) -> np.ndarray:
     """Poles (3, 2) [1/s] of the law linearised about rest, one row per principal axis of ``J_B``:
@@ -56,6 +58,6 @@ class MrpFeedback:
             self.int_sigma = np.clip(self.int_sigma + self.K * dt * sigma_BR, -self.integral_limit, self.integral_limit)
             z = self.int_sigma + J_B @ omega_BR_B
         L_r = self.K * sigma_BR + self.P * omega_BR_B + self.P * self.Ki * z
-        L_r = L_r - np.cross(omega_RN_B + self.Ki * z, H_B)
-        L_r = L_r + J_B @ (np.cross(omega_BN_B, omega_RN_B) - domega_RN_B)
+        L_r = L_r - skew(omega_RN_B + self.Ki * z) @ H_B
+        L_r = L_r + J_B @ (skew(omega_BN_B) @ omega_RN_B - domega_RN_B)
         return -L_r

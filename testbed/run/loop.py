@@ -38,6 +38,7 @@ from testbed.physics.plant import Plant, PlantInstability
 from testbed.physics.sensors import Sensors
 from testbed.planning import Planner, limit_excitation
 from testbed.control.attitude import pointing_error
+from testbed.run.control_summary import control_section
 from testbed.run.parts import build_parts, make_controller, noise_covariance, nominal_command
 from testbed.run.results import RunResult, RunSeries, RunSummary
 
@@ -211,7 +212,9 @@ def run(scenario: Scenario, *, plant: Plant | None = None, estimator: Estimator 
         h_error=np.einsum("kn,kni->ki", S["nu"] * I_w, theta_error.reshape(k_done, n_w, 3)),  # Y_1(nu_k) e_k (eq. 4)
         gram_eig=np.linalg.eigvalsh(gram),
         info_min_eig=weakest_information(gram, R, I_ref, 1.0 / scn.estimator.p0))
-    summary = _summarise(scn, plant, estimator, series, status, faults, H_N_true, wall0)
+    control = None if controller is None or status != "completed" else control_section(
+        scn, controller, series, theta_true, inertia_scale)
+    summary = _summarise(scn, plant, estimator, series, status, faults, H_N_true, wall0, control)
     result = RunResult(summary, series)
     if recorder is not None:
         recorder(result)
@@ -223,7 +226,7 @@ def _optional(x: float) -> float | None:
 
 
 def _summarise(scn: Scenario, plant: Plant, estimator: Estimator, S: RunSeries, status: str, faults: dict,
-               H_N_true: np.ndarray, wall0: float) -> RunSummary:
+               H_N_true: np.ndarray, wall0: float, control: dict | None) -> RunSummary:
     G_true = axes_from_theta(S.theta_true)
     # Unit-norm axes (|a_i| = 1): the most likely ones under the final covariance.
     P_end = estimator.P_
@@ -258,5 +261,6 @@ def _summarise(scn: Scenario, plant: Plant, estimator: Estimator, S: RunSeries, 
         **faults,
         theta_hat=[float(x) for x in S.theta_hat[-1]],
         theta_true=[float(x) for x in S.theta_true],
+        control=control,
         wall_s=time.perf_counter() - wall0,
     )

@@ -40,6 +40,8 @@ class RunSummary:
     max_drive_accel_err : largest |achieved - commanded| mean wheel acceleration of a command [rad/s^2]
     clipped_commands : commands the drive clipped (torque or speed limit)
     planner_fallbacks, covariance_repairs, dropouts, excitation_limited : faults handled (counts)
+    control : the attitude controller's section (testbed.run.control_summary: pointing, and the
+        payoff of the calibration; None without a controller)
     wall_s : wall-clock time of the run [s]
     """
 
@@ -73,6 +75,7 @@ class RunSummary:
     excitation_limited: int
     theta_hat: list
     theta_true: list
+    control: dict | None
     wall_s: float
 
     def to_dict(self) -> dict:

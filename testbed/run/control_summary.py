@@ -1,0 +1,47 @@
+"""The controlled run's section of the summary: its own pointing, and what its calibration buys.
+
+Pointing of the calibration run itself: RMS and peak over the run, and RMS over the hold samples
+(not slewing) of the first and the last :data:`HOLD_WINDOW_S` seconds, where the excitation's
+pointing cost shows at the calibration's start and end. The payoff
+(:func:`testbed.control.payoff.payoff`): :data:`~testbed.control.payoff.PAYOFF_SLEWS` flown after
+the run, allocated through theta_hat(0), the final theta_hat and the true axes.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from testbed.config import Scenario
+from testbed.control.controller import AttitudeController
+from testbed.control.payoff import ARCSEC, PAYOFF_SLEWS, payoff
+from testbed.geometry import axes_from_rows, theta_from_axes
+from testbed.physics.sensors import Sensors
+from testbed.run.parts import make_plant
+from testbed.run.results import RunSeries
+
+HOLD_WINDOW_S = 500.0  # [s] the start and end windows of the hold pointing
+ALLOCATIONS_FLOWN = ("initial", "final", "true")
+
+
+def _rms(x: np.ndarray) -> float | None:
+    return float(np.sqrt(np.mean(x**2))) if x.size else None
+
+
+def control_section(scn: Scenario, controller: AttitudeController, S: RunSeries, theta_true: np.ndarray,
+                    inertia_scale) -> dict:
+    """Flat ``{name: number}`` (names carry units; payoff entries ``payoff_<allocation>_<metric>``)."""
+    pe = S.pointing_error * ARCSEC
+    holding = np.array([not controller.reference(t).slewing for t in S.t])
+    start, end = S.t <= HOLD_WINDOW_S, S.t >= S.t[-1] - HOLD_WINDOW_S
+    out = {"pointing_rms_arcsec": _rms(pe), "pointing_peak_arcsec": float(pe.max()),
+           "hold_pointing_rms_start_arcsec": _rms(pe[holding & start]),
+           "hold_pointing_rms_end_arcsec": _rms(pe[holding & end])}
+    c, r = scn.control, scn.reference
+    thetas = dict(zip(ALLOCATIONS_FLOWN, (theta_from_axes(axes_from_rows(scn.estimator.theta0)), S.theta_hat[-1],
+                                          theta_true)))
+    flown = payoff(lambda: make_plant(scn), lambda: Sensors(scn.sensors, np.random.default_rng(scn.seed)), thetas,
+                   (c.K, c.P, c.Ki, c.integral_limit), scn.model_J_B, scn.model_I_w, scn.control_dt, PAYOFF_SLEWS,
+                   r.slew_max_rate, r.slew_max_accel, r.slew_dwell, inertia_scale)
+    for name, metrics in flown.items():
+        out |= {f"payoff_{name}_{k}": v for k, v in metrics.items()}
+    return out
