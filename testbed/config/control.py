@@ -10,7 +10,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from testbed.config.validation import file_key, is_numeric, number_text, require_choice, require_in_range, shown
+from testbed.config.validation import (file_key, is_numeric, number_text, require_bool, require_choice, require_in_range,
+                                       shown)
 
 CONTROLLERS = ("none", "mrp-pd")
 #: Axes the torque is allocated with: theta_hat(t) live, theta_hat(0) frozen, the true axes (reference only).
@@ -29,6 +30,7 @@ class ControlConfig:
     integral_limit : [N m s] bound on each component of K int sigma dt
     allocation : 'estimate' (theta_hat, live), 'initial' (theta_hat(0), frozen) or 'true'
         (the true axes: a reference, not a flight option)
+    payoff : fly the payoff slews after the run (testbed.control.payoff; about ten seconds)
     """
 
     kind: str = "none"
@@ -37,9 +39,11 @@ class ControlConfig:
     Ki: float = 0.0
     integral_limit: float = 1.0
     allocation: str = "estimate"
+    payoff: bool = True
 
     def __post_init__(self) -> None:
         require_choice(self.kind, "control.kind", CONTROLLERS)
+        require_bool(self.payoff, "control.payoff")
         for name in ("K", "P", "Ki", "integral_limit"):
             require_in_range(getattr(self, name), f"control.{name}")
         require_choice(self.allocation, "control.allocation", ALLOCATIONS)

@@ -37,6 +37,8 @@ def control_section(scn: Scenario, controller: AttitudeController, S: RunSeries,
            "hold_pointing_rms_start_arcsec": _rms(pe[holding & start]),
            "hold_pointing_rms_end_arcsec": _rms(pe[holding & end])}
     c, r = scn.control, scn.reference
+    if not c.payoff:
+        return out
     thetas = dict(zip(ALLOCATIONS_FLOWN, (theta_from_axes(axes_from_rows(scn.estimator.theta0)), S.theta_hat[-1],
                                           theta_true)))
     flown = payoff(lambda: make_plant(scn), lambda: Sensors(scn.sensors, np.random.default_rng(scn.seed)), thetas,
