@@ -24,6 +24,7 @@ import numpy as np
 from matplotlib.figure import Figure  # no pyplot: no backend to choose, nothing global to change
 from matplotlib.lines import Line2D
 
+from testbed.analysis.payoff_figure import payoff_figure
 from testbed.outputs import write_bytes_atomic
 from testbed.recording.streams import PALETTE, XYZ_COLORS, index_colors, wheel_colors
 from testbed.recording.write import COMPARED, compare_name, run_labels
@@ -69,6 +70,8 @@ QUANTITIES = (
              log=True),
     Quantity("max_sigma", "estimate/max_sigma", "largest standard deviation of P", r"max 1$\sigma$ of $P$ [-]",
              "scalar", r"\sigma_\max", log=True),
+    Quantity("pointing_error", "control/pointing_error_arcsec", "pointing error against the reference",
+             "pointing error [arcsec]", "scalar", r"\phi"),
     Quantity("gram_eig", "estimate/gram_eig", "wheel-rate Gram eigenvalues (0: a direction never visited)",
              r"eig $\sum \nu\nu^T$ [rad$^2$/s$^2$]", "index", "g", log=True),
 )
@@ -175,6 +178,9 @@ def run_figures(rec) -> dict[str, Figure]:
             _plot(ax, t_s, column, step=q.step, color=color, ls=style, label=label)
         figs[q.name] = _finish(fig, [ax], _run_title(rec, q.title, q.name), q.ylabel, q.log)
     figs["axes"] = _axes_figure([rec], ["run"])
+    payoff = payoff_figure(rec.summary, _run_title(rec, "what the calibration buys (payoff slews)"))
+    if payoff is not None:
+        figs["payoff"] = payoff
     return figs
 
 

@@ -50,7 +50,9 @@ def run_blueprint(logged: set[str]):
                  views(("telemetry/omega_BN_B", "bus rate ω_BN_B [rad/s]")),
                  views(("excitation/n", "excitation n [rad/s²]"), ("excitation/n_norm", "|n| [rad/s²]"),
                        ("excitation/rho", "RH weight ρ")))
-    details = row(views(("estimate/theta_error", "θ̂ − θ components")),
+    details = row(views(("control/pointing_error_arcsec", "pointing error [arcsec]"),
+                        ("control/torque_B", "control torque L_B [N m]")),
+                  views(("estimate/theta_error", "θ̂ − θ components")),
                   views(("estimate/h_error", "momentum estimate error ĥ − h [N m s]")),
                   views(("telemetry/H_N", "total momentum H_N [N m s]")),
                   views(("estimate/gram_eig", "wheel-rate Gram eigenvalues [rad²/s²]"),

@@ -21,7 +21,9 @@ def run_document(result, scn, command: str) -> str:
         f"# {s.scenario}: seed {s.seed}, {s.plant} plant", "", escape(scn.description), "",
         f"Status: {status}; {s.completed_s:g} s of {s.duration_s:g} s simulated.", "",
         "## Reproduce", "", "```sh", command, "```", "", f"git revision: {git_revision()}", "",
-        "## Final summary", "", table(["quantity", "value"], [[k, fmt(v)] for k, v in s.to_dict().items()]), "",
+        "## Final summary", "", table(["quantity", "value"], [[k, fmt(v)] for k, v in s.to_dict().items()
+                                                           if k != "control"]), "",
+        *control_lines(s.control),
         "## What the views show", "",
         "- 3D: the bus box turns with the true attitude q_BN; green arrows are the true spin axes, orange ones "
         "the estimate θ̂ (they move as it converges); blue is the wheel momentum h, purple the bus momentum J ω, "
@@ -35,6 +37,23 @@ def run_document(result, scn, command: str) -> str:
         *sections,
         "## Package versions", "", versions_table(),
     ])
+
+
+def control_lines(control: dict | None) -> list[str]:
+    """The controller's section of a run document: the run's pointing, and the payoff table
+    (one row per allocation flown) where it was flown."""
+    if control is None:
+        return []
+    own = [[k, fmt(v)] for k, v in control.items() if not k.startswith("payoff_")]
+    lines = ["## Attitude control", "", table(["quantity", "value"], own), ""]
+    flown = [k[len("payoff_"):].split("_", 1) for k in control if k.startswith("payoff_")]
+    allocations = list(dict.fromkeys(a for a, _ in flown))
+    if allocations:
+        metrics = list(dict.fromkeys(m for _, m in flown))
+        lines += ["### What the calibration buys (payoff slews, allocated through each set of axes)", "",
+                  table(["metric", *allocations], [[m, *(fmt(control[f"payoff_{a}_{m}"]) for a in allocations)]
+                                                   for m in metrics]), ""]
+    return lines
 
 
 def plain(x):

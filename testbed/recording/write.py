@@ -82,6 +82,7 @@ import numpy as np
 import rerun as rr
 from scipy.spatial.transform import Rotation
 
+from testbed.control.payoff import ARCSEC
 from testbed.outputs import check_not_input, write_bytes_atomic
 from testbed.recording.blueprints import compare_blueprint, crosscheck_blueprint, run_blueprint
 from testbed.recording.documents import compare_document, crosscheck_document, plain, run_document
@@ -146,11 +147,13 @@ def run_recording_bytes(result, scn, command: str) -> bytes:
         ("estimate/h_error", t_s, S.h_error, ["x", "y", "z"], XYZ_COLORS, False),
         ("estimate/gram_eig", t_s, S.gram_eig, [f"g{i + 1}" for i in range(n_w)], index_colors(n_w), False),
         ("estimate/info_min_eig", t_s, S.info_min_eig, [f"λ{i + 1}" for i in range(n_w)], index_colors(n_w), False),
+        ("control/pointing_error_arcsec", t_s, S.pointing_error * ARCSEC, ["pointing error"], None, False),
+        ("control/torque_B", t_cmd_s, S.control_torque_B, ["L_x", "L_y", "L_z"], XYZ_COLORS, True),
         ("health/drive_accel_error", t_cmd_s, S.drive_error, ["|ν̇ achieved − commanded|"], None, True),
         ("health/planner_fallback", t_cmd_s, S.planner_fallback.astype(float), ["n = 0 fallback"], None, True),
         ("health/covariance_repaired", t_s, S.covariance_repaired.astype(float), ["P repaired"], None, True),
     ]
-    # Leave out what the run does not have (no covariance, no rho, no command yet).
+    # Leave out what the run does not have (no covariance, no rho, no controller, no command yet).
     plots = [p for p in plots if len(p[1]) and np.isfinite(p[2]).any()]
     logged = {p[0] for p in plots}
 

@@ -163,4 +163,11 @@ def summary_lines(s: dict) -> list[str]:
         lines.append(f"  final trace P, max 1-sigma    {s['trace_P']:.3g}, {s['max_sigma']:.3g}")
     if s.get("theta_nees") is not None:
         lines.append(f"  final NEES of theta           {s['theta_nees']:.3g} ({len(s['theta_hat'])} parameters)")
+    c = s.get("control")
+    if c:
+        lines.append(f"  pointing RMS, peak [arcsec]   {c['pointing_rms_arcsec']:.4g}, {c['pointing_peak_arcsec']:.4g}")
+        for name in ("initial", "final", "true"):
+            if f"payoff_{name}_allocation_error_rms" in c:
+                lines.append(f"  payoff, {name + ' axes:':14s}allocation error RMS {100 * c[f'payoff_{name}_allocation_error_rms']:.3g} %,"
+                             f" slew pointing RMS {c[f'payoff_{name}_slew_pointing_rms_arcsec']:.4g} arcsec")
     return lines
