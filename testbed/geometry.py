@@ -117,7 +117,8 @@ def nullspace_projector(G_B: np.ndarray, inertia_scale: float | np.ndarray = 1.0
 
 
 def _cross(a, b) -> tuple[float, float, float]:
-    """``a x b`` of two 3-sequences of floats, in scalar arithmetic (numpy.cross costs ~15 us a call)."""
+    """``a x b`` of two 3-sequences of floats, in scalar arithmetic (far cheaper than numpy.cross on
+    3-vectors: docs/performance.md)."""
     return a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]
 
 
@@ -217,6 +218,17 @@ def quat_to_dcm(q: np.ndarray) -> np.ndarray:
         [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
         [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
     ])
+
+
+def quats_to_dcm(q: np.ndarray) -> np.ndarray:
+    """:func:`quat_to_dcm` of each row of ``q`` (k, 4) wxyz: (k, 3, 3), the same arithmetic
+    element by element (so the same bits), without a Python loop over the rows."""
+    w, x, y, z = np.asarray(q, dtype=float).T
+    return np.stack([
+        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], axis=-1),
+        np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], axis=-1),
+        np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], axis=-1),
+    ], axis=-2)
 
 
 def quat_angle(q1: np.ndarray, q2: np.ndarray) -> float:

@@ -1,8 +1,12 @@
 """Constants and helpers shared by the tests: the paper's numbers, injectable faulty parts."""
 
+from pathlib import Path
+
 import numpy as np
 
 from estimators.measurement import measurement_covariance
+
+MODELS_DIR = Path(__file__).resolve().parents[1] / "models"  # the presets' MJCF, `testbed export-model`
 
 I_W = 1e-3  # wheel spin inertia [kg m^2]
 J_PAPER = np.diag([10.0, 20.0, 60.0])  # [kg m^2]
@@ -98,3 +102,8 @@ def toml_document(base: str, overrides: dict) -> str:
         lines.append(f"[{table}]")
         lines += [f"{k} = {toml_value(v)}" for (t, k), v in overrides.items() if t == table]
     return "\n".join(lines) + "\n"
+
+
+def scenario_start(scn) -> dict:
+    """The initial state of scenario ``scn`` as a cross-check start (testbed.run.crosscheck.STARTS)."""
+    return {"omega_BN_B": list(scn.omega0_BN_B), "nu": None if scn.nu0 is None else list(scn.nu0)}

@@ -10,10 +10,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from testbed.config.kinds import KINDS
 from testbed.config.validation import (file_key, is_numeric, number_text, require_bool, require_choice, require_in_range,
                                        shown)
 
-CONTROLLERS = ("none", "mrp-pd")
 #: Axes the torque is allocated with: theta_hat(t) live, theta_hat(0) frozen, the true axes (reference only).
 ALLOCATIONS = ("estimate", "initial", "true")
 REFERENCES = ("hold", "slews", "nadir")
@@ -42,7 +42,7 @@ class ControlConfig:
     payoff: bool = True
 
     def __post_init__(self) -> None:
-        require_choice(self.kind, "control.kind", CONTROLLERS)
+        KINDS["controller"].require(self.kind)
         require_bool(self.payoff, "control.payoff")
         for name in ("K", "P", "Ki", "integral_limit"):
             require_in_range(getattr(self, name), f"control.{name}")

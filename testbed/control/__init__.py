@@ -8,9 +8,9 @@ that joins them in the loop (beside the planners: both command the wheels).
 """
 
 from testbed.control.allocation import allocate, allocation_error, torque_map
-from testbed.control.controller import ALLOCATIONS, AttitudeController, ControlCommand, allocation_axes
+from testbed.control.controller import AttitudeController, ControlCommand, OpenLoop, allocation_axes
 from testbed.control.mrp_feedback import MrpFeedback, linear_poles
 from testbed.control.reference import HoldReference, ReferenceState, SlewSequence
 
-__all__ = ["ALLOCATIONS", "AttitudeController", "ControlCommand", "HoldReference", "MrpFeedback", "ReferenceState",
+__all__ = ["AttitudeController", "ControlCommand", "HoldReference", "MrpFeedback", "OpenLoop", "ReferenceState",
            "SlewSequence", "allocate", "allocation_axes", "allocation_error", "linear_poles", "torque_map"]

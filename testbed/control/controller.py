@@ -1,8 +1,10 @@
-"""The attitude controller in the loop: reference, MRP feedback and torque allocation.
+"""What commands the wheels beside the excitation: the controller part of a run.
 
-It sees only what the flight computer has: the measured attitude and rates and the current
-estimate of the axes; the allocation's axes are chosen by :data:`ALLOCATIONS`. Its command
-replaces the nominal ``D(t)`` of eq. (5): ``nu_dot = u(t) - Gamma(theta_hat) n(t)``.
+:class:`OpenLoop` is the paper's nominal ``D(t)``, blind to the measurements. The
+:class:`AttitudeController` (reference, MRP feedback, torque allocation) sees only what the
+flight computer has: the measured attitude and rates and the current estimate of the axes; the
+allocation's axes are chosen by :data:`ALLOCATIONS`. Either's ``wheel_command`` is the ``D`` of
+eq. (5): ``nu_dot = D - Gamma(theta_hat) n(t)``.
 """
 
 from __future__ import annotations
@@ -14,12 +16,11 @@ import numpy as np
 
 from testbed.control.allocation import allocate, spin_jacobian
 from testbed.control.attitude import tracking_error
+from testbed.config.control import ALLOCATIONS
 from testbed.control.mrp_feedback import MrpFeedback
 from testbed.geometry import axes_from_theta
+from testbed.physics.sensors import Measurement
 
-#: Which axes the torque is allocated with: the live estimate theta_hat(t), the initial estimate
-#: theta_hat(0) frozen, or the true axes (a reference the flight computer cannot have).
-ALLOCATIONS = ("estimate", "initial", "true")
 
 
 @dataclass(frozen=True)
@@ -30,6 +31,21 @@ class ControlCommand:
     nu_dot: np.ndarray
     L_B: np.ndarray
     sigma_BR: np.ndarray
+
+
+class OpenLoop:
+    """The nominal command ``D(t)`` (n,) [rad/s^2] (the paper's Section 4), whatever is measured."""
+
+    reference = None  # nothing to point at
+
+    def __init__(self, nominal: Callable[[float], np.ndarray]):
+        self.nominal = nominal
+
+    def reset(self) -> None:
+        pass
+
+    def wheel_command(self, t: float, meas: Measurement | None, theta_hat: np.ndarray) -> np.ndarray:
+        return self.nominal(t)
 
 
 def allocation_axes(allocation: str, G0_B: np.ndarray, G_true_B: np.ndarray) -> Callable[[np.ndarray], np.ndarray]:
@@ -59,6 +75,16 @@ class AttitudeController:
     def reset(self) -> None:
         self.law.reset()
         self._t_last = None
+        self.last_L_B = np.full(3, np.nan)  # [N m] the torque of the last wheel command
+
+    def wheel_command(self, t: float, meas: Measurement | None, theta_hat: np.ndarray) -> np.ndarray:
+        """:meth:`command`'s allocation from the last measurement that arrived (``meas``); nothing
+        commanded before any did."""
+        if meas is None:
+            return np.zeros(theta_hat.size // 3)
+        command = self.command(t, meas.q_BN, meas.omega_BN_B, meas.nu, theta_hat)
+        self.last_L_B = command.L_B
+        return command.nu_dot
 
     def command(self, t: float, q_BN: np.ndarray, omega_BN_B: np.ndarray, nu: np.ndarray,
                 theta_hat: np.ndarray) -> ControlCommand:

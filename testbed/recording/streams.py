@@ -1,12 +1,14 @@
-"""Rerun recording streams as the testbed writes them: the timelines, the ``testbed``
+"""Rerun recording streams as the testbed writes them: the timeline, the ``testbed``
 property that ``testbed info`` reads, colours, and scalar columns with their legend.
 
-Every sample sits on two timelines: ``sim_time`` (a duration, exact, what the readers use)
-and ``sim_seconds`` (a sequence of whole seconds, the nearest second). The viewer writes
-durations as "+1h 23m 20s" and sequences as plain numbers ("#5 000"); the blueprints open
-on ``sim_seconds`` because users read a run's time in seconds. With the default control
-step of 1 s the two carry the same instants; with a shorter step several samples share
-a second on ``sim_seconds``, and ``sim_time`` resolves them.
+Every sample sits on one timeline, ``sim_time``: a duration of simulated time (seconds in
+the API, exact nanoseconds in the file), the timeline the readers use and the viewer opens
+on. A sequence timeline would read as counts ("#100") in the viewer, not as seconds.
+
+The blueprint is sent active as well as default: served to the web viewer (``rerun
+FILE.rrd --serve-web``, what ``testbed view --web`` runs), a blueprint sent only as the
+default is not applied and the viewer builds its own layout; sent active, the recording's
+views open as stored, in the web viewer, the desktop viewer and a user's own ``rerun FILE.rrd``.
 """
 
 from __future__ import annotations
@@ -19,7 +21,6 @@ import rerun as rr
 from testbed.outputs import strict_json
 
 TIMELINE = "sim_time"  # duration [ns in the file, s in the API]
-SECONDS_TIMELINE = "sim_seconds"  # sequence: the nearest whole second
 APP_RUN, APP_CROSSCHECK, APP_COMPARE = "testbed-run", "testbed-crosscheck", "testbed-compare"
 PROPERTY = "testbed"  # the recording property that holds kind, summary and command
 MOMENTUM_DISPLAY_M_PER_NMS = 5.0  # 0.2 N m s (a wheel at 200 rad/s) draws 1 m long
@@ -51,18 +52,28 @@ def axis_component_colors(n: int) -> list[tuple]:
     return [tuple(round(c * f) for c in color) for color in wheel_colors(n) for f in COMPONENT_SHADES]
 
 
+def readable_scale(values, unit: str) -> tuple[float, str]:
+    """``(factor, label)`` that write ``values`` in ``unit`` as ``values / factor`` in "[1e-15 N m s]":
+    the power of 1000 that puts the largest magnitude in [1, 1000), so that the viewer's tick
+    labels read as numbers ("120"), not as "0.000 000 000 000 1". Factor 1 for all-zero or
+    non-finite values."""
+    v = np.abs(np.asarray(values, dtype=float))
+    peak = v[np.isfinite(v)].max(initial=0.0)
+    exponent = 0 if peak == 0 else 3 * int(np.floor(np.log10(peak) / 3))
+    return 10.0 ** exponent, unit if exponent == 0 else f"1e{exponent} {unit}"
+
+
 def time_columns(t_s) -> list:
-    """The index columns of samples at ``t_s`` (T,) [s]: ``sim_time`` and ``sim_seconds``."""
-    t_s = np.asarray(t_s, dtype=float)
-    return [rr.TimeColumn(TIMELINE, duration=t_s), rr.TimeColumn(SECONDS_TIMELINE, sequence=np.rint(t_s).astype(np.int64))]
+    """The index column of samples at ``t_s`` (T,) [s] on ``sim_time``."""
+    return [rr.TimeColumn(TIMELINE, duration=np.asarray(t_s, dtype=float))]
 
 
 def open_stream(application_id: str, name: str, blueprint, *, kind: str, summary, command: str, extra=None):
-    """A recording stream into memory with the blueprint (as the default) and the ``testbed``
-    property; :func:`close_stream` returns its bytes for an atomic write."""
+    """A recording stream into memory with the blueprint (active and default, see the module
+    docstring) and the ``testbed`` property; :func:`close_stream` returns its bytes for an atomic write."""
     rec = rr.RecordingStream(application_id, recording_id=f"{kind}-{uuid.uuid4().hex}")
     stream = rec.binary_stream()
-    rec.send_blueprint(blueprint, make_active=False, make_default=True)
+    rec.send_blueprint(blueprint, make_active=True, make_default=True)
     rec.send_recording_name(name)
     fields = {"kind": kind, "summary_json": strict_json(summary), "command": command}
     fields.update({f"{k}_json": strict_json(v) for k, v in (extra or {}).items()})

@@ -15,8 +15,7 @@ from testbed.config import Scenario
 from testbed.control.controller import AttitudeController
 from testbed.control.payoff import ARCSEC, PAYOFF_SLEWS, payoff
 from testbed.geometry import axes_from_rows, theta_from_axes
-from testbed.physics.sensors import Sensors
-from testbed.run.parts import make_plant
+from testbed.run.parts import make_plant, make_sensors
 from testbed.run.results import RunSeries
 
 HOLD_WINDOW_S = 500.0  # [s] the start and end windows of the hold pointing
@@ -27,8 +26,7 @@ def _rms(x: np.ndarray) -> float | None:
     return float(np.sqrt(np.mean(x**2))) if x.size else None
 
 
-def control_section(scn: Scenario, controller: AttitudeController, S: RunSeries, theta_true: np.ndarray,
-                    inertia_scale) -> dict:
+def control_section(scn: Scenario, controller: AttitudeController, S: RunSeries, inertia_scale) -> dict:
     """Flat ``{name: number}`` (names carry units; payoff entries ``payoff_<allocation>_<metric>``)."""
     pe = S.pointing_error * ARCSEC
     holding = np.array([not controller.reference(t).slewing for t in S.t])
@@ -36,14 +34,18 @@ def control_section(scn: Scenario, controller: AttitudeController, S: RunSeries,
     out = {"pointing_rms_arcsec": _rms(pe), "pointing_peak_arcsec": float(pe.max()),
            "hold_pointing_rms_start_arcsec": _rms(pe[holding & start]),
            "hold_pointing_rms_end_arcsec": _rms(pe[holding & end])}
+    c = scn.control
+    if c.payoff:
+        out |= _payoff(scn, S, inertia_scale)
+    return {k: None if v is None or not np.isfinite(v) else v for k, v in out.items()}  # NaN: does not apply
+
+
+def _payoff(scn: Scenario, S: RunSeries, inertia_scale) -> dict:
+    """The payoff flights' numbers, ``payoff_<allocation>_<metric>``."""
     c, r = scn.control, scn.reference
-    if not c.payoff:
-        return out
     thetas = dict(zip(ALLOCATIONS_FLOWN, (theta_from_axes(axes_from_rows(scn.estimator.theta0)), S.theta_hat[-1],
-                                          theta_true)))
-    flown = payoff(lambda: make_plant(scn), lambda: Sensors(scn.sensors, np.random.default_rng(scn.seed)), thetas,
+                                          S.theta_true)))
+    flown = payoff(lambda: make_plant(scn), lambda: make_sensors(scn), thetas,
                    (c.K, c.P, c.Ki, c.integral_limit), scn.model_J_B, scn.model_I_w, scn.control_dt, PAYOFF_SLEWS,
                    r.slew_max_rate, r.slew_max_accel, r.slew_dwell, inertia_scale)
-    for name, metrics in flown.items():
-        out |= {f"payoff_{name}_{k}": v for k, v in metrics.items()}
-    return out
+    return {f"payoff_{name}_{k}": v for name, metrics in flown.items() for k, v in metrics.items()}

@@ -95,15 +95,19 @@ class RunSeries:
     (NaN at k = 0 and at dropouts); gram_eig (., n) [rad^2/s^2] eigenvalues of the true-rate
     Gram of the absorbed samples and info_min_eig (., n) the weakest information eigenvalue of
     each of its directions (:mod:`estimators.identifiability`), both ascending; H_N_hat (., 3)
-    [N m s] (NaN unless the estimator estimates H_N); covariance_repaired (.,) flags;
-    pointing_error (.,) [rad] of the true attitude against the controller's reference (NaN
-    without a controller).
+    [N m s] (NaN unless the estimator estimates H_N); covariance_repaired (.,) flags. What the
+    flight computer saw (the sensor telemetry, ``testbed export``): omega_meas_B (., 3)
+    [rad/s], nu_meas (., n) [rad/s] and q_meas_BN (., 4) wxyz, the measurements; sample_lost
+    (.,) flags of the samples that did not arrive (their measurements NaN).
 
     Per command (N rows, the interval [t_k, t_k+1)): n (., n) [rad/s^2] the applied
     excitation; rho (.,) the planner's excitation weight (NaN for a planner without one);
     drive_error (.,) [rad/s^2] |achieved - commanded| mean wheel acceleration;
-    planner_fallback (.,) flags; control_torque_B (., 3) [N m] the torque the controller wanted on
-    the bus (NaN without a controller).
+    planner_fallback (.,) flags; nu_dot_cmd (., n) [rad/s^2] the commanded relative wheel
+    accelerations ``D - Gamma n`` (eq. 5, D the controller's command where one flies);
+    control_torque_B (., 3) [N m] the torque the controller wanted on the bus (NaN without one).
+    Per sample also pointing_error (.,) [rad], of the true attitude against the controller's
+    reference (NaN without one).
 
     theta_true (3n,): the truth's axes, as the engine has them.
     """
@@ -118,23 +122,86 @@ class RunSeries:
     nu_regressor: np.ndarray
     H_N_hat: np.ndarray
     covariance_repaired: np.ndarray
+    omega_meas_B: np.ndarray
+    nu_meas: np.ndarray
+    q_meas_BN: np.ndarray
+    sample_lost: np.ndarray
     n: np.ndarray
     rho: np.ndarray
     drive_error: np.ndarray
     planner_fallback: np.ndarray
+    nu_dot_cmd: np.ndarray
+    pointing_error: np.ndarray
+    control_torque_B: np.ndarray
     theta_true: np.ndarray
     theta_error: np.ndarray
     axis_error_deg: np.ndarray
     h_error: np.ndarray
     gram_eig: np.ndarray
     info_min_eig: np.ndarray
-    pointing_error: np.ndarray
-    control_torque_B: np.ndarray
 
-    PER_COMMAND = ("n", "rho", "drive_error", "planner_fallback", "control_torque_B")
+    PER_COMMAND = ("n", "rho", "drive_error", "planner_fallback", "nu_dot_cmd", "control_torque_B")
 
     def to_dict(self) -> dict[str, np.ndarray]:
         return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+
+
+@dataclass
+class SeriesBuffer:
+    """The series of a run while it runs: rows preallocated for the whole run, filled in place.
+
+    Fields as :class:`RunSeries` (N + 1 rows per sample, N per command), and ``P_diag``
+    (N + 1, dim P): the diagonal of P at each sample, allocated at the first sample that has
+    a covariance (trace_P and max_sigma come from it when the run finishes).
+    """
+
+    t: np.ndarray
+    omega_BN_B: np.ndarray
+    nu: np.ndarray
+    q_BN: np.ndarray
+    theta_hat: np.ndarray
+    nu_regressor: np.ndarray
+    H_N_hat: np.ndarray
+    covariance_repaired: np.ndarray
+    omega_meas_B: np.ndarray
+    nu_meas: np.ndarray
+    q_meas_BN: np.ndarray
+    sample_lost: np.ndarray
+    n: np.ndarray
+    rho: np.ndarray
+    drive_error: np.ndarray
+    planner_fallback: np.ndarray
+    nu_dot_cmd: np.ndarray
+    pointing_error: np.ndarray
+    control_torque_B: np.ndarray
+    P_diag: np.ndarray | None = None
+
+    @classmethod
+    def allocate(cls, N: int, n_wheels: int) -> "SeriesBuffer":
+        """Rows for the N + 1 samples and N commands of a run of ``n_wheels`` wheels."""
+        return cls(t=np.empty(N + 1), omega_BN_B=np.empty((N + 1, 3)), nu=np.empty((N + 1, n_wheels)),
+                   q_BN=np.empty((N + 1, 4)), theta_hat=np.empty((N + 1, 3 * n_wheels)),
+                   nu_regressor=np.full((N + 1, n_wheels), np.nan), H_N_hat=np.full((N + 1, 3), np.nan),
+                   covariance_repaired=np.zeros(N + 1, dtype=bool), omega_meas_B=np.full((N + 1, 3), np.nan),
+                   nu_meas=np.full((N + 1, n_wheels), np.nan), q_meas_BN=np.full((N + 1, 4), np.nan),
+                   sample_lost=np.zeros(N + 1, dtype=bool), n=np.zeros((N, n_wheels)), rho=np.full(N, np.nan),
+                   drive_error=np.zeros(N), planner_fallback=np.zeros(N, dtype=bool),
+                   nu_dot_cmd=np.zeros((N, n_wheels)), pointing_error=np.full(N + 1, np.nan),
+                   control_torque_B=np.full((N, 3), np.nan))
+
+    def record_covariance(self, k: int, P: np.ndarray) -> None:
+        """The diagonal of P (dim P, dim P) at sample ``k``."""
+        if self.P_diag is None:
+            self.P_diag = np.full((self.t.size, P.shape[0]), np.nan)
+        self.P_diag[k] = P.diagonal()
+
+    def finish(self, k_done: int) -> dict[str, np.ndarray]:
+        """What was completed: samples 0..k_done-1 and the commands between them, with trace_P and
+        max_sigma (NaN without a covariance), keyed as :class:`RunSeries`."""
+        P_diag = np.full((self.t.size, 1), np.nan) if self.P_diag is None else self.P_diag
+        rows = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name != "P_diag"}
+        rows.update(trace_P=P_diag.sum(axis=1), max_sigma=np.sqrt(P_diag.max(axis=1)))
+        return {key: a[: max(k_done - 1, 0) if key in RunSeries.PER_COMMAND else k_done] for key, a in rows.items()}
 
 
 @dataclass(frozen=True)
@@ -168,6 +235,7 @@ def summary_lines(s: dict) -> list[str]:
         lines.append(f"  pointing RMS, peak [arcsec]   {c['pointing_rms_arcsec']:.4g}, {c['pointing_peak_arcsec']:.4g}")
         for name in ("initial", "final", "true"):
             if f"payoff_{name}_allocation_error_rms" in c:
-                lines.append(f"  payoff, {name + ' axes:':14s}allocation error RMS {100 * c[f'payoff_{name}_allocation_error_rms']:.3g} %,"
-                             f" slew pointing RMS {c[f'payoff_{name}_slew_pointing_rms_arcsec']:.4g} arcsec")
+                lines.append(f"  payoff, {name + ' axes:':14s}allocation error RMS "
+                             f"{100 * c[f'payoff_{name}_allocation_error_rms']:.3g} %, slew pointing RMS "
+                             f"{c[f'payoff_{name}_slew_pointing_rms_arcsec']:.4g} arcsec")
     return lines
