@@ -173,16 +173,18 @@ def _check_inputs(log, kind: str, where: str) -> list[str]:
     if not momentum and h.H_N is None:
         raise ValueError(f"{where}: the header has no H_N (the total momentum), which --estimator {kind} needs for "
                          "y = C(q)^T H_N - J omega (eq. 8); add it, or use --estimator rls-unknown-H")
-    needs_attitude = momentum or bool(np.any(h.H_N))
-    if needs_attitude and not layout.has_attitude:
-        raise ValueError(f"{where} has no attitude (q_BN_w .. q_BN_z), which {'--estimator rls-unknown-H' if momentum else f'its nonzero H_N'} "
-                         "needs (the momentum is known in N, the rates are measured in B)")
+    if (momentum or np.any(h.H_N)) and not layout.has_attitude:
+        who = "--estimator rls-unknown-H" if momentum else "its nonzero H_N"
+        raise ValueError(f"{where} has no attitude (q_BN_w .. q_BN_z), which {who} needs (the momentum is in N, "
+                         "the rates are measured in B)")
     if kind in RATE_ESTIMATORS:
         notes.append("the commanded accelerations of the log drive the wheel-rate estimate")
     elif not layout.has_commands:
         notes.append(f"the log has no commanded accelerations; {kind} does not use them")
     if momentum:
         notes.append("the total momentum is estimated (the header's H_N, if any, is not used)")
+    if kind not in RATE_ESTIMATORS:
+        notes.append("g true below: the Gram of the measured rates less k sigma_wheel^2 I (a log has no true rates)")
     return notes
 
 
@@ -252,17 +254,17 @@ def identify_log_file(log, *, estimator: str | None = None, truth=None, out=None
         command = shell_command(["identify", str(path), "--estimator", kind, "--out", str(rrd),
                                  *(["--truth", str(truth)] if truth is not None else [])])
     est, R = build_estimator(kind, h)
-    every = max(1, (lg.n_rows or 0) // HISTORY_POINTS)
-    run = LogIdentification(est, record_every=every)
-    times, done = [], 0
+    run = LogIdentification(est, record_every=max(1, (lg.n_rows or 0) // HISTORY_POINTS), max_history=HISTORY_POINTS)
+    t_of_row, done = {}, 0  # the time of each kept estimate, by its absorbed row
     for rows, block in _blocks(lg, est.estimates_momentum):
         run.absorb(**block)
         # Absorbed row r is the file's row r + 1 (its first row is not absorbed).
-        times += [float(rows.t[r + 1 - rows.first]) for r in run.history_rows_[len(times):]]
+        t_of_row = {r: t_of_row[r] if r in t_of_row else float(rows.t[r + 1 - rows.first]) for r in run.history_rows_}
         done += len(rows.t)
         if progress is not None:
             progress(done, lg.n_rows)
     posterior = run.posterior()
+    times = [t_of_row[r] for r in run.history_rows_]
     history, P_diag = run.history_theta_, run.history_P_diag_
     if not times or times[-1] != rows.t[-1]:  # the final estimate, always shown
         times, history = times + [float(rows.t[-1])], history + [posterior.theta_hat]
