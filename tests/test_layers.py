@@ -18,7 +18,7 @@ LAYERS = [
     {"testbed.geometry", "testbed.outputs", "testbed.telemetry"},
     {"testbed.config"},
     {"testbed.physics"},
-    {"testbed.planning"},
+    {"testbed.planning", "testbed.control"},
     {"testbed.run"},
     {"testbed.recording"},
     {"testbed.analysis"},

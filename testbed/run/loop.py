@@ -15,7 +15,11 @@ At every control instant ``t_k = k control_dt`` (k = 0..N):
    covariance that lost symmetry or definiteness is repaired;
 2. for k < N the planner returns n_k (n = 0 for a step where it fails numerically) and the
    plant holds ``nu_dot = D(t_k) - Gamma(theta_hat) n_k`` (eq. 5) until t_{k+1}, with D the
-   nominal command part; ``Gamma`` projects on the null space of the model's ``G diag(I_w)``.
+   controller part's command: the nominal D(t) open loop (the paper's), or the attitude
+   controller's allocated torque from the last measurement that arrived and theta_hat;
+   ``Gamma`` projects on the null space of the model's ``G diag(I_w)``.
+A controlled run's summary adds the controller's section (:mod:`testbed.run.control_summary`:
+its pointing, and the payoff slews flown after it).
 Every fault handled is counted in the summary and flagged in the series. The run is written
 as allocate (a :class:`~testbed.run.results.SeriesBuffer` for every row), step (sample,
 command) and finish (the series and the summary from the completed rows).
@@ -39,6 +43,8 @@ from testbed.config import Scenario
 from testbed.geometry import axes_from_theta, axis_angles_deg, nullspace_projector, quat_to_dcm, theta_from_axes
 from testbed.physics.plant import PlantInstability, PlantState
 from testbed.planning import Planner, limit_excitation
+from testbed.control.attitude import pointing_error
+from testbed.run.control_summary import control_section
 from testbed.run.parts import Parts, build_parts, part_name
 from testbed.run.results import RunResult, RunSeries, RunSummary, SeriesBuffer
 
@@ -103,7 +109,9 @@ def run(scenario: Scenario, parts: Parts | None = None, *, progress: Callable[[i
     except NUMERICAL_FAILURES as e:  # an estimator or plant that broke down numerically: keep what came before
         status = f"failed: {type(e).__name__} at t = {(k_done - 1) * dt:g} s: {e}"
     series = _series(parts, loop.buffer.finish(k_done), k_done)
-    return RunResult(_summarise(scenario, parts, series, status, loop.faults, H_N_true, wall0), series)
+    control = None if parts.controller.reference is None or status != "completed" else control_section(
+        scenario, parts.controller, series, loop.inertia_scale)
+    return RunResult(_summarise(scenario, parts, series, status, loop.faults, H_N_true, wall0, control), series)
 
 
 class _ControlLoop:
@@ -113,6 +121,8 @@ class _ControlLoop:
     def __init__(self, parts: Parts, dt: float, buffer: SeriesBuffer):
         m = parts.model
         self.plant, self.sensors, self.estimator, self.planner = parts.plant, parts.sensors, parts.estimator, parts.planner
+        self.controller = parts.controller
+        self.controller.reset()
         self.nominal, self.momentum, self.J_B, self.dt, self.buffer = parts.nominal, parts.momentum, m.J_B, dt, buffer
         self.true_rates, self.n_w, self.max_wheel_speed = m.regressor_rates == "true", m.n_wheels, m.max_wheel_speed
         self.inertia_scale = spin_inertia_scale(m.I_w)[1]
@@ -149,6 +159,8 @@ class _ControlLoop:
         S.t[k] = k * dt
         S.omega_BN_B[k], S.nu[k], S.theta_hat[k] = state.omega_BN_B, state.nu, theta_hat
         S.q_BN[k] = state.q_BN
+        if self.controller.reference is not None:
+            S.pointing_error[k] = pointing_error(state.q_BN, self.controller.reference(k * dt).q_RN)
         if est.estimates_momentum:
             S.H_N_hat[k] = est.H_N_
         if P is not None:
@@ -158,7 +170,9 @@ class _ControlLoop:
         """Plan n_k, hold ``nu_dot = D(t_k) - Gamma(theta_hat) n_k`` (eq. 5) until t_{k+1}; the state then."""
         S, dt, theta_hat, planner = self.buffer, self.dt, self.theta_hat, self.planner
         t = k * dt
-        D = self.nominal(t)
+        D = self.controller.wheel_command(t, self.last_valid, theta_hat)
+        if self.controller.reference is not None:
+            S.control_torque_B[k] = self.controller.last_L_B
         # Plan from the estimator's own rates where it has them, else from the last sample that
         # arrived (the nominal rates before any did).
         nu_meas = self.last_valid.nu if self.last_valid is not None else np.zeros(self.n_w)
@@ -212,7 +226,7 @@ def _optional(x: float) -> float | None:
 
 
 def _summarise(scn: Scenario, parts: Parts, S: RunSeries, status: str, faults: dict, H_N_true: np.ndarray,
-               wall0: float) -> RunSummary:
+               wall0: float, control: dict | None) -> RunSummary:
     plant, estimator = parts.plant, parts.estimator
     G_true = axes_from_theta(S.theta_true)
     # Unit-norm axes (|a_i| = 1): the most likely ones under the final covariance.
@@ -248,5 +262,6 @@ def _summarise(scn: Scenario, parts: Parts, S: RunSeries, status: str, faults: d
         **faults,
         theta_hat=[float(x) for x in S.theta_hat[-1]],
         theta_true=[float(x) for x in S.theta_true],
+        control=control,
         wall_s=time.perf_counter() - wall0,
     )
