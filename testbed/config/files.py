@@ -12,7 +12,8 @@ Example (``examples/my_scenario.toml``)::
 
 Top-level keys: ``base`` (required), ``name``, ``description``, ``duration``, ``seed``,
 ``control_dt``, ``physics_dt``, ``omega0_BN_B``, ``nu0``, ``plant``. Tables:
-``[spacecraft]``, ``[wheels]``, ``[sensors]``, ``[estimator]``, ``[planner]``, ``[model]``;
+``[spacecraft]``, ``[wheels]``, ``[sensors]``, ``[estimator]``, ``[planner]``, ``[model]``,
+``[orbit]``, ``[environment]`` (:mod:`testbed.config.environment`; without them, the vacuum);
 their keys are the fields of the matching configuration dataclasses. ``[wheels]`` holds
 ``axes`` and ``positions`` (spin axes and wheel centres; new axes without positions put the
 wheels at the centre of mass),
@@ -37,6 +38,7 @@ import re
 import tomllib
 from pathlib import Path
 
+from testbed.config.environment import EnvironmentConfig, OrbitConfig
 from testbed.config.registry import get_scenario
 from testbed.config.scenario import EstimatorConfig, ModelConfig, PlannerConfig, Scenario, SensorConfig
 from testbed.config.spacecraft import PRESETS, SpacecraftConfig
@@ -52,7 +54,11 @@ TABLES = {
     "estimator": tuple(f.name for f in dataclasses.fields(EstimatorConfig)),
     "planner": tuple(f.name for f in dataclasses.fields(PlannerConfig)),
     "model": tuple(f.name for f in dataclasses.fields(ModelConfig)),
+    "orbit": tuple(f.name for f in dataclasses.fields(OrbitConfig)),
+    "environment": tuple(f.name for f in dataclasses.fields(EnvironmentConfig)),
 }
+#: The optional tables (None in the vacuum) and their dataclasses.
+OPTIONAL_TABLES = {"orbit": OrbitConfig, "environment": EnvironmentConfig}
 
 
 class ScenarioFileError(ValueError):
@@ -138,6 +144,10 @@ def scenario_from_toml(path: str | Path) -> Scenario:
 
     parts = {name: validated(str(path), lambda n=name: dataclasses.replace(getattr(base, n), **_table(doc, n, path)))
              for name in ("sensors", "estimator", "planner", "model")}
+    for name, cls in OPTIONAL_TABLES.items():  # from the base's own where it has one
+        if name in doc:
+            table, start = _table(doc, name, path), getattr(base, name)
+            parts[name] = validated(str(path), lambda t=table, c=cls, b=start: dataclasses.replace(b, **t) if b else c(**t))
     top = {k: doc[k] for k in TOP_LEVEL if k in doc and k != "base"}
     if "name" not in top:
         top["name"] = default_name(path)

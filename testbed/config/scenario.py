@@ -11,6 +11,7 @@ from estimators.covariance import CRITERIA
 from testbed.config.validation import (MAX_CONTROL_STEPS, MAX_SEED, RANGES, file_key, number_text, require_choice,
                                        require_file_stem, require_in_range, require_integer, require_limit, require_matrix,
                                        require_per_wheel, require_rows, require_text, require_vector)
+from testbed.config.environment import EnvironmentConfig, OrbitConfig, check_orbit_environment
 from testbed.config.spacecraft import PAPER, PAPER_AXES_ESTIMATE_0, SpacecraftConfig
 from testbed.geometry import inertia_problem
 
@@ -205,6 +206,8 @@ class Scenario:
     omega0_BN_B: tuple = (0.0, 0.0, 0.0)
     nu0: tuple | None = None
     plant: str = "mujoco"
+    orbit: OrbitConfig | None = None
+    environment: EnvironmentConfig | None = None
     paper_figures: dict = field(default_factory=dict, compare=False)
 
     def __post_init__(self) -> None:
@@ -225,6 +228,10 @@ class Scenario:
                                  f"{number_text(self.control_dt)} s into a whole number of steps")
         require_integer(self.seed, "seed", 0, MAX_SEED)
         require_choice(self.plant, "plant", PLANTS)
+        for part, cls in (("orbit", OrbitConfig), ("environment", EnvironmentConfig)):
+            if getattr(self, part) is not None and not isinstance(getattr(self, part), cls):
+                raise ValueError(f"{part} must be a {cls.__name__} or None, got {getattr(self, part)!r}")
+        check_orbit_environment(self.orbit, self.environment)
         n = self.spacecraft.n_wheels
         require_rows(self.estimator.theta0, "estimator.theta0", n)
         if self.planner.kind == "receding-horizon" and self.estimator.kind == "gradient":

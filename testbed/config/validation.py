@@ -73,6 +73,13 @@ RANGES = {
     "model.I_w": (1e-8, 10.0, "kg m^2"),
     "model.sigma_gyro": (0.0, 1.0, "rad/s"),
     "model.sigma_wheel": (0.0, 1e3, "rad/s"),
+    "orbit.altitude_km": (100.0, 1e6, "km"),
+    "orbit.inclination_deg": (0.0, 180.0, "deg"),
+    "orbit.raan_deg": (-360.0, 360.0, "deg"),
+    "orbit.arg_latitude0_deg": (-360.0, 360.0, "deg"),
+    "environment.residual_torque_N": (0.0, 1.0, "N m (magnitude of each)"),
+    "environment.residual_torque_B": (0.0, 1.0, "N m (magnitude of each)"),
+    "environment.residual_torque_walk": (0.0, 1e-2, "N m/sqrt(s)"),
     # Campaign files.
     "runs": (1, 10_000, "runs per scenario"),
     "series_interval": (0.01, 1e7, "s"),

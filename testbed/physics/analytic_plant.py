@@ -4,10 +4,12 @@ State ``x = [omega_BN_B (3), nu (n), q_BN (4)]``. With ``A = G_B diag(I_w)`` (th
 ``J_alpha = I_w G_B`` for one spin inertia), ``h = A nu`` and the commanded ``nu_dot``:
 
     nu_dot    = u                                               (eq. 5, as commanded)
-    omega_dot = -J^-1 [ omega x (J omega + h) + A u ]           (eqs. 2-3)
+    omega_dot = -J^-1 [ omega x (J omega + h) + A u - tau_B ]   (eqs. 2-3)
     q_dot     = 1/2 q (x) [0, omega]
 
-This shares no code with the MuJoCo plant beyond the configuration.
+``tau_B(t, C(q))`` is the external torque of an orbit (:mod:`testbed.physics.environment`;
+zero in the vacuum), evaluated at the integrator's own stages. This shares no code with the
+MuJoCo plant beyond the configuration and that torque.
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from testbed.geometry import quat_mul, quat_to_dcm
+from testbed.physics.environment import Environment
 from testbed.physics.plant import PlantState, initial_state
 from testbed.config.spacecraft import SpacecraftConfig
 
@@ -28,8 +31,10 @@ class AnalyticPlant:
 
     engine = "analytic"
 
-    def __init__(self, cfg: SpacecraftConfig, rtol: float = RTOL, atol: float = ATOL):
+    def __init__(self, cfg: SpacecraftConfig, rtol: float = RTOL, atol: float = ATOL,
+                 environment: Environment | None = None):
         self.cfg = cfg
+        self.environment = environment
         self.rtol, self.atol = rtol, atol
         self._J = cfg.J_B_array
         self._J_inv = np.linalg.inv(self._J)
@@ -46,11 +51,15 @@ class AnalyticPlant:
         self._x = np.concatenate([omega, nu, q])
         return self.state
 
-    def _rhs(self, _t: float, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+    def _rhs(self, t: float, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         n = self.cfg.n_wheels
         omega, nu, q = x[:3], x[3:3 + n], x[3 + n:]
         H_B = self._J @ omega + self._A @ nu
-        omega_dot = -self._J_inv @ (np.cross(omega, H_B) + self._A @ u)
+        if self.environment is None:
+            omega_dot = -self._J_inv @ (np.cross(omega, H_B) + self._A @ u)
+        else:
+            tau_B = self.environment.torque_B(t, quat_to_dcm(q / np.linalg.norm(q)))
+            omega_dot = -self._J_inv @ (np.cross(omega, H_B) + self._A @ u - tau_B)
         q_dot = 0.5 * quat_mul(q, np.concatenate([[0.0], omega]))
         return np.concatenate([omega_dot, u, q_dot])
 

@@ -41,6 +41,14 @@ torque from the start of each step instead misses ``nu`` by 1.5e-10). When the t
 momentum is zero, ``omega x H_B = 0``, ``omega_dot`` is constant and so is ``u_s``: the
 plant then holds one torque over the whole command.
 
+External torque (beyond the paper, :mod:`testbed.physics.environment`): with an orbit, Earth
+is Basilisk's central point-mass gravity body, the hub starts on the orbit's ``r_N(0)``,
+``v_N(0)`` and Basilisk propagates it, and Basilisk's own ``GravityGradientEffector`` applies
+the gravity-gradient torque (with ``IHubPntBc_B`` the locked J it is ``3 mu / r^5 r_B x J r_B``).
+The residual torques go through an ``extForceTorque`` effector, set every physics step to the
+residual at the step's midpoint (time, and the attitude one half step ahead); the total
+momentum then changes, so the plant never holds one torque over a command.
+
 Attitude: Basilisk's MRP ``sigma_BN`` is converted to the testbed's ``q_BN`` (wxyz,
 ``v_N = C(q_BN) v_B``); the sign is kept continuous across MRP shadow-set switches.
 """
@@ -50,13 +58,16 @@ from __future__ import annotations
 import numpy as np
 
 from testbed.geometry import triangle_problem
+from testbed.geometry import quat_to_dcm
+from testbed.physics.environment import Environment
 from testbed.physics.plant import PlantInstability, PlantState, initial_state, steps_in
 from testbed.config.spacecraft import SpacecraftConfig
 
 try:
     from Basilisk.architecture import messaging
-    from Basilisk.simulation import reactionWheelStateEffector, spacecraft, svIntegrators
-    from Basilisk.utilities import RigidBodyKinematics, SimulationBaseClass, simIncludeRW
+    from Basilisk.simulation import (GravityGradientEffector, extForceTorque, reactionWheelStateEffector, spacecraft,
+                                     svIntegrators)
+    from Basilisk.utilities import RigidBodyKinematics, SimulationBaseClass, simIncludeGravBody, simIncludeRW
 except ImportError as exc:  # an optional engine: say how to get it
     raise ImportError("plant 'basilisk' needs Basilisk, an optional dependency: "
                       'pip install -e ".[basilisk]" in the project root') from exc
@@ -118,11 +129,13 @@ class BasiliskPlant:
         ``I_transverse`` do not enter (balanced wheels; ``J_B`` already holds them).
     dt : float [s]
         Physics step (Basilisk task rate, RK4); a whole number of nanoseconds.
+    environment : Environment or None
+        The external torque of an orbit (None: the vacuum); its gravity gradient is Basilisk's own.
     """
 
     engine = "basilisk"
 
-    def __init__(self, cfg: SpacecraftConfig, dt: float = 0.01):
+    def __init__(self, cfg: SpacecraftConfig, dt: float = 0.01, environment: Environment | None = None):
         why = basilisk_problem(cfg)
         if why is not None:
             raise ValueError(why)
@@ -133,6 +146,7 @@ class BasiliskPlant:
             raise ValueError(f"dt = {dt} s must be a whole number of nanoseconds (Basilisk's clock)")
         self.cfg = cfg
         self.dt = dt
+        self.environment = environment
         self._J = cfg.J_B_array
         self._J_inv = np.linalg.inv(self._J)
         self._I_w = cfg.I_w
@@ -170,6 +184,7 @@ class BasiliskPlant:
         # the message at call time t drives the step [t - dt, t].
         sim.AddModelToTask(_TASK, rw, None, 2)
         sim.AddModelToTask(_TASK, sc, None, 1)
+        self._effectors = self._add_environment(sim, sc)
         self._cmd = messaging.ArrayMotorTorqueMsgPayload()
         self._cmd.motorTorque = [0.0] * cfg.n_wheels
         self._cmd_msg = messaging.ArrayMotorTorqueMsg().write(self._cmd)
@@ -185,7 +200,8 @@ class BasiliskPlant:
         self._nu_state = sc.dynManager.getStateObject(rw.nameOfReactionWheelOmegasState)
         self._q_prev = q
         self._nu_ref = nu.copy()
-        self._hold = np.linalg.norm(self._H_N()) <= ZERO_MOMENTUM
+        self._tau_B = np.zeros(3)  # the external torque the drive's law expects over the next step [N m]
+        self._hold = self.environment is None and np.linalg.norm(self._H_N()) <= ZERO_MOMENTUM
         #: Largest |achieved - commanded| mean wheel acceleration over one command [rad/s^2].
         self.drive_error_max_ = 0.0
         #: The same for the last command [rad/s^2].
@@ -193,6 +209,42 @@ class BasiliskPlant:
         #: Commands in which a limit clipped the drive (always 0: no limits are modelled).
         self.clipped_commands_ = 0
         return self.state
+
+    def _add_environment(self, sim, sc) -> tuple:
+        """Earth's gravity, the gravity-gradient effector and the residual-torque effector (module
+        docstring); the Python handles, which must stay alive."""
+        env = self.environment
+        if env is None:
+            return ()
+        self._ext = extForceTorque.ExtForceTorque()
+        self._ext.ModelTag = "residual_torque"
+        sc.addDynamicEffector(self._ext)
+        sim.AddModelToTask(_TASK, self._ext, None, 3)
+        if env.orbit is None:
+            return (self._ext,)
+        gravity = simIncludeGravBody.gravBodyFactory()
+        earth = gravity.createEarth()
+        earth.isCentralBody = True
+        earth.mu = env.orbit.mu
+        gravity.addBodiesTo(sc)
+        sc.hub.r_CN_NInit = env.orbit.position_N(0.0).reshape(3, 1).tolist()
+        sc.hub.v_CN_NInit = env.orbit.velocity_N(0.0).reshape(3, 1).tolist()
+        gg = GravityGradientEffector.GravityGradientEffector()
+        gg.ModelTag = "gravity_gradient"
+        gg.addPlanetName(earth.planetName)
+        sc.addDynamicEffector(gg)
+        sim.AddModelToTask(_TASK, gg, None, 3)
+        return self._ext, gravity, earth, gg
+
+    def _set_residual(self) -> None:
+        """The residual torque of the next physics step, at its midpoint, into the effector."""
+        t = self._sim.TotalSim.CurrentNanos / NANO + 0.5 * self.dt
+        w = 0.5 * self.dt * self._omega()
+        # The attitude half a step ahead, to first order: C (I + [w x]).
+        C_mid = quat_to_dcm(self._q()) @ np.array([[1.0, -w[2], w[1]], [w[2], 1.0, -w[0]], [-w[1], w[0], 1.0]])
+        tau_B = self.environment.residual_B(t, C_mid)
+        self._ext.extTorquePntB_B = tau_B.reshape(3, 1).tolist()
+        self._tau_B = tau_B + self.environment.gravity_gradient_B(t, C_mid)  # what the drive's law balances
 
     def _omega(self) -> np.ndarray:
         return np.asarray(self._omega_state.getState(), dtype=float).ravel()
@@ -215,9 +267,10 @@ class BasiliskPlant:
 
     # ------------------------------------------------------------------ drive
     def _omega_dot(self, omega: np.ndarray, nu: np.ndarray, a: np.ndarray) -> np.ndarray:
-        """Hub angular acceleration (3,) [rad/s^2] for relative wheel accelerations ``a`` (eqs. 2-3)."""
+        """Hub angular acceleration (3,) [rad/s^2] for relative wheel accelerations ``a`` (eqs. 2-3),
+        under the external torque of the step (``self._tau_B``)."""
         H_B = self._J @ omega + self._I_w * (self.G_B @ nu)
-        return -self._J_inv @ (_cross(omega, H_B) + self._I_w * (self.G_B @ a))
+        return -self._J_inv @ (_cross(omega, H_B) + self._I_w * (self.G_B @ a) - self._tau_B)
 
     def motor_torque(self, omega_BN_B: np.ndarray, nu: np.ndarray, nu_dot: np.ndarray, h: float = 0.0) -> np.ndarray:
         """Motor torques (n,) [N m] that give the relative wheel acceleration ``nu_dot``.
@@ -263,6 +316,8 @@ class BasiliskPlant:
         else:
             nu_ref = self._nu_ref.copy()
             for _ in range(nsteps):
+                if self.environment is not None:
+                    self._set_residual()
                 a = u + (nu_ref - self._nu()) / self.dt
                 self._run(self.motor_torque(self._omega(), self._nu(), a, self.dt), 1)
                 nu_ref += u * self.dt

@@ -29,6 +29,15 @@ so the wheel rates are integrated exactly up to round-off. With dry hinge fricti
 (``frictionloss``, a constraint MuJoCo solves after the controls) the torque is instead
 recomputed once per physics step from the accelerations under the present torques.
 
+External torque (beyond the paper, :mod:`testbed.physics.environment`): MuJoCo's gravity is
+uniform and produces no gravity-gradient torque, so the environment's torque in B is added to
+the free joint's rotational dofs (body-frame torques) in MuJoCo's passive-force callback
+(``mjcb_passive``, installed only while this plant steps, like the control callback). MuJoCo
+calls it at every RK4 stage with the stage's time and attitude, so the torque is integrated to
+fourth order; it lands in ``qfrc_passive``, which the drive's law reads, so the drive still
+delivers the commanded wheel accelerations under it. With an environment the total momentum
+changes, so the plant never holds one torque over a command.
+
 Limits (beyond the paper, off in its presets): the drive compensates hinge friction
 (MuJoCo ``frictionloss``/``damping``: it is inside ``qacc_w``) as a real wheel controller
 would, lowers ``a_des`` so no wheel ends an update beyond ``max_wheel_speed``, and clips the
@@ -44,6 +53,8 @@ import numpy as np
 
 from testbed.config.mjcf_reader import spin_axes, wheel_layout
 from testbed.config.spacecraft import SpacecraftConfig
+from testbed.geometry import quat_to_dcm
+from testbed.physics.environment import Environment
 from testbed.physics.mjcf import build_model
 from testbed.physics.plant import PlantInstability, PlantState, initial_state, steps_in
 
@@ -56,13 +67,16 @@ class MujocoPlant:
     The model is built from ``cfg``, or compiled from ``cfg.mjcf`` (a user's MJCF, with its own
     time step and integrator unless ``dt`` or ``integrator`` is given). The bus is the body with
     the free joint, the wheels its hinges, each driven by its motor (torque = gear x gain x ctrl);
-    see :mod:`testbed.config.mjcf_reader`.
+    see :mod:`testbed.config.mjcf_reader`. ``environment`` adds the external torque of an orbit
+    (None: the vacuum).
     """
 
     engine = "mujoco"
 
-    def __init__(self, cfg: SpacecraftConfig, dt: float | None = None, integrator: str | None = None):
+    def __init__(self, cfg: SpacecraftConfig, dt: float | None = None, integrator: str | None = None,
+                 environment: Environment | None = None):
         self.cfg = cfg
+        self.environment = environment
         self.model = build_model(cfg, dt, integrator)
         self.dt = float(self.model.opt.timestep)
         self.data = mujoco.MjData(self.model)
@@ -107,7 +121,8 @@ class MujocoPlant:
         # MjData's arrays stay where they are: views made once serve every stage.
         self._qfrc_passive, self._qfrc_bias, self._qvel, self._ctrl = d.qfrc_passive, d.qfrc_bias, d.qvel, d.ctrl
         self._nu_ref = nu.copy()
-        self._hold = (not self._passive) and np.linalg.norm(self._H_N()) <= ZERO_MOMENTUM
+        self._hold = (not self._passive and self.environment is None
+                      and np.linalg.norm(self._H_N()) <= ZERO_MOMENTUM)
         #: Largest |achieved - commanded| mean wheel acceleration over one command [rad/s^2].
         self.drive_error_max_ = 0.0
         #: The same for the last command [rad/s^2].
@@ -178,7 +193,22 @@ class MujocoPlant:
         d.ctrl[self._act] = tau_applied / self._torque_per_ctrl
         self._stage_clipped |= bool(np.any(a != a_des) or np.any(tau_applied != tau))
 
+    def _external_torque(self, m: mujoco.MjModel, d: mujoco.MjData) -> None:
+        """``mjcb_passive``: add the environment's torque in B at the stage's time and attitude."""
+        q = d.qpos[self._q_BN]
+        d.qfrc_passive[self._omega] += self.environment.torque_B(d.time, quat_to_dcm(q / np.sqrt(q @ q)))
+
     def step(self, nu_dot_cmd, duration: float) -> PlantState:
+        if self.environment is None:
+            return self._step(nu_dot_cmd, duration)
+        self._forwarded = False  # a forward pass without the torque holds stale accelerations
+        mujoco.set_mjcb_passive(self._external_torque)
+        try:
+            return self._step(nu_dot_cmd, duration)
+        finally:
+            mujoco.set_mjcb_passive(None)  # global, as the control callback
+
+    def _step(self, nu_dot_cmd, duration: float) -> PlantState:
         u = np.asarray(nu_dot_cmd, dtype=float)
         if u.shape != (self.cfg.n_wheels,) or not np.all(np.isfinite(u)):
             raise ValueError(f"wheel command must be {self.cfg.n_wheels} finite numbers, got {u}")

@@ -30,6 +30,7 @@ from testbed.config.spacecraft import SpacecraftConfig
 from testbed.config.validation import file_key
 from testbed.geometry import axes_from_rows, theta_from_axes, unit_axes
 from testbed.physics.analytic_plant import AnalyticPlant
+from testbed.physics.environment import Environment, make_environment
 from testbed.physics.mujoco_plant import MujocoPlant
 from testbed.physics.nominal import paper_nominal
 from testbed.physics.plant import EngineUnavailable, Plant, steps_in
@@ -37,31 +38,39 @@ from testbed.physics.sensors import Sensors
 from testbed.planning import ComplementDither, LocalGradient, NoExcitation, Planner, RecedingHorizon, RhoSchedule
 
 
-def build_plant(kind: str, cfg: SpacecraftConfig, dt: float | None = None) -> Plant:
+def build_plant(kind: str, cfg: SpacecraftConfig, dt: float | None = None,
+                environment: Environment | None = None) -> Plant:
     """The engine ``kind`` ("mujoco", "basilisk" or "analytic") for ``cfg`` at the physics step
     ``dt`` [s] (None: the engine's default, 0.01 s, or an MJCF spacecraft's own time step in
-    MuJoCo; the analytic twin chooses its own steps).
+    MuJoCo; the analytic twin chooses its own steps), under the external torque of
+    ``environment`` (None: the vacuum).
 
     Basilisk is an optional dependency, imported only here: without it this raises
     :class:`testbed.physics.plant.EngineUnavailable`; for a spacecraft it cannot simulate,
     ValueError saying why.
     """
     if kind == "mujoco":
-        return MujocoPlant(cfg, dt)
+        return MujocoPlant(cfg, dt, environment=environment)
     if kind == "analytic":
-        return AnalyticPlant(cfg)
+        return AnalyticPlant(cfg, environment=environment)
     if kind == "basilisk":
         try:
             from testbed.physics.basilisk_plant import BasiliskPlant
         except ImportError as e:
             raise EngineUnavailable(str(e)) from None
-        return BasiliskPlant(cfg) if dt is None else BasiliskPlant(cfg, dt)
+        return BasiliskPlant(cfg, 0.01 if dt is None else dt, environment=environment)
     raise ValueError(f"unknown plant {kind!r}; choose from {', '.join(PLANTS)}")
 
 
+def scenario_environment(scn: Scenario) -> Environment | None:
+    """The truth's external torque of ``scn`` (None in the vacuum), J the truth's locked inertia."""
+    return make_environment(scn.orbit, scn.environment, scn.spacecraft.J_B_array, scn.seed)
+
+
 def make_plant(scn: Scenario) -> Plant:
-    """The truth engine ``scn.plant`` for ``scn.spacecraft`` at ``scn.physics_dt`` (None: its own)."""
-    return build_plant(scn.plant, scn.spacecraft, scn.physics_dt)
+    """The truth engine ``scn.plant`` for ``scn.spacecraft`` at ``scn.physics_dt`` (None: its own),
+    under ``scn``'s environment."""
+    return build_plant(scn.plant, scn.spacecraft, scn.physics_dt, scenario_environment(scn))
 
 
 def make_sensors(scn: Scenario) -> Sensors:
