@@ -105,8 +105,9 @@ class AxesRatesEKF(LeadingAxesBlock):
     def __init__(self, theta0: np.ndarray, P0: np.ndarray, J_B: np.ndarray, sigma_gyro,
                  sigma_wheel: float | np.ndarray, sigma_drive: float | np.ndarray, I_w: float | np.ndarray):
         theta0 = as_theta(theta0, name="theta0")
-        self.m = theta0.size  # the first m states are theta, the last n the rates
+        self.m = theta0.size  # the first m states are theta, the next n the rates
         self.n_wheels = n = self.m // 3
+        self._r = slice(self.m, self.m + n)  # the rates' states (a subclass may append more)
         self.I_w = as_spin_inertia(I_w, n)
         self.sigma_wheel = per_wheel_values("sigma_wheel", sigma_wheel, n, positive=True)
         self.sigma_drive = per_wheel_values("sigma_drive", sigma_drive, n, positive=False)
@@ -124,11 +125,11 @@ class AxesRatesEKF(LeadingAxesBlock):
 
     @property
     def nu_hat_(self) -> np.ndarray | None:
-        return self._kf.x[self.m:, 0].copy() if self.n_updates_ else None
+        return self._kf.x[self._r, 0].copy() if self.n_updates_ else None
 
     @property
     def P_nu_(self) -> np.ndarray | None:
-        return self._kf.P[self.m:, self.m:].copy() if self.n_updates_ else None
+        return self._kf.P[self._r, self._r].copy() if self.n_updates_ else None
 
     @property
     def P_full_(self) -> np.ndarray:
@@ -137,14 +138,14 @@ class AxesRatesEKF(LeadingAxesBlock):
     def _linearisation(self, rows: int) -> tuple[np.ndarray, np.ndarray]:
         """At the current state: the Jacobian ``H`` (rows, 4n) and ``h(x)`` (rows, 1), the momentum
         ``Y_1(nu) theta`` (eq. 4) first, then the tachometers' ``nu`` where ``rows = 3 + n``."""
-        theta, nu = self._kf.x[: self.m, 0], self._kf.x[self.m:, 0]
-        H = np.zeros((rows, self.m + self.n_wheels))
+        theta, nu = self._kf.x[: self.m, 0], self._kf.x[self._r, 0]
+        H = np.zeros((rows, self._kf.dim_x))
         H[:3, : self.m] = regressor(nu, self.I_w)
-        H[:3, self.m:] = theta.reshape(-1, 3).T * self.I_w  # columns I_wi a_i
+        H[:3, self._r] = theta.reshape(-1, 3).T * self.I_w  # columns I_wi a_i
         h = np.empty((rows, 1))
         h[:3, 0] = H[:3, : self.m] @ theta
         if rows > 3:
-            H[3:, self.m:] = np.eye(self.n_wheels)
+            H[3:, self._r] = np.eye(self.n_wheels)
             h[3:, 0] = nu
         return H, h
 
@@ -153,8 +154,8 @@ class AxesRatesEKF(LeadingAxesBlock):
         momentum under the current (prior) covariance: module docstring."""
         m, n, P = self.m, self.n_wheels, self._kf.P
         P_tt = P[:m, :m].reshape(n, 3, n, 3)
-        P_tn = P[:m, m:].reshape(n, 3, n)
-        P_nn = P[m:, m:]
+        P_tn = P[:m, self._r].reshape(n, 3, n)
+        P_nn = P[self._r, self._r]
         I_w = np.broadcast_to(self.I_w, (n,))
         mean = np.einsum("i,iai->a", I_w, P_tn)
         cov = (np.einsum("i,j,iaj,jbi->ab", I_w, I_w, P_tn, P_tn)
@@ -177,20 +178,28 @@ class AxesRatesEKF(LeadingAxesBlock):
                 raise ValueError("context.nu_cmd_change and context.elapsed_s are required after the first sample")
             dnu_cmd = finite_vector("context.nu_cmd_change", context.nu_cmd_change, self.n_wheels, "rad/s")
             kf.Q = np.zeros_like(kf.P)
-            kf.Q[self.m:, self.m:] = np.diag((self.sigma_drive * context.elapsed_s) ** 2)
+            kf.Q[self._r, self._r] = np.diag((self.sigma_drive * context.elapsed_s) ** 2)
+            self._process_model(context)
             kf.predict(u=dnu_cmd.reshape(-1, 1))
             z, R = np.concatenate([y, nu_meas]).reshape(-1, 1), self._R_joint
         else:  # a flat prior of the rates: the tachometers initialise them, the momentum follows
-            kf.x[self.m:, 0] = nu_meas
-            kf.P[self.m:, self.m:] = np.diag(self.sigma_wheel**2)
+            kf.x[self._r, 0] = nu_meas
+            kf.P[self._r, self._r] = np.diag(self.sigma_wheel**2)
             z, R = y.reshape(3, 1), self.R_y
         mean_q, cov_q = self._bilinear_moments()
         R = R.copy()
         R[:3, :3] += cov_q
         H, predicted = self._linearisation(z.shape[0])
         predicted[:3, 0] += mean_q
+        self._measurement_terms(H, predicted, context)
         kf.update(z, lambda x: H, lambda x: predicted, R=R)
         self.n_updates_ += 1
+
+    def _process_model(self, context: UpdateContext) -> None:
+        """Hook: the transition ``kf.F`` and noise ``kf.Q`` of the states a subclass appends (none here)."""
+
+    def _measurement_terms(self, H: np.ndarray, predicted: np.ndarray, context: UpdateContext | None) -> None:
+        """Hook: the momentum rows' terms of the states a subclass appends (none here)."""
 
     def repair_covariance(self) -> bool:
         """Restore a symmetric positive-definite joint covariance after round-off (see

@@ -100,6 +100,7 @@ CROSSCHECK_ROWS = (
     ("max_omega_err", "max |omega_mj - omega_an|", "rad/s"), ("max_omega", "max |omega|", "rad/s"),
     ("max_nu_err", "max |nu_mj - nu_an|", "rad/s"), ("max_attitude_err", "max attitude error", "rad"),
     ("momentum_drift_rel", "max |H_N - H_N(0)|, relative", "-"),
+    ("momentum_balance_err", "max |dH_N - int tau_N dt|", "N m s"),
     ("max_drive_accel_err", "max drive error", "rad/s^2"), ("mujoco_wall_s", "MuJoCo wall time", "s"),
     ("analytic_wall_s", "analytic wall time", "s"), ("passes", "passes every target", ""),
 )
@@ -115,11 +116,13 @@ def crosscheck_table(summaries: dict, duration_s: float, pair: tuple[str, str] =
     (name_a, a), (name_b, b) = ENGINE_NAMES[pair[0]], ENGINE_NAMES[pair[1]]
     labels = {"max_omega_err": f"max |omega_{a} - omega_{b}|", "max_nu_err": f"max |nu_{a} - nu_{b}|",
               "mujoco_wall_s": "MuJoCo wall time", "analytic_wall_s": "analytic wall time"}
-    rows = [(key, labels.get(key, label), unit) for key, label, unit in CROSSCHECK_ROWS if not key.endswith("_wall_s")]
+    rows = [(key, labels.get(key, label), unit) for key, label, unit in CROSSCHECK_ROWS if not key.endswith("_wall_s")
+            and (key != "momentum_balance_err" or any(s.get(key) is not None for s in summaries.values()))]
     rows[-1:-1] = [(f"{e}_wall_s", f"{ENGINE_NAMES[e][0]} wall time", "s") for e in pair]
     targets = {"max_omega_err": f"<= {TARGETS['max_omega_err_rel']:g} x max |omega|",
                "max_nu_err": f"<= {TARGETS['max_nu_err']:g}", "max_attitude_err": f"<= {TARGETS['max_attitude_err']:g}",
-               "momentum_drift_rel": f"<= {TARGETS['momentum_drift_rel_tumble']:g} (tumble)"}
+               "momentum_drift_rel": f"<= {TARGETS['momentum_drift_rel_tumble']:g} (tumble, vacuum)",
+               "momentum_balance_err": f"<= {TARGETS['momentum_balance']:g} (in orbit)"}
     lines = [title or f"{name_a} truth vs {name_b} {'twin' if pair[1] == 'analytic' else 'truth'} over {duration_s:g} s",
              f"{'quantity':<30}{'unit':<9}" + "".join(f"{s:>12}" for s in summaries) + "  target"]
     for key, label, unit in rows:
@@ -175,6 +178,21 @@ def _crosscheck_spacecraft(args: argparse.Namespace):
                          f"{e}") from None
 
 
+def _crosscheck_environment(args: argparse.Namespace, cfg):
+    """The external torque of ``--environment`` (a scenario with [orbit]/[environment]) on ``cfg``, or None."""
+    if args.environment is None:
+        return None
+    from testbed.physics.environment import make_environment
+
+    try:
+        scn = _resolve_scenario(args.environment)
+    except ValueError as e:
+        raise UsageError(f"--environment {args.environment!r}: {e}") from None
+    if scn.environment is None:
+        raise UsageError(f"--environment {args.environment!r}: the scenario has no [orbit] or [environment]")
+    return make_environment(scn.orbit, scn.environment, cfg.J_B_array, scn.seed)
+
+
 def _cmd_crosscheck(args: argparse.Namespace) -> int:
     from testbed.run.crosscheck import run_crosscheck, run_three_way, sweep
 
@@ -187,13 +205,14 @@ def _cmd_crosscheck(args: argparse.Namespace) -> int:
         out = check_output_path(args.out)
         _refuse_existing([out], args.force)
     cfg = _crosscheck_spacecraft(args)
+    environment = _crosscheck_environment(args, cfg)
     if args.dt_sweep:
-        result = sweep(args.duration, cfg, args.engine)
+        result = sweep(args.duration, cfg, args.engine, environment=environment)
         print(strict_json(result, indent=2) if args.json else sweep_table(result))
         return 0 if all(s["passes"] for by_start in result["pairs"].values() for r in by_start.values()
                         for s in r["summaries"]) else 1
     if args.engine == "basilisk":
-        results = run_three_way(args.duration, cfg, args.dt)
+        results = run_three_way(args.duration, cfg, args.dt, environment=environment)
         if args.json:
             print(strict_json(results, indent=2))
         else:
@@ -204,7 +223,7 @@ def _cmd_crosscheck(args: argparse.Namespace) -> int:
         return 0 if all(s["passes"] for by_start in results.values() for s in by_start.values()) else 1
     with interrupts_held():  # the cross-check polls in its progress; the write completes
         with _progress("crosscheck", args.quiet) as progress:
-            summaries, traces = run_crosscheck(args.duration, cfg, args.dt, progress=progress)
+            summaries, traces = run_crosscheck(args.duration, cfg, args.dt, progress=progress, environment=environment)
         if out is not None:
             from testbed.recording import shell_command, write_crosscheck_recording
 
@@ -534,7 +553,7 @@ def _seed(text: str) -> int:
 
 
 def _fmt(v) -> str:
-    return str(v) if isinstance(v, (bool, str)) else f"{v:.3e}"
+    return str(v) if isinstance(v, (bool, str)) or v is None else f"{v:.3e}"
 
 
 DESCRIPTION = """\
@@ -660,6 +679,9 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--model", metavar="PATH.xml", help=MODEL_HELP + " (default: the paper's spacecraft)")
     c.add_argument("--spacecraft", metavar="PRESET|SCENARIO", help="a spacecraft preset (paper, realizable) or the "
                    "spacecraft of a scenario (name or FILE.toml) (default: paper; realizable for --engine basilisk)")
+    c.add_argument("--environment", metavar="SCENARIO", help="the orbit and environment torques of a scenario (name "
+                   "or FILE.toml with [orbit]/[environment]) in every engine; the momentum balance is checked "
+                   "(default: the vacuum)")
     step = c.add_mutually_exclusive_group()
     step.add_argument("--dt", type=_positive_seconds, default=None, metavar="S",
                       help="physics step [s] (default: the model's own, 0.01 for a preset)")

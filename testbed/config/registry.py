@@ -11,10 +11,15 @@ from __future__ import annotations
 
 import dataclasses
 
+from testbed.config.environment import EnvironmentConfig, OrbitConfig
 from testbed.config.scenario import EstimatorConfig, PlannerConfig, Scenario
+from testbed.config.spacecraft import REALIZABLE
 
 REST_STEP = 0.1  # [s] physics step of a scenario that starts from rest
 TUMBLE_STEP = 0.01  # [s] ... from the cross-check's tumble
+# [s] ... in orbit, from rest: the gravity gradient changes at twice the orbital rate, the bus
+# turns at <= 0.02 rad/s; MuJoCo vs the twin stays at round-off at 1 s (docs/truth-model.md, "In orbit").
+IN_ORBIT_STEP = 1.0
 
 SCENARIOS: dict[str, Scenario] = {s.name: s for s in (
     Scenario("paper-case1", "Gradient adaptation (12), no excitation (Section 4.1)",
@@ -73,6 +78,26 @@ SCENARIOS["case3-best"] = SCENARIOS["paper-case3"].replace(
                                 rho_floor=1e-5, max_excitation=0.3, dither_max_bus_rate=0.019, dither_period=2000.0,
                                 dither_start=500.0),
     physics_dt=REST_STEP, paper_figures={})
+
+# In orbit (docs/calibration.md, "In orbit"): the realizable bus (a physical inertia, so
+# Basilisk can run it too) in a 500 km sun-synchronous orbit, gravity gradient, a residual torque
+# of about 1e-6 N m in B with a small walk. The paper's method there, and the testbed's
+# recommendation: the momentum propagated with the modelled gravity gradient and the residual
+# torque estimated as filter states with the axes and the rates.
+IN_ORBIT = {"orbit": OrbitConfig(altitude_km=500.0, inclination_deg=97.4, raan_deg=0.0, arg_latitude0_deg=0.0),
+            "environment": EnvironmentConfig(gravity_gradient=True, residual_torque_B=(6e-7, -5e-7, 4e-7),
+                                             residual_torque_walk=2e-9),
+            "spacecraft": REALIZABLE, "physics_dt": IN_ORBIT_STEP}
+SCENARIOS["inorbit-paper-case3"] = SCENARIOS["paper-case3"].replace(
+    name="inorbit-paper-case3", description="The paper's Case 3 method (RLS + RH-NME, H_N held at H_N(0)) on the "
+    "realizable bus in a 500 km orbit with gravity gradient and a residual torque",
+    paper_figures={}, **IN_ORBIT)
+SCENARIOS["inorbit-case3-best"] = SCENARIOS["case3-best"].replace(
+    name="inorbit-case3-best", description="case3-best in a 500 km orbit with gravity gradient and a residual "
+    "torque: H_N propagated by the modelled gravity gradient, residual torque estimated with the axes and rates",
+    estimator=dataclasses.replace(SCENARIOS["case3-best"].estimator, momentum="propagated", sigma_torque0=3e-6,
+                                  torque_walk=5e-9),
+    **IN_ORBIT)
 
 
 def get_scenario(name: str) -> Scenario:

@@ -67,6 +67,14 @@ class EstimatorConfig:
     pH0 : 'rls-unknown-H' prior variance of each component of H_N [(N m s)^2], prior mean 0
     sigma_drive : 'rls-rate-filter' and 'ekf-axes-rates' drive error per wheel and command
         [rad/s^2], the rate filter's process noise (0: the commands are delivered exactly)
+    momentum : the total momentum in the measurement (8): 'known' (H_N(0) held, the paper's; in
+        orbit it is disturbance-blind) or 'propagated' (H_N(t) moved by the modelled gravity
+        gradient from the measured attitude, the [orbit] and the model J;
+        estimators.gravity_gradient)
+    sigma_torque0 : > 0 makes 'ekf-axes-rates' estimate an unmodelled residual torque in B and the
+        momentum it moves (estimators.residual_torque_ekf) with this prior 1-sigma per axis [N m];
+        0: no residual states
+    torque_walk : the residual torque's random-walk intensity in that filter [N m/sqrt(s)] (0: constant)
     """
 
     kind: str = "rls"
@@ -77,9 +85,21 @@ class EstimatorConfig:
     regressor_rates: str = "measured"
     pH0: float = 1.0
     sigma_drive: float = 0.0
+    momentum: str = "known"
+    sigma_torque0: float = 0.0
+    torque_walk: float = 0.0
 
     def __post_init__(self) -> None:
         require_choice(self.kind, "estimator.kind", ESTIMATORS)
+        require_choice(self.momentum, "estimator.momentum", ("known", "propagated"))
+        for name in ("sigma_torque0", "torque_walk"):
+            require_in_range(getattr(self, name), f"estimator.{name}")
+        if self.sigma_torque0 > 0 and self.kind != "ekf-axes-rates":
+            raise ValueError(f"{file_key('estimator.sigma_torque0')} > 0 (residual-torque states) needs "
+                             f"{file_key('estimator.kind')} = 'ekf-axes-rates', got {self.kind!r}")
+        if self.torque_walk > 0 and self.sigma_torque0 == 0:
+            raise ValueError(f"{file_key('estimator.torque_walk')} > 0 needs residual-torque states: set "
+                             f"{file_key('estimator.sigma_torque0')} > 0")
         require_choice(self.regressor_rates, "estimator.regressor_rates", REGRESSOR_RATES)
         for name in ("pH0", "gamma", "p0", "sigma_drive"):
             require_in_range(getattr(self, name), f"estimator.{name}")
@@ -108,7 +128,8 @@ class PlannerConfig:
         motion cannot reach, as large as keeps the predicted total bus rate within this [rad/s]
         (testbed.planning.complement_dither; 0: off, the paper's); dither_period T [s] and
         dither_max_accel [rad/s^2] set its target amplitude (max_accel T / 2 pi), dither_start [s]
-        when it begins; it needs a spacecraft at rest (zero total momentum)
+        when it begins; its bus-rate prediction takes the total momentum the filter has (known, or
+        propagated in orbit)
     """
 
     kind: str = "none"
@@ -234,6 +255,9 @@ class Scenario:
         check_orbit_environment(self.orbit, self.environment)
         n = self.spacecraft.n_wheels
         require_rows(self.estimator.theta0, "estimator.theta0", n)
+        if self.estimator.momentum == "propagated" and self.estimator.kind == "rls-unknown-H":
+            raise ValueError(f"{file_key('estimator.momentum')} = 'propagated' needs a known initial momentum; "
+                             f"{file_key('estimator.kind')} = 'rls-unknown-H' estimates it")
         if self.planner.kind == "receding-horizon" and self.estimator.kind == "gradient":
             raise ValueError(f"{file_key('planner.kind')} = 'receding-horizon' predicts the covariance P: use "
                              f"{file_key('estimator.kind')} = 'rls' (or 'rls-bc', 'rls-unknown-H', 'rls-rate-filter', "
@@ -263,6 +287,12 @@ class Scenario:
                              f"{number_text(self.control_dt)} s; a run holds at most {MAX_CONTROL_STEPS} (shorten "
                              "duration or lengthen control_dt)")
         return N
+
+    @property
+    def in_orbit(self) -> bool:
+        """Whether the run has an environment or an in-orbit estimator (testbed.run.inorbit)."""
+        return (self.environment is not None or self.estimator.momentum != "known"
+                or self.estimator.sigma_torque0 > 0)
 
     @property
     def model_J_B(self) -> np.ndarray:

@@ -58,6 +58,8 @@ RANGES = {
     "estimator.theta0": (1e-3, 1e3, "(norm of each row)"),
     "estimator.pH0": (1e-12, 1e6, "(N m s)^2"),
     "estimator.sigma_drive": (0.0, 10.0, "rad/s^2"),
+    "estimator.sigma_torque0": (0.0, 1.0, "N m"),
+    "estimator.torque_walk": (0.0, 1e-2, "N m/sqrt(s)"),
     "planner.gain": (1e-9, 100.0, "rad/s^2"),
     "planner.window": (1, 1000, "samples"),
     "planner.horizon": (1, 1000, "steps of control_dt"),

@@ -18,7 +18,7 @@ acceleration stays within ``max_accel``), as far as the **total** bus rate allow
 predicted bus rate at the next control instants over a look-ahead of ``A / max_accel``
 (the time to take the whole amplitude back),
 
-    omega_hat(t_j) = -J^-1 I_w G_hat (nu_hat + sum D dT + y_j w)    (eq. 1 with H = 0),
+    omega_hat(t_j) = J^-1 (H_B - I_w G_hat (nu_hat + sum D dT + y_j w))    (eq. 1),
 
 must stay within ``max_bus_rate`` along some path ``y_j`` of the dither's coordinate that
 moves at most ``max_accel dT`` per step (:func:`feasible_step`); the next move goes toward
@@ -33,8 +33,9 @@ through the model's ``J`` (eq. 8), so ``J^-1 I_w G_hat`` is what the measurement
 wheel rates to bus rate, whatever error ``J`` has. Its error is the estimate's; the margin
 between ``max_bus_rate`` and a hard limit covers it.
 
-The total momentum must be zero (a spacecraft that starts at rest, as in every paper case):
-the prediction has no other term. The dither starts at ``t_0``, once the null-motion
+``H_B`` is zero in the vacuum from rest (every paper case); in orbit the loop sets
+``momentum_B`` to the filter's estimate of the total momentum in B (testbed.run.inorbit), held
+over the look-ahead. The dither starts at ``t_0``, once the null-motion
 excitation has settled the estimate in the directions it reaches: with the initial estimate
 (an axis 95 degrees off in the paper) the prediction would be wrong. This planner's output
 leaves the null space, which is why it answers ``in_null_space = False`` and returns the
@@ -182,6 +183,8 @@ class ComplementDither:
         self._half_period: int | None = None
         self.nu_dither_: np.ndarray | None = None
         self.last_predicted_bus_rate_: np.ndarray | None = None
+        #: The estimated total momentum in B [N m s] the loop tells it in orbit (None: zero, the vacuum's).
+        self.momentum_B: np.ndarray | None = None
         self._ahead: np.ndarray | None = None  # D over the look-ahead from instant _ahead_k0
         self._ahead_k0 = 0
 
@@ -221,6 +224,8 @@ class ComplementDither:
         M = self.J_inv @ (axes_from_theta(theta_hat) * self.I_w)  # wheel rates -> minus the bus rate
         future_D = self._nominal_ahead(t)
         b = -(nu + np.cumsum(future_D, axis=0) * dT) @ M.T  # (m, 3) with the dither held
+        if self.momentum_B is not None:  # eq. (1): omega = J^-1 (H_B - I_w G nu), H_B held over the look-ahead
+            b = b + self.J_inv @ self.momentum_B
         low, high = feasible_step(b, -M @ w, a_max * dT, self.max_bus_rate)
         u = _clip(_clip(u_track, low / dT, high / dT), -a_max, a_max)
         self.last_predicted_bus_rate_ = b[0] - M @ w * u * dT

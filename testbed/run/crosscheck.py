@@ -15,6 +15,11 @@ keeping what it compared (``status`` "interrupted"; later starts are skipped).
 * :func:`run_crosscheck`: the MuJoCo truth against the twin (``testbed crosscheck``);
 * :func:`run_three_way`: Basilisk, MuJoCo and the twin, pair by pair
   (``testbed crosscheck --engine basilisk``);
+With an environment (:mod:`testbed.physics.environment`: an orbit's gravity gradient and
+residual torques, the same torque in every engine) the total momentum is no longer constant;
+each summary then checks the truth's momentum balance ``H_N(t) - H_N(0) = int_0^t tau_N dt``
+instead of its drift (:func:`momentum_balance_error`).
+
 * :func:`sweep`: either of them at each physics step of :data:`STEPS`, with the observed
   order of convergence and the largest step that stays :data:`MARGIN` times inside
   :data:`TARGETS` (``testbed crosscheck --dt-sweep``).
@@ -32,6 +37,8 @@ from estimators.regressor import spin_inertia_scale
 from testbed.config import Scenario
 from testbed.config.spacecraft import PAPER, PAPER_AXES, PAPER_AXES_ESTIMATE_0, SpacecraftConfig
 from testbed.geometry import axes_from_rows, nullspace_projector, quat_angle, unit_axes
+from testbed.geometry import quat_to_dcm
+from testbed.physics.environment import Environment
 from testbed.physics.nominal import paper_nominal, test_excitation
 from testbed.physics.plant import Plant
 from testbed.run.parts import build_plant
@@ -47,7 +54,8 @@ TARGETS = {
     "max_omega_err_rel": 1e-6,  # max |omega_a - omega_b| / max |omega_a|
     "max_nu_err": 1e-6,  # [rad/s]
     "max_attitude_err": 1e-6,  # [rad]
-    "momentum_drift_rel_tumble": 1e-10,  # only where H(0) != 0
+    "momentum_drift_rel_tumble": 1e-10,  # only where H(0) != 0 and no external torque acts
+    "momentum_balance": 1e-10,  # [N m s] |H_N(t) - H_N(0) - int tau_N dt|, under an external torque
 }
 #: The physics steps of the sweep [s], ascending.
 STEPS = (0.005, 0.01, 0.02, 0.05, 0.1)
@@ -159,8 +167,31 @@ def drive(plant: Plant, start: str | dict, duration: float, command_dt: float = 
     return drive_engines({"plant": plant}, start, duration, command_dt)["plant"]
 
 
-def compare(names: tuple[str, str], a: EngineTrace, b: EngineTrace, cfg: SpacecraftConfig) -> dict:
-    """The summary of engine ``a`` checked against ``b`` (``names`` = their engine names)."""
+def momentum_balance_error(trace: EngineTrace, environment: Environment) -> float:
+    """``max_t |H_N(t) - H_N(0) - int_0^t tau_N dt|`` [N m s] of one engine's trace.
+
+    ``tau_N = C(q) tau_B(t, C(q))`` from the trace's own attitudes; the integral by the composite
+    Boole rule (Newton-Cotes, error ~ h^6 f^(6)) over blocks of four samples, so the balance is
+    checked at every fourth sample. A random walk (kinked at its knots) is not smooth enough for
+    the rule: check the balance with ``residual_torque_walk = 0``.
+    """
+    tau_N = np.array([quat_to_dcm(q) @ environment.torque_B(t, quat_to_dcm(q)) for t, q in zip(trace.t, trace.q_BN)])
+    blocks = (len(trace.t) - 1) // 4
+    if blocks < 1:
+        return 0.0
+    h = trace.t[1] - trace.t[0]
+    f = tau_N[: 4 * blocks + 1].reshape(-1, 3)
+    w = np.array([7.0, 32.0, 12.0, 32.0, 7.0]) * (2.0 * h / 45.0)
+    per_block = np.array([w @ f[4 * j: 4 * j + 5] for j in range(blocks)])
+    integral = np.vstack([np.zeros(3), np.cumsum(per_block, axis=0)])
+    change = trace.H_N[: 4 * blocks + 1: 4] - trace.H_N[0]
+    return float(np.linalg.norm(change - integral, axis=1).max())
+
+
+def compare(names: tuple[str, str], a: EngineTrace, b: EngineTrace, cfg: SpacecraftConfig,
+            environment: Environment | None = None) -> dict:
+    """The summary of engine ``a`` checked against ``b`` (``names`` = their engine names), under
+    ``environment``'s torque (None: the vacuum)."""
     if a.t.shape != b.t.shape or not np.allclose(a.t, b.t, rtol=1e-9, atol=1e-9):  # clocks sum their steps
         raise ValueError("the two traces are not sampled at the same instants")
     H0 = a.H_N[0]
@@ -174,6 +205,7 @@ def compare(names: tuple[str, str], a: EngineTrace, b: EngineTrace, cfg: Spacecr
         "max_attitude_err": max(quat_angle(qa, qb) for qa, qb in zip(a.q_BN, b.q_BN)),
         "momentum_drift_rel": float(drift / scale),
         "H0_norm": float(np.linalg.norm(H0)),
+        "momentum_balance_err": None if environment is None else momentum_balance_error(a, environment),
         "max_drive_accel_err": a.drive_error_max,
         f"{names[0]}_wall_s": a.wall_s,
         f"{names[1]}_wall_s": b.wall_s,
@@ -187,7 +219,9 @@ def margin(s: dict) -> float:
     """How many times inside :data:`TARGETS` a summary is (the smallest ratio target / error)."""
     bounds = {"max_omega_err": TARGETS["max_omega_err_rel"] * s["max_omega"], "max_nu_err": TARGETS["max_nu_err"],
               "max_attitude_err": TARGETS["max_attitude_err"]}
-    if s["H0_norm"] > 0:
+    if s.get("momentum_balance_err") is not None:
+        bounds["momentum_balance_err"] = TARGETS["momentum_balance"]
+    elif s["H0_norm"] > 0:
         bounds["momentum_drift_rel"] = TARGETS["momentum_drift_rel_tumble"]
     return min(bound / s[k] if s[k] > 0 else np.inf for k, bound in bounds.items())
 
@@ -198,21 +232,24 @@ def passes(s: dict) -> bool:
 
 
 def run_start(start: str | dict, duration: float, cfg: SpacecraftConfig = PAPER, command_dt: float = 1.0,
-              dt: float | None = None, progress: Callable[[int, int], None] | None = None
-              ) -> tuple[dict, CrosscheckTrace]:
-    """MuJoCo at the physics step ``dt`` [s] (None: the model's own) against the twin from ``start``:
-    summary and traces. ``progress(k, N)`` is called after each of the N commands."""
-    tr = drive_engines({"mujoco": build_plant("mujoco", cfg, dt), "analytic": build_plant("analytic", cfg, dt)},
+              dt: float | None = None, progress: Callable[[int, int], None] | None = None,
+              environment: Environment | None = None) -> tuple[dict, CrosscheckTrace]:
+    """MuJoCo at the physics step ``dt`` [s] (None: the model's own) against the twin from ``start``,
+    both under ``environment`` (None: the vacuum): summary and traces. ``progress(k, N)`` is called
+    after each of the N commands."""
+    tr = drive_engines({"mujoco": build_plant("mujoco", cfg, dt, environment),
+                        "analytic": build_plant("analytic", cfg, dt, environment)},
                        start, duration, command_dt, progress, keep_on_interrupt=True)
     mj, an = tr["mujoco"], tr["analytic"]
     trace = CrosscheckTrace(t=mj.t, omega_mj=mj.omega_BN_B, omega_an=an.omega_BN_B, nu_mj=mj.nu, nu_an=an.nu,
                             attitude_err=np.array([quat_angle(a, b) for a, b in zip(mj.q_BN, an.q_BN)]),
                             H_N_mj=mj.H_N)
-    return compare(("mujoco", "analytic"), mj, an, cfg), trace
+    return compare(("mujoco", "analytic"), mj, an, cfg, environment), trace
 
 
 def run_crosscheck(duration: float, cfg: SpacecraftConfig = PAPER, dt: float | None = None,
-                   progress: Callable[[int, int], None] | None = None) -> tuple[dict, dict]:
+                   progress: Callable[[int, int], None] | None = None,
+                   environment: Environment | None = None) -> tuple[dict, dict]:
     """MuJoCo against the twin from both starts: ``({start: summary}, {start: trace})``;
     ``progress(k, N)`` over both. An interrupted start ends it (the later ones are left out)."""
 
@@ -221,21 +258,23 @@ def run_crosscheck(duration: float, cfg: SpacecraftConfig = PAPER, dt: float | N
 
     summaries, traces = {}, {}
     for i, start in enumerate(STARTS):
-        summaries[start], traces[start] = run_start(start, duration, cfg, dt=dt, progress=start_progress(i))
+        summaries[start], traces[start] = run_start(start, duration, cfg, dt=dt, progress=start_progress(i),
+                                                    environment=environment)
         if summaries[start]["status"] != "completed":
             break
     return summaries, traces
 
 
 def run_three_way(duration: float, cfg: SpacecraftConfig, dt: float | None = None,
-                  starts: dict | None = None) -> dict:
-    """Basilisk, MuJoCo (both at ``dt`` [s]; None: each model's own) and the twin: ``{"a_vs_b": {start: summary}}`` for
-    each pair of :data:`THREE_WAY`, from each of ``starts`` (name: start; default :data:`STARTS`).
+                  starts: dict | None = None, environment: Environment | None = None) -> dict:
+    """Basilisk, MuJoCo (both at ``dt`` [s]; None: each model's own) and the twin, all under
+    ``environment`` (Basilisk with its own gravity-gradient effector): ``{"a_vs_b": {start: summary}}``
+    for each pair of :data:`THREE_WAY`, from each of ``starts`` (name: start; default :data:`STARTS`).
     ValueError when Basilisk refuses ``cfg`` or is not installed."""
     starts = STARTS if starts is None else starts
-    plants = {engine: build_plant(engine, cfg, dt) for engine in ("basilisk", "mujoco", "analytic")}
+    plants = {engine: build_plant(engine, cfg, dt, environment) for engine in ("basilisk", "mujoco", "analytic")}
     traces = {name: drive_engines(plants, spec, duration) for name, spec in starts.items()}
-    return {f"{a}_vs_{b}": {start: compare((a, b), tr[a], tr[b], cfg) for start, tr in traces.items()}
+    return {f"{a}_vs_{b}": {start: compare((a, b), tr[a], tr[b], cfg, environment) for start, tr in traces.items()}
             for a, b in THREE_WAY}
 
 
@@ -247,9 +286,9 @@ def observed_order(errors: list[float], steps: tuple[float, ...] = STEPS) -> lis
 
 
 def sweep(duration: float, cfg: SpacecraftConfig = PAPER, engine: str = "mujoco",
-          steps: tuple[float, ...] = STEPS, starts: dict | None = None) -> dict:
+          steps: tuple[float, ...] = STEPS, starts: dict | None = None, environment: Environment | None = None) -> dict:
     """The cross-check of ``engine`` against the twin (and, for Basilisk, against MuJoCo) at each
-    physics step of ``steps`` [s], from each start.
+    physics step of ``steps`` [s], from each start, under ``environment`` (None: the vacuum).
 
     The twin does not depend on the step, so it is driven once per start.
 
@@ -267,11 +306,11 @@ def sweep(duration: float, cfg: SpacecraftConfig = PAPER, engine: str = "mujoco"
     pairs = ((engine, "analytic"),) if engine == "mujoco" else THREE_WAY[1:] + THREE_WAY[:1]
     out = {"steps": list(steps), "duration_s": float(duration), "spacecraft": cfg.name, "pairs": {}}
     for start, spec in starts.items():
-        twin = drive(build_plant("analytic", cfg, steps[0]), spec, duration)
-        runs = [{"analytic": twin, **drive_engines({e: build_plant(e, cfg, dt) for e in engines}, spec, duration)}
-                for dt in steps]
+        twin = drive(build_plant("analytic", cfg, steps[0], environment), spec, duration)
+        runs = [{"analytic": twin, **drive_engines({e: build_plant(e, cfg, dt, environment) for e in engines},
+                                                   spec, duration)} for dt in steps]
         for a, b in pairs:
-            summaries = [compare((a, b), r[a], r[b], cfg) for r in runs]
+            summaries = [compare((a, b), r[a], r[b], cfg, environment) for r in runs]
             margins = [margin(s) for s in summaries]
             errors = {q: [s[q] for s in summaries] for q in ERRORS}
             inside = [dt for dt, m in zip(steps, margins) if m >= MARGIN]

@@ -37,6 +37,7 @@ from testbed.geometry import axes_from_theta, axis_angles_deg, nullspace_project
 from testbed.physics.plant import Plant, PlantInstability
 from testbed.physics.sensors import Sensors
 from testbed.planning import Planner, limit_excitation
+from testbed.run.inorbit import InOrbit
 from testbed.run.parts import build_parts, noise_covariance, nominal_command
 from testbed.run.results import RunResult, RunSeries, RunSummary
 
@@ -96,6 +97,10 @@ def run(scenario: Scenario, *, plant: Plant | None = None, estimator: Estimator 
     H_N_true = state.H_N.copy()
     estimates_H = estimator.estimates_momentum
     H_N_known = np.zeros(3) if estimates_H else H_N_true  # such an estimator is told nothing
+    # In orbit: the measurement's momentum, the in-orbit record (testbed.run.inorbit); None in the vacuum.
+    # A bus-rate-predicting planner also needs a known non-zero momentum.
+    told_momentum = hasattr(planner, "momentum_B") and np.linalg.norm(H_N_true) > 0
+    orbit = InOrbit(scn, plant, H_N_true, N + 1) if scn.in_orbit or told_momentum else None
     true_rates = scn.estimator.regressor_rates == "true"
     n_w = sc.n_wheels
     S = {
@@ -119,6 +124,8 @@ def run(scenario: Scenario, *, plant: Plant | None = None, estimator: Estimator 
     try:
         for k in range(N + 1):
             meas = sensors.measure(state)
+            if orbit is not None and meas.valid and not estimates_H:
+                H_N_known = orbit.measured_momentum(k * dt, meas.q_BN)
             if not meas.valid:
                 faults["dropouts"] += 1
             elif k > 0:
@@ -133,6 +140,8 @@ def run(scenario: Scenario, *, plant: Plant | None = None, estimator: Estimator 
                     faults["covariance_repairs"] += 1
                     S["covariance_repaired"][k] = True
             last_valid = meas if meas.valid else last_valid
+            if orbit is not None:
+                orbit.record(k, state, None if last_valid is None else last_valid.q_BN, estimator, planner)
             theta_hat, P = estimator.theta_, estimator.P_
             S["t"][k] = k * dt
             S["omega_BN_B"][k], S["nu"][k], S["theta_hat"][k] = state.omega_BN_B, state.nu, theta_hat
@@ -197,8 +206,10 @@ def run(scenario: Scenario, *, plant: Plant | None = None, estimator: Estimator 
         axis_error_deg=axis_angles_deg(np.swapaxes(S["theta_hat"].reshape(k_done, n_w, 3), 1, 2), G_true),
         h_error=np.einsum("kn,kni->ki", S["nu"] * I_w, theta_error.reshape(k_done, n_w, 3)),  # Y_1(nu_k) e_k (eq. 4)
         gram_eig=np.linalg.eigvalsh(gram),
-        info_min_eig=weakest_information(gram, R, I_ref, 1.0 / scn.estimator.p0))
-    summary = _summarise(scn, plant, estimator, series, status, faults, H_N_true, wall0)
+        info_min_eig=weakest_information(gram, R, I_ref, 1.0 / scn.estimator.p0),
+        **({} if orbit is None else orbit.series(k_done)))
+    summary = _summarise(scn, plant, estimator, series, status, faults, H_N_true, wall0,
+                         {} if orbit is None else orbit.summary(k_done, estimator, theta_true))
     result = RunResult(summary, series)
     if recorder is not None:
         recorder(result)
@@ -210,7 +221,7 @@ def _optional(x: float) -> float | None:
 
 
 def _summarise(scn: Scenario, plant: Plant, estimator: Estimator, S: RunSeries, status: str, faults: dict,
-               H_N_true: np.ndarray, wall0: float) -> RunSummary:
+               H_N_true: np.ndarray, wall0: float, in_orbit: dict) -> RunSummary:
     G_true = axes_from_theta(S.theta_true)
     # Unit-norm axes (|a_i| = 1): the most likely ones under the final covariance.
     P_end = estimator.P_
@@ -246,4 +257,5 @@ def _summarise(scn: Scenario, plant: Plant, estimator: Estimator, S: RunSeries, 
         theta_hat=[float(x) for x in S.theta_hat[-1]],
         theta_true=[float(x) for x in S.theta_true],
         wall_s=time.perf_counter() - wall0,
+        **in_orbit,
     )

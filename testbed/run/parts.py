@@ -23,6 +23,7 @@ from estimators.gradient_law import GradientAdaptation
 from estimators.measurement import measurement_covariance
 from estimators.protocol import Estimator
 from estimators.rate_filtered_rls import RateFilteredRLS
+from estimators.residual_torque_ekf import ResidualTorqueEKF
 from estimators.rls import RecursiveLeastSquares
 from testbed.config import Scenario
 from testbed.config.scenario import PLANTS, RATE_ESTIMATORS
@@ -97,6 +98,10 @@ def make_estimator(scn: Scenario, R: np.ndarray) -> Estimator:
         # The true rates carry no noise to compensate.
         sigma = scn.model_sensors.sigma_wheel if e.regressor_rates == "measured" else 0.0
         return BiasCompensatedLeastSquares(theta0, e.p0, R, I_w, sigma)
+    if e.kind == "ekf-axes-rates" and e.sigma_torque0 > 0:
+        se = scn.model_sensors
+        return ResidualTorqueEKF(theta0, e.p0 * np.eye(theta0.size), scn.model_J_B, se.sigma_gyro, se.sigma_wheel,
+                                 e.sigma_drive, I_w, e.sigma_torque0, e.torque_walk)
     if e.kind in RATE_ESTIMATORS:
         se = scn.model_sensors
         cls = RateFilteredRLS if e.kind == "rls-rate-filter" else AxesRatesEKF
@@ -173,12 +178,6 @@ def build_parts(scn: Scenario) -> Parts:
                          f") that is not positive definite (smallest eigenvalue {np.linalg.eigvalsh(R)[0]:.3g} "
                          "(N m s)^2); raise the noise level") from None
     plant = make_plant(scn)
-    if scn.planner.dither_max_bus_rate > 0:
-        state = plant.reset(scn.omega0_BN_B, scn.nu0)
-        if np.linalg.norm(state.H_N) > 0.0:  # the dither's bus-rate prediction has no momentum term
-            raise ValueError(f"{file_key('planner.dither_max_bus_rate')} needs a spacecraft at rest (zero total "
-                             f"momentum); {file_key('omega0_BN_B')} and {file_key('nu0')} give "
-                             f"|H| = {np.linalg.norm(state.H_N):.3g} N m s (set both to zero, or the dither off)")
     dt = getattr(plant, "dt", None)  # a fixed-step engine; the analytic twin integrates adaptively
     if dt is not None:
         try:

@@ -41,6 +41,13 @@ class RunSummary:
     clipped_commands : commands the drive clipped (torque or speed limit)
     planner_fallbacks, covariance_repairs, dropouts, excitation_limited : faults handled (counts)
     wall_s : wall-clock time of the run [s]
+
+    In orbit (None in the vacuum; testbed.run.inorbit): max_environment_torque [N m], the largest
+    external torque on the truth; momentum_prediction_error_norm [N m s], final |H_N predicted by
+    the filter - H_N|; residual_torque_hat_B (3,) [N m] the estimated residual torque and
+    residual_torque_error_norm [N m] its final error; parameters_nees, the final NEES over every
+    estimated parameter (theta and the residual torque), chi-square with parameters_nees_dof
+    degrees of freedom (the last four only with residual-torque states).
     """
 
     scenario: str
@@ -74,6 +81,12 @@ class RunSummary:
     theta_hat: list
     theta_true: list
     wall_s: float
+    max_environment_torque: float | None = None
+    momentum_prediction_error_norm: float | None = None
+    residual_torque_hat_B: list | None = None
+    residual_torque_error_norm: float | None = None
+    parameters_nees: float | None = None
+    parameters_nees_dof: int | None = None
 
     def to_dict(self) -> dict:
         """The ``testbed run --json`` object, keys in field order."""
@@ -100,6 +113,12 @@ class RunSeries:
     planner_fallback (.,) flags.
 
     theta_true (3n,): the truth's axes, as the engine has them.
+
+    In orbit (None in the vacuum; testbed.run.inorbit), per sample (., 3): environment_torque_B
+    [N m] the external torque on the truth; H_N_true, H_N_predicted [N m s] the true total
+    momentum and the filter's; residual_torque_true_B, residual_torque_hat_B,
+    residual_torque_sigma_B [N m] the true residual torque, its estimate and 1-sigma (NaN
+    without residual-torque states).
     """
 
     t: np.ndarray
@@ -122,6 +141,12 @@ class RunSeries:
     h_error: np.ndarray
     gram_eig: np.ndarray
     info_min_eig: np.ndarray
+    environment_torque_B: np.ndarray | None = None
+    H_N_true: np.ndarray | None = None
+    H_N_predicted: np.ndarray | None = None
+    residual_torque_true_B: np.ndarray | None = None
+    residual_torque_hat_B: np.ndarray | None = None
+    residual_torque_sigma_B: np.ndarray | None = None
 
     PER_COMMAND = ("n", "rho", "drive_error", "planner_fallback")
 

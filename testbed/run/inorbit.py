@@ -1,0 +1,85 @@
+"""What a run in orbit adds to the loop: the momentum of the measurement, and the in-orbit record.
+
+In the vacuum the measurement (8) holds the known ``H_N(0)``. With ``[estimator] momentum =
+"propagated"`` it holds ``H_N(t)`` moved by the modelled gravity gradient from the measured
+attitudes (:class:`estimators.gravity_gradient.PropagatedMomentum`; the known orbit, the
+filter's model J), and a residual-torque filter (:mod:`estimators.residual_torque_ekf`)
+estimates what that leaves out. The planner that predicts the bus rate (the complement dither)
+is told the estimated total momentum in B.
+
+:class:`InOrbit` records, per sample, the environment's torque on the truth, the true and the
+predicted total momentum, and the true and the estimated residual torque with its 1-sigma; and
+the summary's in-orbit numbers. Nothing here exists in a vacuum run, whose bits stay as they were.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from estimators.consistency import nees
+from estimators.gravity_gradient import PropagatedMomentum
+from testbed.config import Scenario
+from testbed.geometry import quat_to_dcm
+
+#: The per-sample series of a run in orbit, each (N + 1, 3).
+SERIES = ("environment_torque_B", "H_N_true", "H_N_predicted", "residual_torque_true_B", "residual_torque_hat_B",
+          "residual_torque_sigma_B")
+
+
+class InOrbit:
+    """The in-orbit part of one run of ``scn`` on ``plant``, from the initial momentum ``H_N0`` [N m s]."""
+
+    def __init__(self, scn: Scenario, plant, H_N0: np.ndarray, samples: int):
+        self.environment = getattr(plant, "environment", None)
+        orbit = scn.orbit.circular_orbit if scn.orbit is not None else None
+        self.model = (PropagatedMomentum(H_N0, orbit, scn.model_J_B) if scn.estimator.momentum == "propagated"
+                      else None)
+        self.H_N_known = np.array(H_N0, dtype=float)
+        self.S = {name: np.full((samples, 3), np.nan) for name in SERIES}
+
+    def measured_momentum(self, t: float, q_BN_meas: np.ndarray) -> np.ndarray:
+        """The total momentum (3,) [N m s] in N for the sample at ``t`` with the measured attitude."""
+        if self.model is None:
+            return self.H_N_known
+        return self.model.advance(t, quat_to_dcm(q_BN_meas))
+
+    def predicted_momentum_N(self, estimator) -> np.ndarray:
+        """The filter's total momentum: the modelled one plus its estimated offset, where it has one."""
+        H = self.H_N_known if self.model is None else self.model.H_N_
+        offset = getattr(estimator, "momentum_offset_N_", None)
+        return H if offset is None else H + offset
+
+    def record(self, k: int, state, q_BN_meas: np.ndarray | None, estimator, planner) -> None:
+        """Sample ``k``: the truth's torque and momentum, the filter's momentum and residual torque; the
+        planner that predicts bus rates is told the estimated momentum in B, through the last
+        measured attitude ``q_BN_meas`` (None before any sample arrived)."""
+        S, C = self.S, quat_to_dcm(state.q_BN)
+        H_pred = self.predicted_momentum_N(estimator)
+        S["H_N_true"][k], S["H_N_predicted"][k] = state.H_N, H_pred
+        if self.environment is not None:
+            S["environment_torque_B"][k] = self.environment.torque_B(state.t, C)
+            S["residual_torque_true_B"][k] = self.environment.residual_B(state.t, C)
+        if hasattr(estimator, "residual_torque_B_"):
+            S["residual_torque_hat_B"][k] = estimator.residual_torque_B_
+            S["residual_torque_sigma_B"][k] = np.sqrt(np.diag(estimator.P_residual_torque_))
+        if hasattr(planner, "momentum_B") and q_BN_meas is not None:
+            planner.momentum_B = quat_to_dcm(q_BN_meas).T @ H_pred
+
+    def series(self, samples: int) -> dict:
+        return {name: v[:samples] for name, v in self.S.items()}
+
+    def summary(self, samples: int, estimator, theta_true: np.ndarray) -> dict:
+        """The in-orbit fields of the run summary (docs/calibration.md, "In orbit")."""
+        S = self.series(samples)
+        out = {"max_environment_torque": float(np.nanmax(np.linalg.norm(S["environment_torque_B"], axis=1),
+                                                         initial=0.0)),
+               "momentum_prediction_error_norm": float(np.linalg.norm(S["H_N_predicted"][-1] - S["H_N_true"][-1]))}
+        if hasattr(estimator, "residual_torque_B_"):
+            d_true = S["residual_torque_true_B"][-1]
+            d_true = np.zeros(3) if np.any(np.isnan(d_true)) else d_true
+            out["residual_torque_hat_B"] = [float(x) for x in estimator.residual_torque_B_]
+            out["residual_torque_error_norm"] = float(np.linalg.norm(estimator.residual_torque_B_ - d_true))
+            out["parameters_nees"] = nees(estimator.parameters_, np.concatenate([theta_true, d_true]),
+                                          estimator.P_parameters_)
+            out["parameters_nees_dof"] = int(estimator.parameters_.size)
+        return out
