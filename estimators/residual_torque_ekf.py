@@ -74,6 +74,7 @@ class ResidualTorqueEKF(AxesRatesEKF):
         self._D, self._d = slice(k, k + 3), slice(k + 3, k + 6)
         x, P, B = kf.x, kf.P, kf.B
         kf.__init__(dim_x=k + 6, dim_z=kf.dim_z)
+        kf.P = np.zeros((k + 6, k + 6))  # Delta_N(0) = 0 exactly
         kf.x[:k], kf.P[:k, :k], kf.B = x, P, np.vstack([B, np.zeros((6, B.shape[1]))])
         kf.P[self._d, self._d] = sigma_torque0**2 * np.eye(3)
         self._C_prev: np.ndarray | None = None

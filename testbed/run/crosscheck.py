@@ -167,14 +167,16 @@ def drive(plant: Plant, start: str | dict, duration: float, command_dt: float = 
     return drive_engines({"plant": plant}, start, duration, command_dt)["plant"]
 
 
-def momentum_balance_error(trace: EngineTrace, environment: Environment) -> float:
+def momentum_balance_error(trace: EngineTrace, environment: Environment) -> float | None:
     """``max_t |H_N(t) - H_N(0) - int_0^t tau_N dt|`` [N m s] of one engine's trace.
 
     ``tau_N = C(q) tau_B(t, C(q))`` from the trace's own attitudes; the integral by the composite
     Boole rule (Newton-Cotes, error ~ h^6 f^(6)) over blocks of four samples, so the balance is
     checked at every fourth sample. A random walk (kinked at its knots) is not smooth enough for
-    the rule: check the balance with ``residual_torque_walk = 0``.
+    the rule: with one the balance is not checked (None); the engines are still compared.
     """
+    if environment.config.residual_torque_walk > 0:
+        return None
     tau_N = np.array([quat_to_dcm(q) @ environment.torque_B(t, quat_to_dcm(q)) for t, q in zip(trace.t, trace.q_BN)])
     blocks = (len(trace.t) - 1) // 4
     if blocks < 1:
@@ -205,6 +207,7 @@ def compare(names: tuple[str, str], a: EngineTrace, b: EngineTrace, cfg: Spacecr
         "max_attitude_err": max(quat_angle(qa, qb) for qa, qb in zip(a.q_BN, b.q_BN)),
         "momentum_drift_rel": float(drift / scale),
         "H0_norm": float(np.linalg.norm(H0)),
+        "in_orbit": environment is not None,
         "momentum_balance_err": None if environment is None else momentum_balance_error(a, environment),
         "max_drive_accel_err": a.drive_error_max,
         f"{names[0]}_wall_s": a.wall_s,
@@ -219,8 +222,9 @@ def margin(s: dict) -> float:
     """How many times inside :data:`TARGETS` a summary is (the smallest ratio target / error)."""
     bounds = {"max_omega_err": TARGETS["max_omega_err_rel"] * s["max_omega"], "max_nu_err": TARGETS["max_nu_err"],
               "max_attitude_err": TARGETS["max_attitude_err"]}
-    if s.get("momentum_balance_err") is not None:
-        bounds["momentum_balance_err"] = TARGETS["momentum_balance"]
+    if s.get("in_orbit"):  # the momentum changes: its balance, where it is checked, not its drift
+        if s["momentum_balance_err"] is not None:
+            bounds["momentum_balance_err"] = TARGETS["momentum_balance"]
     elif s["H0_norm"] > 0:
         bounds["momentum_drift_rel"] = TARGETS["momentum_drift_rel_tumble"]
     return min(bound / s[k] if s[k] > 0 else np.inf for k, bound in bounds.items())

@@ -1,3 +1,4 @@
+import dataclasses
 import json
 import subprocess
 import sys
@@ -10,7 +11,7 @@ from testbed.config.spacecraft import PAPER, REALIZABLE
 from testbed.physics.mujoco_plant import MujocoPlant
 from testbed.run.crosscheck import (MARGIN, STARTS, TARGETS, compare, drive, margin, observed_order, run_crosscheck,
                                     run_start, run_three_way, scenario_start, sweep)
-from testbed.run.parts import build_plant, make_plant
+from testbed.run.parts import build_plant, make_plant, scenario_environment
 from tests.helpers import has_basilisk
 
 needs_basilisk = pytest.mark.skipif(not has_basilisk(), reason="Basilisk (the 'basilisk' extra) is not installed")
@@ -96,11 +97,14 @@ def test_sweep_reports_order_margins_and_the_largest_step():
 def test_registered_physics_steps_stay_100x_inside_the_targets(name):
     # One scenario per (step, start, spacecraft): its cross-check from its own start at its
     # own step, 300 s here (docs/truth-model.md has 5000 s).
+    # In orbit, under the scenario's environment less its walk (the momentum balance needs a smooth torque).
     scn = SCENARIOS[name]
     dt = make_plant(scn).dt
     assert dt == (0.01 if scn.physics_dt is None else scn.physics_dt)
     starts = {"own": scenario_start(scn)}
-    s = sweep(300.0, scn.spacecraft, steps=(dt,), starts=starts)["pairs"]["mujoco_vs_analytic"]["own"]
+    env = None if scn.environment is None else scenario_environment(
+        scn.replace(environment=dataclasses.replace(scn.environment, residual_torque_walk=0.0)))
+    s = sweep(300.0, scn.spacecraft, steps=(dt,), starts=starts, environment=env)["pairs"]["mujoco_vs_analytic"]["own"]
     assert s["margin"][0] >= MARGIN, (name, s["summaries"][0])
 
 
