@@ -303,6 +303,17 @@ def scaling_in_duration(durations: list[float]) -> dict:
             "max_rel_dev_from_linear": resid}
 
 
+def in_orbit_cost(duration: float, repeat: int) -> dict:
+    """Wall time [s] of inorbit-case3-best and of case3-best (no recording), alternating, medians of
+    ``repeat``; their ratio is the environment's cost per control step (the same number of steps)."""
+    walls = {"inorbit-case3-best": [], "case3-best": []}
+    for _ in range(repeat):
+        for name in walls:
+            walls[name].append(run(get_scenario(name).replace(duration=duration)).summary.wall_s)
+    inorbit, vacuum = (statistics.median(walls[k]) for k in walls)
+    return {"inorbit_case3_wall_s": inorbit, "case3_best_wall_s": vacuum, "inorbit_case3_ratio": inorbit / vacuum}
+
+
 def crosscheck_accuracy(duration: float) -> dict:
     from testbed.run.crosscheck import run_crosscheck
 
@@ -329,6 +340,7 @@ def benchmark(duration: float = 5000.0, repeat: int = 1, crosscheck_duration: fl
     out["basilisk_truth_s"] = basilisk_truth_seconds(duration)
     out["mujoco_truth_s"] = mujoco_truth_seconds(duration)
     out["case3_over_basilisk"] = None if out["basilisk_truth_s"] is None else out["case3_wall_s"] / out["basilisk_truth_s"]
+    out.update(in_orbit_cost(duration, repeat))
     out["scaling_t"] = scaling_in_duration(list(scaling_durations))
     out["crosscheck"] = crosscheck_accuracy(crosscheck_duration)
     return out
@@ -337,7 +349,7 @@ def benchmark(duration: float = 5000.0, repeat: int = 1, crosscheck_duration: fl
 TARGETS = {  # the performance targets: key -> (limit, "<=" or ">=")
     "rh_step_ms": (0.1, "<="), "rh_speedup": (50.0, ">="), "rh_cost_rel_diff": (1e-6, "<="),
     "case3_over_floor": (2.0, "<="), "case3_peak_rss_mb": (500.0, "<="), "case3_over_basilisk": (0.3, "<="),
-    "loop_overhead_ms": (0.15, "<="),
+    "loop_overhead_ms": (0.15, "<="), "inorbit_case3_ratio": (1.25, "<="),
 }
 
 
@@ -357,7 +369,8 @@ def format_table(out: dict) -> str:
     for key in ("rh_step_ms", "rh_naive_step_ms", "rh_speedup", "rh_cost_rel_diff", "case3_wall_s",
                 "physics_floor_s", "case3_over_floor", "case3_peak_rss_mb", "paper_case3_wall_s",
                 "paper_case3_floor_s", "paper_case3_over_floor", "loop_overhead_ms", "loop_wall_s", "loop_truth_s",
-                "mujoco_truth_s", "basilisk_truth_s", "case3_over_basilisk"):
+                "mujoco_truth_s", "basilisk_truth_s", "case3_over_basilisk", "inorbit_case3_wall_s",
+                "case3_best_wall_s", "inorbit_case3_ratio"):
         value = "n/a" if out[key] is None else f"{out[key]:.4g}"
         verdict = {True: "met", False: "NOT met", None: "not measured"}[ok.get(key)]
         target = f"{TARGETS[key][1]} {TARGETS[key][0]:g} {verdict}" if key in TARGETS else ""

@@ -12,7 +12,7 @@ from testbed.config import Scenario
 from testbed.geometry import axes_from_rows, unit_axes
 
 # Children of each run's SeedSequence, by purpose (the order is part of the results).
-NOISE, TRUE_AXES, ESTIMATE, SCALES = range(4)
+NOISE, TRUE_AXES, ESTIMATE, SCALES, ORBIT = range(5)
 
 
 @dataclass(frozen=True)
@@ -25,6 +25,8 @@ class Draws:
     inertia_scale : (x, y, z) factors on the principal moments of J [-]
     wheel_inertia_scale : (n,) factors on the wheels' spin inertias [-], or () when not dispersed
     noise_applies_to, inertia_applies_to, wheel_inertia_applies_to : 'both', 'truth' or 'model'
+    arg_latitude0_deg, inclination_deg : the orbit's [deg], residual_torque_B : (3,) [N m] added
+        to the truth's residual in B; None when the scenario is not in orbit
     """
 
     true_axes: tuple
@@ -37,6 +39,9 @@ class Draws:
     noise_applies_to: str = "both"
     inertia_applies_to: str = "both"
     wheel_inertia_applies_to: str = "both"
+    arg_latitude0_deg: float | None = None
+    inclination_deg: float | None = None
+    residual_torque_B: tuple | None = None
 
     def columns(self) -> dict:
         """Summary-table columns of the draws (the axes themselves are in the series' t = 0)."""
@@ -44,6 +49,9 @@ class Draws:
         cols |= {f"estimate_error_deg_{i + 1}": a for i, a in enumerate(self.estimate_error_deg)}
         cols |= {"noise_scale_gyro": self.noise_scale[0], "noise_scale_wheel": self.noise_scale[1]}
         cols |= {f"wheel_inertia_scale_{i + 1}": f for i, f in enumerate(self.wheel_inertia_scale)}
+        if self.residual_torque_B is not None:
+            cols |= {"arg_latitude0_deg": self.arg_latitude0_deg, "inclination_deg": self.inclination_deg}
+            cols |= {f"residual_torque_B_{c}": x for c, x in zip("xyz", self.residual_torque_B)}
         return cols | {f"inertia_scale_{c}": f for c, f in zip("xyz", self.inertia_scale)}
 
 
@@ -90,7 +98,21 @@ def draw(campaign: Campaign, scn: Scenario, index: int, d: Dispersions | None = 
                              tuple(estimate_error.tolist()), tuple(noise_scale.tolist()),
                              tuple(inertia_scale.tolist()),
                              tuple(wheel_inertia_scale.tolist()) if d.wheel_inertia_scale_sigma else (),
-                             d.noise_applies_to, d.inertia_applies_to, d.wheel_inertia_applies_to)
+                             d.noise_applies_to, d.inertia_applies_to, d.wheel_inertia_applies_to,
+                             *_orbit_draws(campaign, scn, index, d))
+
+
+def _orbit_draws(campaign: Campaign, scn: Scenario, index: int, d: Dispersions) -> tuple:
+    """``(arg_latitude0_deg, inclination_deg, residual_torque_B)`` of run ``index`` (Nones out of orbit),
+    from their own stream: the other draws are those of a campaign without them."""
+    if scn.orbit is None or scn.environment is None:
+        return None, None, None
+    rng = np.random.default_rng(_stream(campaign.seed, index, ORBIT))
+    z = rng.uniform(-1.0, 1.0), rng.standard_normal(), rng.standard_normal(3)
+    u0 = (scn.orbit.arg_latitude0_deg + d.orbit_phase_deg * z[0] + 180.0) % 360.0 - 180.0
+    inclination = float(np.clip(scn.orbit.inclination_deg + d.inclination_sigma_deg * z[1], 0.0, 180.0))
+    residual = np.array(scn.environment.residual_torque_B) + d.residual_torque_sigma * z[2]
+    return float(u0), inclination, tuple(residual.tolist())
 
 
 def _tuples(a: np.ndarray) -> tuple:
@@ -130,5 +152,10 @@ def dispersed_scenario(spec: RunSpec) -> Scenario:
                                               lambda x, f=factor: x * f)
         sensors = dataclasses.replace(sensors, **{name: true_sigma})
     estimator = dataclasses.replace(scn.estimator, theta0=d.theta0)
+    in_orbit = {}
+    if d.residual_torque_B is not None:
+        in_orbit = {"orbit": dataclasses.replace(scn.orbit, arg_latitude0_deg=d.arg_latitude0_deg,
+                                                 inclination_deg=d.inclination_deg),
+                    "environment": dataclasses.replace(scn.environment, residual_torque_B=d.residual_torque_B)}
     return scn.replace(spacecraft=spacecraft, sensors=sensors, estimator=estimator,
-                       model=dataclasses.replace(model, **changes), seed=spec.seed)
+                       model=dataclasses.replace(model, **changes), seed=spec.seed, **in_orbit)

@@ -18,7 +18,9 @@ INITIAL_ESTIMATES = ("base", "truth")
 MAX_CAMPAIGN_RUNS = 100_000  # runs x scenarios: every run is planned (and its files checked) up front
 TARGETS = ("both", "truth", "model")  # what a scale dispersion changes: the truth, the filter's model, or both
 SIGMAS = ("axis_misalignment_deg", "estimate_error_deg", "noise_scale_sigma", "inertia_scale_sigma",
-          "wheel_inertia_scale_sigma")
+          "wheel_inertia_scale_sigma", "orbit_phase_deg", "inclination_sigma_deg", "residual_torque_sigma")
+#: The dispersions of a scenario in orbit (its [orbit] and [environment]).
+IN_ORBIT = ("orbit_phase_deg", "inclination_sigma_deg", "residual_torque_sigma")
 
 
 @dataclass(frozen=True)
@@ -36,6 +38,11 @@ class Dispersions:
         'both' (the truth and the filter's model, which then agree: the paper's assumption),
         'truth' (the filter keeps the scenario's value) or 'model' (the truth keeps its value:
         a model error)
+    orbit_phase_deg : half-width [deg] of a uniform draw of the argument of latitude at t = 0
+        about the scenario's (180: anywhere on the orbit)
+    inclination_sigma_deg : 1-sigma [deg] of the inclination about the scenario's (kept in [0, 180])
+    residual_torque_sigma : 1-sigma [N m] per axis of a constant residual torque in B added to
+        the truth's (the filter is not told)
     """
 
     axis_misalignment_deg: float = 0.0
@@ -47,6 +54,9 @@ class Dispersions:
     noise_applies_to: str = "both"
     inertia_applies_to: str = "both"
     wheel_inertia_applies_to: str = "both"
+    orbit_phase_deg: float = 0.0
+    inclination_sigma_deg: float = 0.0
+    residual_torque_sigma: float = 0.0
 
     def __post_init__(self) -> None:
         for f in SIGMAS:
@@ -102,6 +112,10 @@ class Campaign:
                              f"{len(self.scenarios)} scenarios")
         for s, d in zip(self.scenarios, self.dispersions_per_scenario()):
             truth = d.changes_truth()
+            in_orbit = [f for f in IN_ORBIT if getattr(d, f)]
+            if in_orbit and (s.orbit is None or s.environment is None):
+                raise ValueError(f"dispersions.{in_orbit[0]} disperses the orbit and environment, and scenario "
+                                 f"{s.name!r} has no [orbit]/[environment]: set it to 0 or choose an in-orbit scenario")
             if s.spacecraft.mjcf is not None and truth:
                 raise ValueError(f"dispersions.{truth[0]} changes the truth, and scenario {s.name!r}'s truth is the "
                                  f"MJCF file {s.spacecraft.mjcf}: set it to 0 (or its applies_to to 'model')")

@@ -98,6 +98,10 @@ SCENARIOS["inorbit-case3-best"] = SCENARIOS["case3-best"].replace(
     estimator=dataclasses.replace(SCENARIOS["case3-best"].estimator, momentum="propagated", sigma_torque0=3e-6,
                                   torque_walk=5e-9),
     **IN_ORBIT)
+# The same, blind to the disturbance: H_N held at H_N(0), no residual states (the collapse).
+SCENARIOS["inorbit-case3-blind"] = SCENARIOS["inorbit-case3-best"].replace(
+    name="inorbit-case3-blind", description="inorbit-case3-best with a disturbance-blind estimator: H_N held at "
+    "H_N(0) as in the vacuum, no residual-torque states", estimator=SCENARIOS["case3-best"].estimator)
 
 
 def get_scenario(name: str) -> Scenario:

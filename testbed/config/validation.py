@@ -90,6 +90,9 @@ RANGES = {
     "dispersions.noise_scale_sigma": (0.0, 3.0, "(log-sigma)"),
     "dispersions.inertia_scale_sigma": (0.0, 3.0, "(log-sigma)"),
     "dispersions.wheel_inertia_scale_sigma": (0.0, 3.0, "(log-sigma)"),
+    "dispersions.orbit_phase_deg": (0.0, 180.0, "deg"),
+    "dispersions.inclination_sigma_deg": (0.0, 90.0, "deg"),
+    "dispersions.residual_torque_sigma": (0.0, 1e-3, "N m"),
 }
 
 

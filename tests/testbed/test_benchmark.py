@@ -1,6 +1,7 @@
 import pytest
 
-from testbed.benchmark import CASE3, TARGETS, basilisk_truth_seconds, loop_overhead, meets, planner_benchmark
+from testbed.benchmark import (CASE3, TARGETS, basilisk_truth_seconds, in_orbit_cost, loop_overhead, meets,
+                               planner_benchmark)
 from testbed.config import get_scenario
 from testbed.run.parts import make_plant
 from tests.helpers import has_basilisk
@@ -16,7 +17,8 @@ def test_planner_benchmark_fast_and_naive_reach_the_same_cost():
 
 def test_meets_compares_against_each_target_in_its_direction():
     good = {"rh_step_ms": 0.05, "rh_speedup": 100.0, "rh_cost_rel_diff": 1e-9, "case3_over_floor": 1.5,
-            "case3_peak_rss_mb": 200.0, "case3_over_basilisk": 0.2, "loop_overhead_ms": 0.1}
+            "case3_peak_rss_mb": 200.0, "case3_over_basilisk": 0.2, "loop_overhead_ms": 0.1,
+            "inorbit_case3_ratio": 1.1}
     assert all(meets(good).values())
     bad = dict(good, rh_speedup=10.0, case3_over_floor=2.5)
     assert meets(bad) == dict(meets(good), rh_speedup=False, case3_over_floor=False)
@@ -35,3 +37,11 @@ def test_loop_overhead_is_the_run_less_its_own_truth():
 def test_basilisk_truth_is_none_without_basilisk():
     seconds = basilisk_truth_seconds(3.0)
     assert (seconds is None) == (not has_basilisk())
+
+
+def test_in_orbit_cost_is_the_ratio_of_the_two_runs():
+    out = in_orbit_cost(10.0, repeat=1)
+    assert out["inorbit_case3_ratio"] == pytest.approx(out["inorbit_case3_wall_s"] / out["case3_best_wall_s"])
+    assert out["inorbit_case3_wall_s"] > 0 and out["case3_best_wall_s"] > 0
+    assert meets(dict(out, **{k: None for k in TARGETS if k != "inorbit_case3_ratio"}))["inorbit_case3_ratio"] == (
+        out["inorbit_case3_ratio"] <= TARGETS["inorbit_case3_ratio"][0])
