@@ -10,7 +10,9 @@ every later sample and the covariance claims what it does not have (docs/calibra
 orbit"). So both are states, beside the axes and the rates of
 :class:`~estimators.axes_rates_ekf.AxesRatesEKF`:
 
-state ``x = [theta (3n); nu (n); Delta_N (3); d_B (3)]``,
+state ``x = [theta (3n); nu (n); Delta_N (3); d (3)]``, ``d`` the residual torque in B
+(``frame = "B"``, written ``d_B`` below) or in N (``frame = "N"``: ``C`` is then the identity in
+the prediction),
 
 * prediction over ``tau = elapsed_s`` with the mean measured attitude ``C = (C_prev + C_now) / 2``:
   ``Delta_N+ = Delta_N + tau C d_B``, ``d_B+ = d_B + w``; ``d_B`` a random walk of intensity
@@ -20,10 +22,12 @@ state ``x = [theta (3n); nu (n); Delta_N (3); d_B (3)]``,
   its Jacobian gains ``-C_now^T`` in the ``Delta_N`` columns, nothing else changes (the
   bilinear moments of the axes and rates are the parent's).
 
-``Delta_N(0) = 0`` exactly (the momentum is known at the start, as in the paper); ``d_B`` starts
-at 0 with variance ``sigma_torque0^2`` per axis. The residual is modelled in B, where the walk
-and the model's own error (a J mismatch) live; a constant torque in N appears in B as a
-rotating one, which the walk's process noise follows when the bus turns slowly.
+``Delta_N(0) = 0`` exactly (the momentum is known at the start, as in the paper); ``d`` starts
+at 0 with variance ``sigma_torque0^2`` per axis. Which frame: B holds a body-fixed torque (a
+magnetic dipole, a J mismatch of the modelled gravity gradient, the walk of the testbed's
+environment); N a torque fixed in inertial space over the run (radiation pressure on a slowly
+moving sun line). A torque constant in the other frame rotates with the bus in this one,
+which only the walk's process noise follows.
 """
 
 from __future__ import annotations
@@ -53,23 +57,27 @@ class ResidualTorqueEKF(AxesRatesEKF):
     sigma_torque0 : float [N m], > 0
         Prior standard deviation of each component of ``d_B`` (prior mean 0).
     torque_walk : float [N m / sqrt(s)], >= 0
-        Random-walk intensity of ``d_B`` (0: a constant torque).
+        Random-walk intensity of ``d`` (0: a constant torque).
+    frame : "B" or "N"
+        The frame of the residual torque ``d``.
 
     Attributes
     ----------
-    residual_torque_B_ : (3,) [N m] estimate of ``d_B``
+    residual_torque_ : (3,) [N m] estimate of ``d``, in ``frame``
     P_residual_torque_ : (3, 3) [(N m)^2] its covariance
     momentum_offset_N_ : (3,) [N m s] estimate of ``Delta_N``, the true momentum less the modelled
-    parameters_ : (3n + 3,) ``[theta; d_B]``, the estimated parameters; ``P_parameters_`` their covariance
+    parameters_ : (3n + 3,) ``[theta; d]``, the estimated parameters; ``P_parameters_`` their covariance
     """
 
     def __init__(self, theta0, P0, J_B, sigma_gyro, sigma_wheel, sigma_drive, I_w,
-                 sigma_torque0: float, torque_walk: float = 0.0):
+                 sigma_torque0: float, torque_walk: float = 0.0, frame: str = "B"):
         super().__init__(theta0, P0, J_B, sigma_gyro, sigma_wheel, sigma_drive, I_w)
         for name, value, positive in (("sigma_torque0", sigma_torque0, True), ("torque_walk", torque_walk, False)):
             if not np.isfinite(value) or value < 0 or (positive and value == 0):
                 raise ValueError(f"{name} must be a finite number {'> 0' if positive else '>= 0'} [N m...], got {value!r}")
-        self.torque_walk = float(torque_walk)
+        if frame not in ("B", "N"):
+            raise ValueError(f"frame must be 'B' or 'N', got {frame!r}")
+        self.torque_walk, self.frame = float(torque_walk), frame
         kf, k = self._kf, self.m + self.n_wheels
         self._D, self._d = slice(k, k + 3), slice(k + 3, k + 6)
         x, P, B = kf.x, kf.P, kf.B
@@ -80,7 +88,7 @@ class ResidualTorqueEKF(AxesRatesEKF):
         self._C_prev: np.ndarray | None = None
 
     @property
-    def residual_torque_B_(self) -> np.ndarray:
+    def residual_torque_(self) -> np.ndarray:
         return self._kf.x[self._d, 0].copy()
 
     @property
@@ -103,7 +111,10 @@ class ResidualTorqueEKF(AxesRatesEKF):
     def _process_model(self, context: UpdateContext) -> None:
         """``F`` and ``Q`` of ``Delta_N`` and ``d_B`` over ``context.elapsed_s`` (module docstring)."""
         kf, tau, C_now = self._kf, float(context.elapsed_s), _attitude(context)
-        C = C_now if self._C_prev is None else 0.5 * (self._C_prev + C_now)
+        if self.frame == "N":
+            C = np.eye(3)
+        else:
+            C = C_now if self._C_prev is None else 0.5 * (self._C_prev + C_now)
         kf.F = np.eye(kf.dim_x)
         kf.F[self._D, self._d] = tau * C
         q2 = self.torque_walk**2

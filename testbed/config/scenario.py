@@ -75,6 +75,7 @@ class EstimatorConfig:
         momentum it moves (estimators.residual_torque_ekf) with this prior 1-sigma per axis [N m];
         0: no residual states
     torque_walk : the residual torque's random-walk intensity in that filter [N m/sqrt(s)] (0: constant)
+    residual_frame : 'B' (a body-fixed residual torque) or 'N' (fixed in inertial space)
     """
 
     kind: str = "rls"
@@ -88,10 +89,12 @@ class EstimatorConfig:
     momentum: str = "known"
     sigma_torque0: float = 0.0
     torque_walk: float = 0.0
+    residual_frame: str = "B"
 
     def __post_init__(self) -> None:
         require_choice(self.kind, "estimator.kind", ESTIMATORS)
         require_choice(self.momentum, "estimator.momentum", ("known", "propagated"))
+        require_choice(self.residual_frame, "estimator.residual_frame", ("B", "N"))
         for name in ("sigma_torque0", "torque_walk"):
             require_in_range(getattr(self, name), f"estimator.{name}")
         if self.sigma_torque0 > 0 and self.kind != "ekf-axes-rates":

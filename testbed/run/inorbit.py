@@ -22,8 +22,8 @@ from testbed.config import Scenario
 from testbed.geometry import quat_to_dcm
 
 #: The per-sample series of a run in orbit, each (N + 1, 3).
-SERIES = ("environment_torque_B", "H_N_true", "H_N_predicted", "residual_torque_true_B", "residual_torque_hat_B",
-          "residual_torque_sigma_B")
+SERIES = ("environment_torque_B", "H_N_true", "H_N_predicted", "residual_torque_true", "residual_torque_hat",
+          "residual_torque_sigma")
 
 
 class InOrbit:
@@ -35,6 +35,7 @@ class InOrbit:
         self.model = (PropagatedMomentum(H_N0, orbit, scn.model_J_B) if scn.estimator.momentum == "propagated"
                       else None)
         self.H_N_known = np.array(H_N0, dtype=float)
+        self.residual_frame = scn.estimator.residual_frame  # the frame the filter estimates it in
         self.S = {name: np.full((samples, 3), np.nan) for name in SERIES}
 
     def measured_momentum(self, t: float, q_BN_meas: np.ndarray) -> np.ndarray:
@@ -58,10 +59,11 @@ class InOrbit:
         S["H_N_true"][k], S["H_N_predicted"][k] = state.H_N, H_pred
         if self.environment is not None:
             S["environment_torque_B"][k] = self.environment.torque_B(state.t, C)
-            S["residual_torque_true_B"][k] = self.environment.residual_B(state.t, C)
-        if hasattr(estimator, "residual_torque_B_"):
-            S["residual_torque_hat_B"][k] = estimator.residual_torque_B_
-            S["residual_torque_sigma_B"][k] = np.sqrt(np.diag(estimator.P_residual_torque_))
+            d_B = self.environment.residual_B(state.t, C)
+            S["residual_torque_true"][k] = C @ d_B if self.residual_frame == "N" else d_B
+        if hasattr(estimator, "residual_torque_"):
+            S["residual_torque_hat"][k] = estimator.residual_torque_
+            S["residual_torque_sigma"][k] = np.sqrt(np.diag(estimator.P_residual_torque_))
         if hasattr(planner, "momentum_B") and q_BN_meas is not None:
             planner.momentum_B = quat_to_dcm(q_BN_meas).T @ H_pred
 
@@ -74,11 +76,11 @@ class InOrbit:
         out = {"max_environment_torque": float(np.nanmax(np.linalg.norm(S["environment_torque_B"], axis=1),
                                                          initial=0.0)),
                "momentum_prediction_error_norm": float(np.linalg.norm(S["H_N_predicted"][-1] - S["H_N_true"][-1]))}
-        if hasattr(estimator, "residual_torque_B_"):
-            d_true = S["residual_torque_true_B"][-1]
+        if hasattr(estimator, "residual_torque_"):
+            d_true = S["residual_torque_true"][-1]
             d_true = np.zeros(3) if np.any(np.isnan(d_true)) else d_true
-            out["residual_torque_hat_B"] = [float(x) for x in estimator.residual_torque_B_]
-            out["residual_torque_error_norm"] = float(np.linalg.norm(estimator.residual_torque_B_ - d_true))
+            out["residual_torque_hat"] = [float(x) for x in estimator.residual_torque_]
+            out["residual_torque_error_norm"] = float(np.linalg.norm(estimator.residual_torque_ - d_true))
             out["parameters_nees"] = nees(estimator.parameters_, np.concatenate([theta_true, d_true]),
                                           estimator.P_parameters_)
             out["parameters_nees_dof"] = int(estimator.parameters_.size)

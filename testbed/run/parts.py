@@ -101,7 +101,7 @@ def make_estimator(scn: Scenario, R: np.ndarray) -> Estimator:
     if e.kind == "ekf-axes-rates" and e.sigma_torque0 > 0:
         se = scn.model_sensors
         return ResidualTorqueEKF(theta0, e.p0 * np.eye(theta0.size), scn.model_J_B, se.sigma_gyro, se.sigma_wheel,
-                                 e.sigma_drive, I_w, e.sigma_torque0, e.torque_walk)
+                                 e.sigma_drive, I_w, e.sigma_torque0, e.torque_walk, e.residual_frame)
     if e.kind in RATE_ESTIMATORS:
         se = scn.model_sensors
         cls = RateFilteredRLS if e.kind == "rls-rate-filter" else AxesRatesEKF

@@ -44,7 +44,8 @@ class RunSummary:
 
     In orbit (None in the vacuum; testbed.run.inorbit): max_environment_torque [N m], the largest
     external torque on the truth; momentum_prediction_error_norm [N m s], final |H_N predicted by
-    the filter - H_N|; residual_torque_hat_B (3,) [N m] the estimated residual torque and
+    the filter - H_N|; residual_torque_hat (3,) [N m] the estimated residual torque (in the filter's
+    frame, [estimator] residual_frame) and
     residual_torque_error_norm [N m] its final error; parameters_nees, the final NEES over every
     estimated parameter (theta and the residual torque), chi-square with parameters_nees_dof
     degrees of freedom (the last four only with residual-torque states).
@@ -83,7 +84,7 @@ class RunSummary:
     wall_s: float
     max_environment_torque: float | None = None
     momentum_prediction_error_norm: float | None = None
-    residual_torque_hat_B: list | None = None
+    residual_torque_hat: list | None = None
     residual_torque_error_norm: float | None = None
     parameters_nees: float | None = None
     parameters_nees_dof: int | None = None
@@ -116,8 +117,9 @@ class RunSeries:
 
     In orbit (None in the vacuum; testbed.run.inorbit), per sample (., 3): environment_torque_B
     [N m] the external torque on the truth; H_N_true, H_N_predicted [N m s] the true total
-    momentum and the filter's; residual_torque_true_B, residual_torque_hat_B,
-    residual_torque_sigma_B [N m] the true residual torque, its estimate and 1-sigma (NaN
+    momentum and the filter's; residual_torque_true, residual_torque_hat,
+    residual_torque_sigma [N m] the true residual torque, its estimate and 1-sigma in the
+    filter's frame (NaN
     without residual-torque states).
     """
 
@@ -144,9 +146,9 @@ class RunSeries:
     environment_torque_B: np.ndarray | None = None
     H_N_true: np.ndarray | None = None
     H_N_predicted: np.ndarray | None = None
-    residual_torque_true_B: np.ndarray | None = None
-    residual_torque_hat_B: np.ndarray | None = None
-    residual_torque_sigma_B: np.ndarray | None = None
+    residual_torque_true: np.ndarray | None = None
+    residual_torque_hat: np.ndarray | None = None
+    residual_torque_sigma: np.ndarray | None = None
 
     PER_COMMAND = ("n", "rho", "drive_error", "planner_fallback")
 

@@ -68,7 +68,7 @@ def test_torque_and_axes_recovered_and_the_covariance_is_honest():
         nu_meas, ys, d_B = synthetic(seed)
         f = run(make(), nu_meas, ys)
         nees_all.append(nees(f.parameters_, np.concatenate([THETA_TRUE, d_B]), f.P_parameters_))
-        z.append((f.residual_torque_B_ - d_B) / np.sqrt(np.diag(f.P_residual_torque_)))
+        z.append((f.residual_torque_ - d_B) / np.sqrt(np.diag(f.P_residual_torque_)))
         blind = run(make(AxesRatesEKF), nu_meas, ys)
         nees_blind.append(nees(blind.theta_, THETA_TRUE, blind.P_))
     low, high = chi2_band(15, SEEDS)
@@ -109,7 +109,7 @@ def test_a_random_walk_is_followed_within_its_band():
     ys -= SIGMA_GYRO * rng.standard_normal(ys.shape) @ J_B.T
     nu_meas = NU_PLAN + SIGMA_WHEEL * rng.standard_normal(NU_PLAN.shape)
     f = run(make(torque_walk=walk), nu_meas, ys)
-    err = f.residual_torque_B_ - d[K - 1]
+    err = f.residual_torque_ - d[K - 1]
     assert np.all(np.abs(err) < 3 * np.sqrt(np.diag(f.P_residual_torque_))), err
 
 
@@ -120,3 +120,18 @@ def test_refusals():
     f = make()
     with pytest.raises(ValueError, match="C_BN"):
         f.update(NU_PLAN[0], np.zeros(3), context=UpdateContext())
+
+
+def test_a_torque_fixed_in_N_is_estimated_in_N():
+    """The bus turns 0.9 rad: a constant torque in N is no constant in B; the N-frame filter holds it."""
+    rng = np.random.default_rng(11)
+    d_N = SIGMA_TORQUE0 * rng.standard_normal(3)
+    ts = np.arange(K + 1) * DT
+    Delta_N = d_N * ts[:, None]
+    ys = np.array([regressor(v, I_W) @ THETA_TRUE - C_of(t).T @ D for v, t, D in zip(NU_PLAN, ts, Delta_N)])
+    ys -= SIGMA_GYRO * rng.standard_normal(ys.shape) @ J_B.T
+    nu_meas = NU_PLAN + SIGMA_WHEEL * rng.standard_normal(NU_PLAN.shape)
+    f = run(make(frame="N"), nu_meas, ys)
+    sigma = np.sqrt(np.diag(f.P_residual_torque_))
+    assert np.all(np.abs(f.residual_torque_ - d_N) < 3 * sigma) and sigma.max() < 0.3 * SIGMA_TORQUE0
+    assert nees(f.parameters_, np.concatenate([THETA_TRUE, d_N]), f.P_parameters_) < 40.0  # chi2(15) 99.9 %: 37.7

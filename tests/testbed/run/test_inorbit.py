@@ -29,11 +29,11 @@ def test_propagated_momentum_follows_the_truth(in_orbit):
     assert s.max_environment_torque == pytest.approx(np.linalg.norm(S.environment_torque_B, axis=1).max())
     assert 1e-6 < s.max_environment_torque < 1e-4
     assert s.parameters_nees_dof == 15 and s.parameters_nees > 0
-    assert len(s.residual_torque_hat_B) == 3 and s.residual_torque_error_norm >= 0
+    assert len(s.residual_torque_hat) == 3 and s.residual_torque_error_norm >= 0
     # The true residual in B is the scenario's constant plus its walk, within 5 sigma of the walk.
     walk = get_scenario("inorbit-case3-best").environment.residual_torque_walk
-    assert np.allclose(S.residual_torque_true_B[-1], (6e-7, -5e-7, 4e-7), atol=5 * walk * np.sqrt(DURATION))
-    assert np.all(S.residual_torque_sigma_B[1:] > 0)
+    assert np.allclose(S.residual_torque_true[-1], (6e-7, -5e-7, 4e-7), atol=5 * walk * np.sqrt(DURATION))
+    assert np.all(S.residual_torque_sigma[1:] > 0)
 
 
 def test_disturbance_blind_and_the_paper_method_in_orbit_record_the_environment():
