@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from estimators.covariance import CRITERIA
+from testbed.config.kinds import ESTIMATORS_WITHOUT_COVARIANCE, KINDS
 from testbed.config.validation import (MAX_CONTROL_STEPS, MAX_SEED, RANGES, file_key, number_text, require_choice,
                                        require_file_stem, require_in_range, require_integer, require_limit, require_matrix,
                                        require_per_wheel, require_rows, require_text, require_vector)
@@ -15,30 +16,29 @@ from testbed.config.environment import EnvironmentConfig, OrbitConfig, check_orb
 from testbed.config.spacecraft import PAPER, PAPER_AXES_ESTIMATE_0, SpacecraftConfig
 from testbed.geometry import inertia_problem
 
-ESTIMATORS = ("rls", "gradient", "rls-bc", "rls-unknown-H", "rls-rate-filter", "ekf-axes-rates")
-#: The estimators that estimate the wheel rates themselves (their R of eq. 8 is the gyro term only).
-RATE_ESTIMATORS = ("rls-rate-filter", "ekf-axes-rates")
 REGRESSOR_RATES = ("measured", "true")
-PLANNERS = ("none", "local-gradient", "receding-horizon")
-PLANTS = ("mujoco", "analytic", "basilisk")
 
 
 @dataclass(frozen=True)
 class SensorConfig:
-    """1-sigma noise levels (the paper's Section 4 values by default).
+    """Which sensors and their 1-sigma noise levels (the paper's Section 4 values by default).
 
+    kind : 'gaussian' (independent Gaussian noise on every sample, one seeded generator;
+        testbed.physics.sensors)
     sigma_gyro [rad/s] per axis, sigma_wheel [rad/s] per wheel, sigma_attitude [rad] per
     axis of a small rotation. The paper assumes the attitude is measured but gives no
     noise level; with H = 0 it does not enter the measurement (8), so it defaults to 0.
     dropout_probability is the chance that a sample is lost (beyond the paper: 0).
     """
 
+    kind: str = "gaussian"
     sigma_gyro: float = 5e-4
     sigma_wheel: float = 2.0
     sigma_attitude: float = 0.0
     dropout_probability: float = 0.0
 
     def __post_init__(self) -> None:
+        KINDS["sensors"].require(self.kind)
         for name in ("sigma_gyro", "sigma_wheel", "sigma_attitude", "dropout_probability"):
             require_in_range(getattr(self, name), f"sensors.{name}")
         if self.sigma_gyro == 0 and self.sigma_wheel == 0:
@@ -92,7 +92,7 @@ class EstimatorConfig:
     residual_frame: str = "B"
 
     def __post_init__(self) -> None:
-        require_choice(self.kind, "estimator.kind", ESTIMATORS)
+        KINDS["estimator"].require(self.kind)
         require_choice(self.momentum, "estimator.momentum", ("known", "propagated"))
         require_choice(self.residual_frame, "estimator.residual_frame", ("B", "N"))
         for name in ("sigma_torque0", "torque_walk"):
@@ -151,7 +151,7 @@ class PlannerConfig:
     dither_start: float = 500.0
 
     def __post_init__(self) -> None:
-        require_choice(self.kind, "planner.kind", PLANNERS)
+        KINDS["planner"].require(self.kind)
         for name in ("gain", "rho_start", "rho_floor", "rho_t_floor", "dither_max_bus_rate", "dither_period",
                      "dither_max_accel", "dither_start"):
             require_in_range(getattr(self, name), f"planner.{name}")
@@ -251,7 +251,7 @@ class Scenario:
                 raise ValueError(f"physics_dt = {number_text(self.physics_dt)} s must divide control_dt = "
                                  f"{number_text(self.control_dt)} s into a whole number of steps")
         require_integer(self.seed, "seed", 0, MAX_SEED)
-        require_choice(self.plant, "plant", PLANTS)
+        KINDS["plant"].require(self.plant)
         for part, cls in (("orbit", OrbitConfig), ("environment", EnvironmentConfig)):
             if getattr(self, part) is not None and not isinstance(getattr(self, part), cls):
                 raise ValueError(f"{part} must be a {cls.__name__} or None, got {getattr(self, part)!r}")
@@ -261,10 +261,10 @@ class Scenario:
         if self.estimator.momentum == "propagated" and self.estimator.kind == "rls-unknown-H":
             raise ValueError(f"{file_key('estimator.momentum')} = 'propagated' needs a known initial momentum; "
                              f"{file_key('estimator.kind')} = 'rls-unknown-H' estimates it")
-        if self.planner.kind == "receding-horizon" and self.estimator.kind == "gradient":
+        if self.planner.kind == "receding-horizon" and self.estimator.kind in ESTIMATORS_WITHOUT_COVARIANCE:
+            first, *others = (k for k in KINDS["estimator"].names if k not in ESTIMATORS_WITHOUT_COVARIANCE)
             raise ValueError(f"{file_key('planner.kind')} = 'receding-horizon' predicts the covariance P: use "
-                             f"{file_key('estimator.kind')} = 'rls' (or 'rls-bc', 'rls-unknown-H', 'rls-rate-filter', "
-                             "'ekf-axes-rates')")
+                             f"{file_key('estimator.kind')} = {first!r} (or {', '.join(map(repr, others))})")
         require_vector(self.omega0_BN_B, "omega0_BN_B", 3, norm=True)
         if self.nu0 is not None:
             nu0 = require_vector(self.nu0, "nu0", n)

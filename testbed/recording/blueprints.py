@@ -1,13 +1,10 @@
 """Default blueprints (view layouts) of run, cross-check and comparison recordings.
 
-Every time-series view opens on the whole run: without an x range the viewer opens a plot
-on a window of a few tens of seconds around the time cursor, which sits at the end, so a
-convergence curve is never seen. The range is unbounded at both ends (the data's extent
-on whichever timeline is active) rather than ``absolute(seconds=0)`` ..
-``absolute(seconds=T)``: an absolute boundary is read in the active timeline's own units,
-nanoseconds on ``sim_time`` and counts on ``sim_seconds``, so no absolute range serves
-both timelines (0 .. 5000 s on ``sim_seconds`` would be 0 .. 5e12). The time panel opens on
-``sim_seconds`` (see :mod:`testbed.recording.streams`).
+Every time-series view opens on the whole run, 0 .. T seconds of ``sim_time`` (T the end
+of the recorded data): without an x range the viewer opens a plot on a window of a few tens
+of seconds around the time cursor, which sits at the end, so a convergence curve is never
+seen. The range is absolute, so the blueprint states the span the viewer must show and a
+test can compare it with the run's duration. The time panel opens on ``sim_time``.
 """
 
 from __future__ import annotations
@@ -15,29 +12,35 @@ from __future__ import annotations
 import rerun as rr
 import rerun.blueprint as rrb
 
-from testbed.recording.streams import SECONDS_TIMELINE
+from testbed.recording.streams import TIMELINE
 
 COMPARE_TITLES = {
     "param_error_norm": "|θ̂ − θ|", "max_axis_error_deg": "worst axis error [deg]",
     "excitation_norm": "|n| [rad/s²]", "trace_P": "trace P", "h_error_norm": "|ĥ − h| [N m s]",
 }
 
-WHOLE_RUN = rr.TimeRange(start=rr.TimeRangeBoundary.infinite(), end=rr.TimeRangeBoundary.infinite())
+def series_view(entity: str, title: str, end_s: float):
+    """A time-series view of ``entity`` titled ``title`` whose x axis spans 0 .. ``end_s`` [s]."""
+    whole_run = rr.TimeRange(start=rr.TimeRangeBoundary.absolute(seconds=0.0),
+                             end=rr.TimeRangeBoundary.absolute(seconds=float(end_s)))
+    return rrb.TimeSeriesView(origin=entity, name=title, axis_x=rrb.TimeAxis(view_range=whole_run))
 
 
-def series_view(entity: str, title: str):
-    return rrb.TimeSeriesView(origin=entity, name=title, axis_x=rrb.TimeAxis(view_range=WHOLE_RUN))
+def blueprint_of(layout):
+    """``layout`` (a container of views) as a recording's blueprint, with the testbed's panels."""
+    # The side panels collapsed and the time panel down to its controls (timeline, time, play):
+    # the views get the window. Each opens again from the viewer's top bar.
+    return rrb.Blueprint(layout, rrb.BlueprintPanel(state="collapsed"), rrb.SelectionPanel(state="collapsed"),
+                         rrb.TimePanel(timeline=TIMELINE, state="collapsed"))
 
 
-def _blueprint(layout):
-    return rrb.Blueprint(layout, rrb.TimePanel(timeline=SECONDS_TIMELINE))
-
-
-def run_blueprint(logged: set[str]):
-    """3D and document left; the identification story right, most telling plots on top."""
+def run_blueprint(logged: set[str], end_s: float, drift_unit: str = "N m s"):
+    """3D and document left; the identification story right, most telling plots on top.
+    ``end_s`` [s]: the end of the run's data, where every plot's x axis ends; ``drift_unit``:
+    the unit ``telemetry/H_N_drift`` is written in (:func:`~testbed.recording.streams.readable_scale`)."""
 
     def views(*pairs):
-        return [series_view(e, title) for e, title in pairs if e in logged]
+        return [series_view(e, title, end_s) for e, title in pairs if e in logged]
 
     def row(*cells):
         cells = [c for c in cells if c]
@@ -52,35 +55,34 @@ def run_blueprint(logged: set[str]):
                        ("excitation/rho", "RH weight ρ")))
     details = row(views(("estimate/theta_error", "θ̂ − θ components")),
                   views(("estimate/h_error", "momentum estimate error ĥ − h [N m s]")),
-                  views(("telemetry/H_N", "total momentum H_N [N m s]")),
+                  views(("telemetry/H_N_drift", f"momentum drift |H_N(t) − H_N(0)| [{drift_unit}]")),
                   views(("estimate/gram_eig", "wheel-rate Gram eigenvalues [rad²/s²]"),
                         ("estimate/info_min_eig", "weakest information eigenvalues"),
                         ("health/drive_accel_error", "drive error [rad/s²]")))
     left = rrb.Vertical(
-        rrb.Spatial3DView(origin="world", name="bus, spin axes (true green, estimated orange), momentum"),
+        rrb.Spatial3DView(origin="world", name="bus, spin axes (true green, estimated orange), momenta"),
         rrb.TextDocumentView(origin="run/metadata", name="run"), row_shares=[3, 2])
     right = rrb.Vertical(estimate, motion, details, row_shares=[3, 3, 2])
-    return _blueprint(rrb.Horizontal(left, right, column_shares=[2, 3]))
+    return blueprint_of(rrb.Horizontal(left, right, column_shares=[2, 3]))
 
 
-def crosscheck_blueprint(starts: list[str]):
+def crosscheck_blueprint(starts: list[str], end_s: float):
+    """A tab per start (a grid of both plants' rates and their differences), the document beside."""
     tabs = []
     for start in starts:
-        tabs.append(rrb.Grid(
-            series_view(f"{start}/omega_BN_B", f"{start}: ω_BN_B [rad/s], MuJoCo wide, analytic thin"),
-            series_view(f"{start}/nu", f"{start}: ν [rad/s], MuJoCo wide, analytic thin"),
-            series_view(f"{start}/error/omega_BN_B", f"{start}: ω error [rad/s]"),
-            series_view(f"{start}/error/nu", f"{start}: ν error [rad/s]"),
-            series_view(f"{start}/error/attitude_rad", f"{start}: attitude error [rad]"),
-            series_view(f"{start}/error/momentum_drift", f"{start}: momentum drift [N m s]"),
-            grid_columns=2, name=start))
-    return _blueprint(rrb.Horizontal(rrb.Tabs(*tabs), rrb.TextDocumentView(origin="crosscheck/metadata",
+        tabs.append(rrb.Grid(*(series_view(f"{start}/{entity}", f"{start}: {title}", end_s) for entity, title in (
+            ("omega_BN_B", "ω_BN_B [rad/s], MuJoCo wide, analytic thin"),
+            ("nu", "ν [rad/s], MuJoCo wide, analytic thin"), ("error/omega_BN_B", "ω error [rad/s]"),
+            ("error/nu", "ν error [rad/s]"), ("error/attitude_rad", "attitude error [rad]"),
+            ("error/momentum_drift", "momentum drift |H_N − H_N(0)| [N m s]"))), grid_columns=2, name=start))
+    return blueprint_of(rrb.Horizontal(rrb.Tabs(*tabs), rrb.TextDocumentView(origin="crosscheck/metadata",
                                                                           name="cross-check"),
                                      column_shares=[3, 1]))
 
 
-def compare_blueprint(present: list[str]):
-    plots = [series_view(f"compare/{q}", COMPARE_TITLES[q]) for q in present]
-    return _blueprint(rrb.Vertical(rrb.Grid(*plots, grid_columns=2),
+def compare_blueprint(present: list[str], end_s: float):
+    """The compared quantities in a grid over the document's table of runs."""
+    plots = [series_view(f"compare/{q}", COMPARE_TITLES[q], end_s) for q in present]
+    return blueprint_of(rrb.Vertical(rrb.Grid(*plots, grid_columns=2),
                                    rrb.TextDocumentView(origin="compare/metadata", name="runs"),
                                    row_shares=[4, 1]))

@@ -1,9 +1,8 @@
 """Rerun recordings of runs, cross-checks and comparisons.
 
-Every recording lives on the timelines ``sim_time`` (a duration, seconds of simulated time)
-and ``sim_seconds`` (the same instants as whole seconds, which the viewer writes as plain
-numbers; :mod:`testbed.recording.streams`) and carries a recording property ``testbed`` (``kind``, the summary as JSON, the command
-that reproduces it) that ``testbed info`` reads without a viewer, a static markdown
+Every recording lives on the timeline ``sim_time`` (a duration, seconds of simulated time;
+:mod:`testbed.recording.streams`) and carries a recording property ``testbed`` (``kind``, the
+summary as JSON, the command that reproduces it) that ``testbed info`` reads without a viewer, a static markdown
 document, and a default blueprint stored in the same file. Data are sent in columns
 (``send_columns``), one call per entity, so recording costs milliseconds per run.
 
@@ -20,6 +19,8 @@ Run recording (application ``testbed-run``)
 ``telemetry/omega_BN_B``        bus rate [rad/s], x y z
 ``telemetry/nu``                wheel rates [rad/s], one line per wheel
 ``telemetry/H_N``               total momentum in N [N m s] (constant: no external torque)
+``telemetry/H_N_drift``         |H_N(t) - H_N(0)| in the unit its legend names ("1e-15 N m s"):
+                                the plot of the momentum (round-off reads as numbers there)
 ``excitation/n``                null motion excitation n [rad/s^2], held on [t_k, t_k+1)
 ``excitation/n_norm``           |n| [rad/s^2]
 ``excitation/rho``              RH-NME weight (only for the receding-horizon planner)
@@ -35,6 +36,12 @@ Run recording (application ``testbed-run``)
 ``health/drive_accel_error``    |achieved - commanded| wheel acceleration per command [rad/s^2]
 ``health/planner_fallback``     1 where the planner failed and n = 0 was used
 ``health/covariance_repaired``  1 where P had lost symmetry or definiteness and was repaired
+``sensors/omega_BN_B``          what the flight computer saw (``testbed export`` reads these, no
+``sensors/nu``                  view shows them): the measured bus rate and wheel rates
+``sensors/q_BN``                [rad/s], the measured attitude (wxyz), NaN where lost;
+``sensors/lost``                1 where the sample was lost;
+``commands/nu_dot_cmd``         the commanded relative wheel accelerations [rad/s^2], held
+                                on [t_k, t_k+1)
 ``run/metadata``                the markdown document: configuration, seed, versions,
                                 git revision, reproducing command, final summary
 
@@ -89,7 +96,9 @@ from testbed.recording.read import read_recording
 from testbed.recording.streams import (APP_COMPARE, APP_CROSSCHECK, APP_RUN, BLUE, BUS_HALF_SIZE_M, GREEN, GREY,
                                        MOMENTUM_DISPLAY_M_PER_NMS, ORANGE, PALETTE, PURPLE, TIP_RADIUS_M, WHITE,
                                        XYZ_COLORS, axis_component_colors, close_stream, index_colors, open_stream,
-                                       send_scalars, time_columns, wheel_colors)
+                                       readable_scale, send_scalars, time_columns, wheel_colors)
+
+MIN_LABELLED_ARROW_M = 0.05  # a momentum arrow shorter than this over the whole run carries no label
 
 
 def write_run_recording(result, scn, path, command: str) -> Path:
@@ -129,11 +138,14 @@ def run_recording_bytes(result, scn, command: str) -> bytes:
     H_N = Rotation.from_quat(S.q_BN, scalar_first=True).apply(h_B + J_omega_B)  # eq. (1) in N
     t_cmd_s, n_cmd = t_s[: len(S.n)], S.n
     wheels = [f"{i + 1}" for i in range(n_w)]
+    drift_N_m_s = np.linalg.norm(H_N - H_N[0], axis=1)
+    drift_scale, drift_unit = readable_scale(drift_N_m_s, "N m s")
 
     plots = [  # (entity, times, values, legend names, colours, step interpolation)
         ("telemetry/omega_BN_B", t_s, S.omega_BN_B, ["ω_x", "ω_y", "ω_z"], XYZ_COLORS, False),
         ("telemetry/nu", t_s, S.nu, [f"ν_{w}" for w in wheels], wheel_colors(n_w), False),
         ("telemetry/H_N", t_s, H_N, ["H_x", "H_y", "H_z"], XYZ_COLORS, False),
+        ("telemetry/H_N_drift", t_s, drift_N_m_s / drift_scale, [f"|H_N − H_N(0)| [{drift_unit}]"], None, False),
         ("excitation/n", t_cmd_s, n_cmd, [f"n_{w}" for w in wheels], wheel_colors(n_w), True),
         ("excitation/n_norm", t_cmd_s, np.linalg.norm(n_cmd, axis=1), ["|n|"], None, True),
         ("excitation/rho", t_cmd_s, S.rho, ["ρ"], None, True),
@@ -154,7 +166,7 @@ def run_recording_bytes(result, scn, command: str) -> bytes:
     plots = [p for p in plots if len(p[1]) and np.isfinite(p[2]).any()]
     logged = {p[0] for p in plots}
 
-    rec, stream = open_stream(APP_RUN, f"{s.scenario} seed {s.seed} ({s.plant})", run_blueprint(logged),
+    rec, stream = open_stream(APP_RUN, f"{s.scenario} seed {s.seed} ({s.plant})", run_blueprint(logged, t_s[-1], drift_unit),
                 kind="run", summary=s.to_dict(), command=command, extra={"scenario": plain(dataclasses.asdict(scn))})
     rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
     rec.log("world/bus", rr.TransformAxes3D(axis_length=0.6), static=True)
@@ -169,21 +181,37 @@ def run_recording_bytes(result, scn, command: str) -> bytes:
                      columns=rr.Transform3D.columns(quaternion=S.q_BN[:, [1, 2, 3, 0]]))  # wxyz -> xyzw
     _send_labelled_arrows(rec, "world/bus/axes_estimated", time_cols, S.theta_hat.reshape(len(t_s), n_w, 3), ORANGE,
                           [f"â{w}" for w in wheels])
+    # Short labels (the document gives the scale and colours), and none on an arrow too short to
+    # see (H_N from rest): its label would sit on the bus centre, over the others.
     scale = MOMENTUM_DISPLAY_M_PER_NMS
-    for entity, vectors, color, label in (("world/bus/h_B", h_B, BLUE, "h wheels"),
-                                          ("world/bus/J_omega_B", J_omega_B, PURPLE, "J ω bus"),
-                                          ("world/H_N", H_N, WHITE, "H total")):
-        _send_labelled_arrows(rec, entity, time_cols, scale * vectors[:, None, :], color,
-                              [f"{label} (1 m = {1 / scale:g} N m s)"])
+    for entity, vectors, color, label in (("world/bus/h_B", h_B, BLUE, "h"), ("world/bus/J_omega_B", J_omega_B,
+                                                                              PURPLE, "Jω"), ("world/H_N", H_N, WHITE, "H")):
+        visible = scale * np.abs(vectors).max(initial=0.0) >= MIN_LABELLED_ARROW_M
+        _send_labelled_arrows(rec, entity, time_cols, scale * vectors[:, None, :], color, [label] if visible else None)
     for entity, times, values, names, colors, step in plots:
         send_scalars(rec, entity, times, values, names, colors=colors, step=step)
+    for entity, times, values, names in sensor_telemetry(S, n_w):
+        if len(times):
+            send_scalars(rec, entity, times, values, names)
     rec.log("run/metadata", rr.TextDocument(run_document(result, scn, command), media_type=rr.MediaType.MARKDOWN),
             static=True)
     return close_stream(rec, stream)
 
 
-def _send_labelled_arrows(rec, entity: str, time_cols: list, vectors: np.ndarray, color, labels: list[str]) -> None:
-    """Arrows from the origin, ``vectors`` (T, m, 3) [m], and their labels on points at the tips."""
+def sensor_telemetry(S, n_w: int) -> list[tuple]:
+    """(entity, times [s], values, names) of the flight computer's view of a run's series ``S``:
+    the measured samples, the lost flags and the commands (the module docstring)."""
+    wheels = [f"{i + 1}" for i in range(n_w)]
+    return [("sensors/omega_BN_B", S.t, S.omega_meas_B, ["ω̃_x", "ω̃_y", "ω̃_z"]),
+            ("sensors/nu", S.t, S.nu_meas, [f"ν̃_{w}" for w in wheels]),
+            ("sensors/q_BN", S.t, S.q_meas_BN, ["q̃_w", "q̃_x", "q̃_y", "q̃_z"]),
+            ("sensors/lost", S.t, S.sample_lost.astype(float), ["lost"]),
+            ("commands/nu_dot_cmd", S.t[: len(S.nu_dot_cmd)], S.nu_dot_cmd, [f"ν̇_cmd,{w}" for w in wheels])]
+
+
+def _send_labelled_arrows(rec, entity: str, time_cols: list, vectors: np.ndarray, color, labels) -> None:
+    """Arrows from the origin, ``vectors`` (T, m, 3) [m], and their ``labels`` (m strings, or None)
+    on points at the tips."""
     T, m, _ = vectors.shape
     flat = vectors.reshape(-1, 3)
     rec.send_columns(entity, indexes=time_cols, columns=[*rr.Arrows3D.columns(vectors=flat).partition([m] * T),
@@ -211,7 +239,7 @@ def write_crosscheck_recording(summaries: dict, traces: dict, path, command: str
     """
     from testbed.run.crosscheck import TARGETS
 
-    rec, stream = open_stream(APP_CROSSCHECK, "cross-check MuJoCo vs analytic", crosscheck_blueprint(list(traces)),
+    rec, stream = open_stream(APP_CROSSCHECK, "cross-check MuJoCo vs analytic", crosscheck_blueprint(list(traces), max(tr.t[-1] for tr in traces.values())),
                 kind="crosscheck", summary=summaries, command=command)
     for start, tr in traces.items():
         wheels = [f"{i + 1}" for i in range(tr.nu_mj.shape[1])]
@@ -272,7 +300,7 @@ def write_compare_recording(paths, out, command: str) -> Path:
             raise ValueError(f"{p} is a {r.kind or 'non-testbed'} recording; compare takes `testbed run` recordings")
     labels = run_labels([r.summary for r in runs])
     present = [q for q, (src, _) in COMPARED.items() if any(src in r.scalars for r in runs)]
-    rec, stream = open_stream(APP_COMPARE, "compare " + " ".join(labels), compare_blueprint(present),
+    rec, stream = open_stream(APP_COMPARE, "compare " + " ".join(labels), compare_blueprint(present, max(r.time_range_s[1] for r in runs)),
                 kind="compare", summary={label: r.summary for label, r in zip(labels, runs)}, command=command)
     for i, (label, r) in enumerate(zip(labels, runs)):
         color = [PALETTE[i % len(PALETTE)]]

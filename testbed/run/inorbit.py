@@ -1,11 +1,11 @@
 """What a run in orbit adds to the loop: the momentum of the measurement, and the in-orbit record.
 
 In the vacuum the measurement (8) holds the known ``H_N(0)``. With ``[estimator] momentum =
-"propagated"`` it holds ``H_N(t)`` moved by the modelled gravity gradient from the measured
-attitudes (:class:`estimators.gravity_gradient.PropagatedMomentum`; the known orbit, the
-filter's model J), and a residual-torque filter (:mod:`estimators.residual_torque_ekf`)
+"propagated"`` the momentum part (:class:`testbed.run.momentum.PropagatedMomentumModel`) holds
+``H_N(t)`` moved by the modelled gravity gradient from the measured attitudes (the known
+orbit, the filter's model J), and a residual-torque filter (:mod:`estimators.residual_torque_ekf`)
 estimates what that leaves out. The planner that predicts the bus rate (the complement dither)
-is told the estimated total momentum in B.
+is told the filter's total momentum in B.
 
 :class:`InOrbit` records, per sample, the environment's torque on the truth, the true and the
 predicted total momentum, and the true and the estimated residual torque with its 1-sigma; and
@@ -17,7 +17,6 @@ from __future__ import annotations
 import numpy as np
 
 from estimators.consistency import nees
-from estimators.gravity_gradient import PropagatedMomentum
 from testbed.config import Scenario
 from testbed.geometry import quat_to_dcm
 
@@ -27,26 +26,18 @@ SERIES = ("environment_torque_B", "H_N_true", "H_N_predicted", "residual_torque_
 
 
 class InOrbit:
-    """The in-orbit part of one run of ``scn`` on ``plant``, from the initial momentum ``H_N0`` [N m s]."""
+    """The in-orbit record of one run of ``scn`` with ``parts``, from the initial momentum ``H_N0`` [N m s]."""
 
-    def __init__(self, scn: Scenario, plant, H_N0: np.ndarray, samples: int):
-        self.environment = getattr(plant, "environment", None)
-        orbit = scn.orbit.circular_orbit if scn.orbit is not None else None
-        self.model = (PropagatedMomentum(H_N0, orbit, scn.model_J_B) if scn.estimator.momentum == "propagated"
-                      else None)
+    def __init__(self, scn: Scenario, parts, H_N0: np.ndarray, samples: int):
+        self.environment = getattr(parts.plant, "environment", None)
+        self.momentum = parts.momentum
         self.H_N_known = np.array(H_N0, dtype=float)
         self.residual_frame = scn.estimator.residual_frame  # the frame the filter estimates it in
         self.S = {name: np.full((samples, 3), np.nan) for name in SERIES}
 
-    def measured_momentum(self, t: float, q_BN_meas: np.ndarray) -> np.ndarray:
-        """The total momentum (3,) [N m s] in N for the sample at ``t`` with the measured attitude."""
-        if self.model is None:
-            return self.H_N_known
-        return self.model.advance(t, quat_to_dcm(q_BN_meas))
-
     def predicted_momentum_N(self, estimator) -> np.ndarray:
         """The filter's total momentum: the modelled one plus its estimated offset, where it has one."""
-        H = self.H_N_known if self.model is None else self.model.H_N_
+        H = getattr(self.momentum, "H_N_", self.H_N_known)  # the model's, where it moves
         offset = getattr(estimator, "momentum_offset_N_", None)
         return H if offset is None else H + offset
 
