@@ -17,6 +17,10 @@ data without the simulator. The public names are in ``__all__``; the modules:
 * :mod:`estimators.bias_compensated` -- least squares with the wheel-rate noise in the
   regressor compensated (errors in variables);
 * :mod:`estimators.augmented_momentum` -- RLS over theta and an unknown total momentum H_N;
+* :mod:`estimators.gravity_gradient` -- in orbit: the circular orbit, the gravity-gradient
+  torque and the total momentum it moves, propagated from the measured attitude;
+* :mod:`estimators.residual_torque_ekf` -- in orbit: the axes-and-rates filter with an
+  unmodelled residual torque and the momentum it moves as states;
 * :mod:`estimators.batch` -- a whole log of samples through any estimator, the same calls as
   a simulated run (the posterior equals the online filter's);
 * :mod:`estimators.covariance` -- covariance prediction over a horizon (eq. 9) for RH-NME;
@@ -53,12 +57,14 @@ from estimators.bias_compensated import BiasCompensatedLeastSquares
 from estimators.consistency import chi2_band, nees
 from estimators.covariance import predict_covariance_joseph
 from estimators.gradient_law import GradientAdaptation
+from estimators.gravity_gradient import CircularOrbit, PropagatedMomentum, gravity_gradient_torque_B
 from estimators.identifiability import InformationEigen, cumulative_gram, information_eigen, weakest_information
 from estimators.measurement import measurement, measurement_covariance, rate_aware_covariance
 from estimators.protocol import Estimator, UpdateContext
 from estimators.rate_filter import WheelRateFilter
 from estimators.rate_filtered_rls import RateFilteredRLS
 from estimators.regressor import momentum_from_theta, regressor
+from estimators.residual_torque_ekf import ResidualTorqueEKF
 from estimators.rls import RecursiveLeastSquares
 from estimators.unit_axes import normalised_axes, project_unit_axes
 
@@ -67,7 +73,9 @@ __all__ = [
     "Estimator", "UpdateContext",
     # estimators of the axes
     "RecursiveLeastSquares", "RateFilteredRLS", "AxesRatesEKF", "GradientAdaptation",
-    "BiasCompensatedLeastSquares", "AugmentedMomentumRLS",
+    "BiasCompensatedLeastSquares", "AugmentedMomentumRLS", "ResidualTorqueEKF",
+    # in orbit: the modelled torque and the momentum it moves
+    "CircularOrbit", "gravity_gradient_torque_B", "PropagatedMomentum",
     # the wheel rates from the commands
     "WheelRateFilter",
     # a log through an estimator

@@ -91,6 +91,10 @@ def gravity_gradient_torque_B(r_B: np.ndarray, J_B: np.ndarray, mu: float = MU_E
     r_B : (3,) [m] position of the centre of mass from the Earth's centre, in B
     J_B : (3, 3) [kg m^2] locked inertia about the centre of mass, in B
     mu : float [m^3/s^2]
+
+    Returns
+    -------
+    tau_B : (3,) [N m] the torque about the centre of mass, in B
     """
     r = np.asarray(r_B, dtype=float)
     Jr = J_B @ r

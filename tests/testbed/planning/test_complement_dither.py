@@ -1,6 +1,4 @@
-"""The complement dither: its look-ahead interval, its bus-rate limit in closed loop, its refusal."""
-
-import dataclasses
+"""The complement dither: its look-ahead interval, its bus-rate limit in closed loop, its momentum."""
 
 import numpy as np
 import pytest
@@ -11,7 +9,7 @@ from testbed.physics.nominal import paper_nominal
 from testbed.planning import ComplementDither, NoExcitation
 from testbed.planning.complement_dither import feasible_step
 from testbed.run import run
-from testbed.run.parts import build_parts, make_planner, noise_covariance
+from testbed.run.parts import make_planner, noise_covariance
 
 
 def reachable_brute_force(b, c, max_change, limit, grid):
@@ -109,12 +107,29 @@ def test_prediction_matches_the_mujoco_truth():
     assert np.linalg.norm(S.omega_BN_B, axis=1).max() < 0.02
 
 
-def test_dither_refuses_a_spacecraft_with_momentum():
-    scn = get_scenario("case3-best").replace(omega0_BN_B=(0.0, 0.0, 0.01))
-    with pytest.raises(ValueError, match=r"dither_max_bus_rate needs a spacecraft at rest"):
-        build_parts(scn)
-    off = scn.replace(planner=dataclasses.replace(scn.planner, dither_max_bus_rate=0.0))
-    build_parts(off)  # the same state without the dither is a valid run
+def test_prediction_with_momentum_takes_the_filter_momentum():
+    """From a slow spin (H != 0, known): the loop tells the dither the total momentum, and its
+    predicted bus rate is the next sample's within 5e-4 rad/s; told nothing (H = 0 assumed) it
+    misses by about |J^-1 H| = 0.005 rad/s."""
+    scn = get_scenario("case3-best").replace(duration=700.0, omega0_BN_B=(0.0, 0.0, 0.005))
+    errors = {}
+    for told in (True, False):
+        planner = make_planner(scn, noise_covariance(scn))
+        predicted, plan = {}, planner.plan
+
+        def recording_plan(t, *args, planner=planner, predicted=predicted, plan=plan, told=told):
+            if not told:  # undo what the loop told it: the vacuum's H = 0
+                planner.momentum_B = None
+            n = plan(t, *args)
+            if planner.last_predicted_bus_rate_ is not None and t >= planner.start:
+                predicted[int(round(t / scn.control_dt)) + 1] = planner.last_predicted_bus_rate_.copy()
+            return n
+
+        planner.plan = recording_plan
+        S = run(scn, planner=planner).series
+        ks = np.array(sorted(predicted))
+        errors[told] = np.linalg.norm(np.array([predicted[k] for k in ks]) - S.omega_BN_B[ks], axis=1).max()
+    assert errors[True] < 5e-4 < 3e-3 < errors[False], errors
 
 
 class ConstantNullMotion:
