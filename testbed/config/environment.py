@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from estimators.gravity_gradient import R_EARTH, CircularOrbit
-from testbed.config.validation import file_key, require_bool, require_in_range, require_vector
+from testbed.config.validation import RANGES, file_key, number_text, require_bool, require_in_range, require_vector
 
 
 @dataclass(frozen=True)
@@ -33,8 +33,10 @@ class OrbitConfig:
     def __post_init__(self) -> None:
         if isinstance(self.altitude_km, (int, float)) and not isinstance(self.altitude_km, bool) \
                 and np.isfinite(self.altitude_km) and self.altitude_km <= 0:
-            raise ValueError(f"{file_key('orbit.altitude_km')} = {self.altitude_km:g} puts the orbit inside the Earth "
-                             f"(radius {R_EARTH / 1e3:g} km): give a height above its surface, in km")
+            low, high, _ = RANGES["orbit.altitude_km"]
+            raise ValueError(f"{file_key('orbit.altitude_km')} must be a height above the Earth's surface in "
+                             f"[{number_text(low)}, {number_text(high)}] km; {self.altitude_km:g} puts the orbit "
+                             f"inside the Earth (radius {R_EARTH / 1e3:g} km)")
         for name in ("altitude_km", "inclination_deg", "raan_deg", "arg_latitude0_deg"):
             require_in_range(getattr(self, name), f"orbit.{name}")
 

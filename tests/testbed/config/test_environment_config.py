@@ -40,7 +40,8 @@ def test_vacuum_by_default_and_the_tables_set_the_orbit(tmp_path):
 
 
 @pytest.mark.parametrize("body, needle", [
-    ("[orbit]\naltitude_km = -100\n[environment]\n", "[orbit] altitude_km = -100 puts the orbit inside the Earth"),
+    ("[orbit]\naltitude_km = -100\n[environment]\n",
+     "[orbit] altitude_km must be a height above the Earth's surface in [100, 1e6] km; -100 puts the orbit inside"),
     ("[orbit]\naltitude_km = 50\n[environment]\n", "[orbit] altitude_km must be a number in [100, 1e6] km"),
     ("[orbit]\ninclination_deg = 200\n[environment]\n", "[orbit] inclination_deg must be a number in [0, 180]"),
     ("[orbit]\n[environment]\nresidual_torque_B = [0, nan, 0]\n", "[environment] residual_torque_B contains NaN"),
@@ -65,7 +66,7 @@ def test_cli_refuses_in_one_line_with_exit_2(tmp_path, capsys):
     path = write(tmp_path, "[orbit]\naltitude_km = -5\n[environment]\n")
     assert main(["validate", str(path)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "[orbit] altitude_km = -5 puts the orbit inside the Earth" in err[0], err
+    assert len(err) == 1 and "-5 puts the orbit inside the Earth" in err[0], err
 
 
 def test_python_refusals():

@@ -9,6 +9,7 @@ import pytest
 
 from testbed.campaign.spec import Campaign, Dispersions
 from testbed.config import SCENARIOS, EstimatorConfig, ModelConfig, PlannerConfig, SensorConfig
+from testbed.config.environment import EnvironmentConfig, OrbitConfig
 from testbed.config.files import ScenarioFileError, scenario_from_toml
 from testbed.config.spacecraft import PAPER
 from testbed.config.validation import RANGES, WHEEL_KEYS, file_key, number_text
@@ -30,7 +31,7 @@ def numeric_fields():
     campaign = Campaign("c", (SCENARIOS["paper-case1"],), runs=1, seed=0)
     instances = [("", SCENARIOS["tumble-unknown-H"]), ("", campaign), ("spacecraft", PAPER),
                  ("sensors", SensorConfig()), ("estimator", EstimatorConfig()), ("planner", PlannerConfig()),
-                 ("dispersions", Dispersions()),
+                 ("dispersions", Dispersions()), ("orbit", OrbitConfig()), ("environment", EnvironmentConfig()),
                  ("model", ModelConfig(J_B=PAPER.J_B, I_w=0.001, sigma_gyro=5e-4, sigma_wheel=2.0))]
     paths = set()
     for table, obj in instances:
@@ -67,7 +68,7 @@ def scalar_file_fields():
     for name in RANGES:
         table, _, field = name.rpartition(".")
         if table in ("dispersions",) or name in ("runs", "series_interval", "omega0_BN_B", "nu0") \
-                or field in ("J_B", "spin_axes_B", "wheel_positions_B", "theta0"):
+                or field in ("J_B", "spin_axes_B", "wheel_positions_B", "theta0", "residual_torque_N", "residual_torque_B"):
             continue
         key = {v: k for k, v in WHEEL_KEYS.items()}.get(field, field) if table == "spacecraft" else field
         out.append((name, "wheels" if key in WHEEL_KEYS else table, key))
@@ -78,7 +79,8 @@ def scalar_file_fields():
 def test_a_value_beyond_either_bound_is_refused_naming_the_key_and_the_limit(tmp_path, name, table, key):
     low, high, _ = RANGES[name]
     integer = isinstance(low, int) and isinstance(high, int)
-    for value, limit in ((high + 1 if integer else high * 1.001, high), (low - 1 if integer else -1.0, low)):
+    below = low - 1 if integer or low < 0 else -1.0  # a signed angle's lower bound is negative
+    for value, limit in ((high + 1 if integer else high * 1.001, high), (below, low)):
         path = tmp_path / "s.toml"
         head = f"{key} = {toml_value(value)}\n" if not table else f"[{table}]\n{key} = {toml_value(value)}\n"
         path.write_text('base = "paper-case3"\n' + head)
