@@ -18,11 +18,11 @@ import numpy as np
 
 from estimators import (AugmentedMomentumRLS, AxesRatesEKF, BiasCompensatedLeastSquares, Estimator,
                         GradientAdaptation, LogIdentification, RateFilteredRLS, RecursiveLeastSquares,
-                        measurement, measurement_covariance)
+                        measurement_covariance)
 from testbed.analysis.log_report import format_log_report, log_report
 from testbed.api.runs import refuse_existing
 from testbed.config.kinds import KINDS, RATE_ESTIMATORS
-from testbed.geometry import axes_from_theta, quat_to_dcm, unit_axes
+from testbed.geometry import axes_from_theta, quats_to_dcm, unit_axes
 from testbed.outputs import AtomicFiles, check_not_input, check_output_file, check_output_path, strict_json, \
     summary_path
 from testbed.recording import read_recording, shell_command
@@ -173,16 +173,18 @@ def _check_inputs(log, kind: str, where: str) -> list[str]:
     if not momentum and h.H_N is None:
         raise ValueError(f"{where}: the header has no H_N (the total momentum), which --estimator {kind} needs for "
                          "y = C(q)^T H_N - J omega (eq. 8); add it, or use --estimator rls-unknown-H")
-    needs_attitude = momentum or bool(np.any(h.H_N))
-    if needs_attitude and not layout.has_attitude:
-        raise ValueError(f"{where} has no attitude (q_BN_w .. q_BN_z), which {'--estimator rls-unknown-H' if momentum else f'its nonzero H_N'} "
-                         "needs (the momentum is known in N, the rates are measured in B)")
+    if (momentum or np.any(h.H_N)) and not layout.has_attitude:
+        who = "--estimator rls-unknown-H" if momentum else "its nonzero H_N"
+        raise ValueError(f"{where} has no attitude (q_BN_w .. q_BN_z), which {who} needs (the momentum is in N, "
+                         "the rates are measured in B)")
     if kind in RATE_ESTIMATORS:
         notes.append("the commanded accelerations of the log drive the wheel-rate estimate")
     elif not layout.has_commands:
         notes.append(f"the log has no commanded accelerations; {kind} does not use them")
     if momentum:
         notes.append("the total momentum is estimated (the header's H_N, if any, is not used)")
+    if kind not in RATE_ESTIMATORS:
+        notes.append("g true below: the Gram of the measured rates less k sigma_wheel^2 I (a log has no true rates)")
     return notes
 
 
@@ -201,10 +203,10 @@ def _blocks(log, estimates_momentum: bool):
         dt = np.diff(t)
         sel = slice(skip, None)
         omega, nu, lost = rows.omega_BN_B[sel], rows.nu[sel], rows.lost[sel] == 1.0
-        C_BN = (np.array([quat_to_dcm(q) if not bad else np.eye(3) for q, bad in zip(rows.q_BN[sel], lost)])
-                if rows.q_BN is not None else np.broadcast_to(np.eye(3), (len(nu), 3, 3)))
-        y = np.array([measurement(C.T @ H_known, h.J_B, w) if not bad else np.full(3, np.nan)
-                      for C, w, bad in zip(C_BN, omega, lost)]).reshape(-1, 3)
+        C_BN = None if rows.q_BN is None else quats_to_dcm(rows.q_BN[sel])  # NaN in lost rows, never read
+        # y = C(q)^T H_N - J omega (eq. 8), every row at once; H_N = 0 needs no attitude.
+        H_B = np.einsum("kji,j->ki", C_BN, H_known) if np.any(H_known) else np.zeros_like(omega)
+        y = H_B - omega @ h.J_B.T
         change = None if cmd is None else cmd[:-1] * dt[:, None]
         yield rows, dict(nu=nu, y=y, dt=dt, nu_cmd_change=change, C_BN=C_BN, lost=lost)
         prev_t = rows.t[-1]
@@ -252,17 +254,17 @@ def identify_log_file(log, *, estimator: str | None = None, truth=None, out=None
         command = shell_command(["identify", str(path), "--estimator", kind, "--out", str(rrd),
                                  *(["--truth", str(truth)] if truth is not None else [])])
     est, R = build_estimator(kind, h)
-    every = max(1, (lg.n_rows or 0) // HISTORY_POINTS)
-    run = LogIdentification(est, record_every=every)
-    times, done = [], 0
+    run = LogIdentification(est, record_every=max(1, (lg.n_rows or 0) // HISTORY_POINTS), max_history=HISTORY_POINTS)
+    t_of_row, done = {}, 0  # the time of each kept estimate, by its absorbed row
     for rows, block in _blocks(lg, est.estimates_momentum):
         run.absorb(**block)
         # Absorbed row r is the file's row r + 1 (its first row is not absorbed).
-        times += [float(rows.t[r + 1 - rows.first]) for r in run.history_rows_[len(times):]]
+        t_of_row = {r: t_of_row[r] if r in t_of_row else float(rows.t[r + 1 - rows.first]) for r in run.history_rows_}
         done += len(rows.t)
         if progress is not None:
             progress(done, lg.n_rows)
     posterior = run.posterior()
+    times = [t_of_row[r] for r in run.history_rows_]
     history, P_diag = run.history_theta_, run.history_P_diag_
     if not times or times[-1] != rows.t[-1]:  # the final estimate, always shown
         times, history = times + [float(rows.t[-1])], history + [posterior.theta_hat]

@@ -18,7 +18,7 @@ def test_planner_benchmark_fast_and_naive_reach_the_same_cost():
 def test_meets_compares_against_each_target_in_its_direction():
     good = {"rh_step_ms": 0.05, "rh_speedup": 100.0, "rh_cost_rel_diff": 1e-9, "case3_over_floor": 1.5,
             "case3_peak_rss_mb": 200.0, "case3_over_basilisk": 0.2, "loop_overhead_ms": 0.1,
-            "inorbit_case3_ratio": 1.1}
+            "identify_peak_rss_mb": 250.0, "inorbit_case3_ratio": 1.1}
     assert all(meets(good).values())
     bad = dict(good, rh_speedup=10.0, case3_over_floor=2.5)
     assert meets(bad) == dict(meets(good), rh_speedup=False, case3_over_floor=False)
@@ -45,3 +45,12 @@ def test_in_orbit_cost_is_the_ratio_of_the_two_runs():
     assert out["inorbit_case3_wall_s"] > 0 and out["case3_best_wall_s"] > 0
     assert meets(dict(out, **{k: None for k in TARGETS if k != "inorbit_case3_ratio"}))["inorbit_case3_ratio"] == (
         out["inorbit_case3_ratio"] <= TARGETS["inorbit_case3_ratio"][0])
+
+
+def test_identify_benchmark_identifies_its_synthetic_log_in_a_child():
+    from testbed.benchmark_telemetry import identify_benchmark
+
+    out = identify_benchmark(3000)
+    assert out["identify_rows"] == 3000 and out["identify_wheels"] == 10
+    assert out["identify_1e6_s"] > 0 and 50.0 < out["identify_peak_rss_mb"] < 2000.0  # the child's own memory
+    assert out["identify_max_axis_error_deg"] < 0.1  # from a prior about 2 degrees off
