@@ -62,7 +62,12 @@ def run_blueprint(logged: set[str], end_s: float, drift_unit: str = "N m s"):
     left = rrb.Vertical(
         rrb.Spatial3DView(origin="world", name="bus, spin axes (true green, estimated orange), momenta"),
         rrb.TextDocumentView(origin="run/metadata", name="run"), row_shares=[3, 2])
-    right = rrb.Vertical(estimate, motion, details, row_shares=[3, 3, 2])
+    orbit = row(views(("orbit/environment_torque_B", "environment torque τ_B [N m]")),
+                views(("orbit/H_N_true", "true H_N [N m s]"), ("orbit/H_N_predicted", "filter's H_N [N m s]"),
+                      ("orbit/H_N_prediction_error", "filter's H_N − true [N m s]")),
+                views(*((f"orbit/residual_torque_{c}", f"residual torque d_{c} [N m], estimate ± 3σ") for c in "xyz")))
+    rows = [estimate, motion, details] + ([orbit] if any(e.startswith("orbit/") for e in logged) else [])
+    right = rrb.Vertical(*rows, row_shares=[3, 3, 2, 2][: len(rows)])
     return blueprint_of(rrb.Horizontal(left, right, column_shares=[2, 3]))
 
 

@@ -42,6 +42,9 @@ Run recording (application ``testbed-run``)
 ``sensors/lost``                1 where the sample was lost;
 ``commands/nu_dot_cmd``         the commanded relative wheel accelerations [rad/s^2], held
                                 on [t_k, t_k+1)
+``orbit/...``                   in orbit only: ``environment_torque_B`` [N m], ``H_N_true`` and
+                                ``H_N_predicted`` (the filter's) [N m s] and their difference,
+                                ``residual_torque_x|y|z`` [N m]: true, estimated and its 3-sigma band
 ``run/metadata``                the markdown document: configuration, seed, versions,
                                 git revision, reproducing command, final summary
 
@@ -161,6 +164,7 @@ def run_recording_bytes(result, scn, command: str) -> bytes:
         ("health/drive_accel_error", t_cmd_s, S.drive_error, ["|ν̇ achieved − commanded|"], None, True),
         ("health/planner_fallback", t_cmd_s, S.planner_fallback.astype(float), ["n = 0 fallback"], None, True),
         ("health/covariance_repaired", t_s, S.covariance_repaired.astype(float), ["P repaired"], None, True),
+        *in_orbit_plots(S, t_s),
     ]
     # Leave out what the run does not have (no covariance, no rho, no command yet).
     plots = [p for p in plots if len(p[1]) and np.isfinite(p[2]).any()]
@@ -196,6 +200,26 @@ def run_recording_bytes(result, scn, command: str) -> bytes:
     rec.log("run/metadata", rr.TextDocument(run_document(result, scn, command), media_type=rr.MediaType.MARKDOWN),
             static=True)
     return close_stream(rec, stream)
+
+
+def in_orbit_plots(S, t_s: np.ndarray) -> list[tuple]:
+    """The in-orbit entities of a run (none in the vacuum): the environment torque, the true and the
+    filter's total momentum, and per axis the residual torque, true, estimated and its 3-sigma band."""
+    if S.H_N_true is None:
+        return []
+    xyz = ["x", "y", "z"]
+    plots = [("orbit/environment_torque_B", t_s, S.environment_torque_B, [f"τ_{c}" for c in xyz], XYZ_COLORS, False),
+             ("orbit/H_N_true", t_s, S.H_N_true, [f"H_{c}" for c in xyz], XYZ_COLORS, False),
+             ("orbit/H_N_predicted", t_s, S.H_N_predicted, [f"Ĥ_{c}" for c in xyz], XYZ_COLORS, False),
+             ("orbit/H_N_prediction_error", t_s, S.H_N_predicted - S.H_N_true, [f"Ĥ_{c} − H_{c}" for c in xyz],
+              XYZ_COLORS, False)]
+    for i, c in enumerate(xyz):
+        band = 3.0 * S.residual_torque_sigma[:, i]
+        values = np.column_stack([S.residual_torque_true[:, i], S.residual_torque_hat[:, i],
+                                  S.residual_torque_hat[:, i] - band, S.residual_torque_hat[:, i] + band])
+        plots.append((f"orbit/residual_torque_{c}", t_s, values, [f"d_{c} true", f"d̂_{c}", "−3σ", "+3σ"],
+                      [GREEN, ORANGE, GREY, GREY], False))
+    return plots
 
 
 def sensor_telemetry(S, n_w: int) -> list[tuple]:

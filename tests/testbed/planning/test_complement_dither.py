@@ -85,15 +85,15 @@ def test_dither_keeps_the_bus_rate_within_its_limit_in_closed_loop():
     assert abs(nullspace_projector(G) @ dither.last_direction_ @ dither.last_direction_) < 1e-9
 
 
-def test_prediction_matches_the_mujoco_truth():
-    """On the MuJoCo truth with the estimated axes, the dither's predicted bus rate is the next
-    sample's within 5e-4 rad/s, and the truth stays within the paper's 0.02 rad/s."""
-    scn = get_scenario("case3-best").replace(duration=1200.0)
+def prediction_errors(scn, told=True):
+    """|predicted - true| bus rate (k,) [rad/s] at each sample the dither predicted, and the run's series;
+    ``told=False`` undoes what the loop tells the dither of the momentum (the vacuum's H = 0)."""
     planner = make_planner(scn, noise_covariance(scn))
-    predicted = {}
-    plan = planner.plan
+    predicted, plan = {}, planner.plan
 
     def recording_plan(t, *args):
+        if not told:
+            planner.momentum_B = None
         n = plan(t, *args)
         if planner.last_predicted_bus_rate_ is not None and t >= planner.start:
             predicted[int(round(t / scn.control_dt)) + 1] = planner.last_predicted_bus_rate_.copy()
@@ -102,8 +102,14 @@ def test_prediction_matches_the_mujoco_truth():
     planner.plan = recording_plan
     S = run(scn, planner=planner).series
     ks = np.array(sorted(predicted))
-    error = np.linalg.norm(np.array([predicted[k] for k in ks]) - S.omega_BN_B[ks], axis=1)
-    assert len(ks) > 600 and error.max() < 5e-4
+    return np.linalg.norm(np.array([predicted[k] for k in ks]) - S.omega_BN_B[ks], axis=1), S
+
+
+def test_prediction_matches_the_mujoco_truth():
+    """On the MuJoCo truth with the estimated axes, the dither's predicted bus rate is the next
+    sample's within 5e-4 rad/s, and the truth stays within the paper's 0.02 rad/s."""
+    error, S = prediction_errors(get_scenario("case3-best").replace(duration=1200.0))
+    assert len(error) > 600 and error.max() < 5e-4
     assert np.linalg.norm(S.omega_BN_B, axis=1).max() < 0.02
 
 
@@ -112,24 +118,8 @@ def test_prediction_with_momentum_takes_the_filter_momentum():
     predicted bus rate is the next sample's within 5e-4 rad/s; told nothing (H = 0 assumed) it
     misses by about |J^-1 H| = 0.005 rad/s."""
     scn = get_scenario("case3-best").replace(duration=700.0, omega0_BN_B=(0.0, 0.0, 0.005))
-    errors = {}
-    for told in (True, False):
-        planner = make_planner(scn, noise_covariance(scn))
-        predicted, plan = {}, planner.plan
-
-        def recording_plan(t, *args, planner=planner, predicted=predicted, plan=plan, told=told):
-            if not told:  # undo what the loop told it: the vacuum's H = 0
-                planner.momentum_B = None
-            n = plan(t, *args)
-            if planner.last_predicted_bus_rate_ is not None and t >= planner.start:
-                predicted[int(round(t / scn.control_dt)) + 1] = planner.last_predicted_bus_rate_.copy()
-            return n
-
-        planner.plan = recording_plan
-        S = run(scn, planner=planner).series
-        ks = np.array(sorted(predicted))
-        errors[told] = np.linalg.norm(np.array([predicted[k] for k in ks]) - S.omega_BN_B[ks], axis=1).max()
-    assert errors[True] < 5e-4 < 3e-3 < errors[False], errors
+    told, blind = prediction_errors(scn)[0].max(), prediction_errors(scn, told=False)[0].max()
+    assert told < 5e-4 < 3e-3 < blind, (told, blind)
 
 
 class ConstantNullMotion:

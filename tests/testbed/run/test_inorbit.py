@@ -50,3 +50,17 @@ def test_vacuum_runs_have_no_in_orbit_fields():
     r = run(get_scenario("case3-best").replace(duration=5.0))
     assert r.series.H_N_true is None and r.summary.max_environment_torque is None
     assert r.summary.parameters_nees is None
+
+
+def test_the_recording_shows_the_environment_the_momenta_and_the_residual_band(in_orbit, tmp_path):
+    from testbed.recording import read_recording
+    from testbed.recording.write import write_run_recording
+
+    scn = get_scenario("inorbit-case3-best").replace(duration=DURATION, seed=3)
+    rec = read_recording(write_run_recording(in_orbit, scn, tmp_path / "orbit.rrd", "testbed run inorbit-case3-best"))
+    t, values = rec.scalars["orbit/residual_torque_x"][:2]
+    S = in_orbit.series
+    assert np.allclose(values[:, 1], S.residual_torque_hat[:, 0], equal_nan=True)
+    assert np.allclose(values[:, 3] - values[:, 2], 6 * S.residual_torque_sigma[:, 0], equal_nan=True)
+    assert np.allclose(rec.scalars["orbit/H_N_true"][1], S.H_N_true)
+    assert {"orbit/environment_torque_B", "orbit/H_N_predicted", "orbit/H_N_prediction_error"} <= set(rec.scalars)
