@@ -162,7 +162,8 @@ class RunSeries:
     PER_COMMAND = ("n", "rho", "drive_error", "planner_fallback", "nu_dot_cmd")
 
     def to_dict(self) -> dict[str, np.ndarray]:
-        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        """The series the run has (the in-orbit ones only in orbit)."""
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if getattr(self, f.name) is not None}
 
 
 @dataclass
