@@ -14,6 +14,7 @@ Top-level keys: ``base`` (required), ``name``, ``description``, ``duration``, ``
 ``control_dt``, ``physics_dt``, ``omega0_BN_B``, ``nu0``, ``plant``. Tables:
 ``[spacecraft]``, ``[wheels]``, ``[sensors]``, ``[estimator]``, ``[planner]``, ``[model]``,
 ``[orbit]``, ``[environment]`` (:mod:`testbed.config.environment`; without them, the vacuum);
+``[control]``, ``[reference]`` (:mod:`testbed.config.control`);
 their keys are the fields of the matching configuration dataclasses. ``[wheels]`` holds
 ``axes`` and ``positions`` (spin axes and wheel centres; new axes without positions put the
 wheels at the centre of mass),
@@ -39,6 +40,7 @@ import tomllib
 from pathlib import Path
 
 from testbed.config.environment import EnvironmentConfig, OrbitConfig
+from testbed.config.control import ControlConfig, ReferenceConfig
 from testbed.config.registry import get_scenario
 from testbed.config.scenario import EstimatorConfig, ModelConfig, PlannerConfig, Scenario, SensorConfig
 from testbed.config.spacecraft import PRESETS, SpacecraftConfig
@@ -56,6 +58,8 @@ TABLES = {
     "model": tuple(f.name for f in dataclasses.fields(ModelConfig)),
     "orbit": tuple(f.name for f in dataclasses.fields(OrbitConfig)),
     "environment": tuple(f.name for f in dataclasses.fields(EnvironmentConfig)),
+    "control": tuple(f.name for f in dataclasses.fields(ControlConfig)),
+    "reference": tuple(f.name for f in dataclasses.fields(ReferenceConfig)),
 }
 #: The optional tables (None in the vacuum) and their dataclasses.
 OPTIONAL_TABLES = {"orbit": OrbitConfig, "environment": EnvironmentConfig}
@@ -143,7 +147,7 @@ def scenario_from_toml(path: str | Path) -> Scenario:
         spacecraft = validated(str(path), lambda: dataclasses.replace(sc_base, **sc_changes))
 
     parts = {name: validated(str(path), lambda n=name: dataclasses.replace(getattr(base, n), **_table(doc, n, path)))
-             for name in ("sensors", "estimator", "planner", "model")}
+             for name in ("sensors", "estimator", "planner", "model", "control", "reference")}
     for name, cls in OPTIONAL_TABLES.items():  # from the base's own where it has one
         if name in doc:
             table, start = _table(doc, name, path), getattr(base, name)

@@ -12,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 
 from testbed.config.environment import EnvironmentConfig, OrbitConfig
+from testbed.config.control import ControlConfig, ReferenceConfig
 from testbed.config.scenario import EstimatorConfig, PlannerConfig, Scenario
 from testbed.config.spacecraft import REALIZABLE
 
@@ -102,6 +103,24 @@ SCENARIOS["inorbit-case3-best"] = SCENARIOS["case3-best"].replace(
 SCENARIOS["inorbit-case3-blind"] = SCENARIOS["inorbit-case3-best"].replace(
     name="inorbit-case3-blind", description="inorbit-case3-best with a disturbance-blind estimator: H_N held at "
     "H_N(0) as in the vacuum, no residual-torque states", estimator=SCENARIOS["case3-best"].estimator)
+# The testbed's recommendation calibrating while the attitude controller works (Basilisk's
+# mrpFeedback law, the torque allocated through the live estimate): an inertial hold, and a
+# sequence of slews about each body axis and back, twice. The complement dither is off: it moves
+# the bus along what it predicts of the open-loop D(t), which the controller replaces; under
+# control, the slews move the wheels along the directions null motion cannot reach.
+CONTROL_SLEWS = ((30.0, 0.0, 0.0), (0.0, 20.0, 0.0), (0.0, 0.0, 30.0), (-30.0, 0.0, 0.0), (0.0, -20.0, 0.0),
+                 (0.0, 0.0, -30.0)) * 2
+SCENARIOS.update({s.name: s for s in (
+    SCENARIOS["case3-best"].replace(
+        name=f"control-{kind}-case3-best",
+        description=f"case3-best's estimator and RH-NME (no dither) under MRP feedback control: {what}",
+        planner=dataclasses.replace(SCENARIOS["case3-best"].planner, dither_max_bus_rate=0.0),
+        control=ControlConfig(kind="mrp-pd"), reference=reference)
+    for kind, what, reference in (
+        ("hold", "inertial attitude hold", ReferenceConfig(kind="hold")),
+        ("slews", "twelve 20-30 deg eigenaxis slews about the body axes, 300 s apart",
+         ReferenceConfig(kind="slews", slews=CONTROL_SLEWS)))
+)})
 
 
 def get_scenario(name: str) -> Scenario:

@@ -21,7 +21,7 @@ from testbed.run.results import RunSummary
 
 WRITERS = {"run": "`testbed run`", "crosscheck": "`testbed crosscheck --out`", "compare": "`testbed compare`",
            "identify": "`testbed identify --out`"}
-NUMBER, NUMBERS = "number", "list of numbers"
+NUMBER, NUMBERS, SECTION = "number", "list of numbers", "table of numbers"
 
 
 def _run_types() -> dict[str, tuple[str, bool]]:
@@ -29,7 +29,7 @@ def _run_types() -> dict[str, tuple[str, bool]]:
     out = {}
     for f in dataclasses.fields(RunSummary):
         base, _, none = str(f.type).partition(" | ")
-        out[f.name] = ({"float": NUMBER, "int": "integer", "str": "text", "list": NUMBERS}[base], bool(none))
+        out[f.name] = ({"float": NUMBER, "int": "integer", "str": "text", "list": NUMBERS, "dict": SECTION}[base], bool(none))
     return out
 
 
@@ -49,6 +49,8 @@ def _fits(value, kind: str, nullable: bool) -> bool:
         return isinstance(value, str)
     if kind == "flag":
         return isinstance(value, bool)
+    if kind == SECTION:  # named numbers, each may be null (a metric that does not apply)
+        return isinstance(value, dict) and all(isinstance(k, str) and _fits(v, NUMBER, True) for k, v in value.items())
     return isinstance(value, list) and all(_fits(v, NUMBER, False) for v in value)
 
 

@@ -33,6 +33,7 @@ from testbed.config import Scenario
 from testbed.config.kinds import KINDS, RATE_ESTIMATORS, PartKind
 from testbed.config.spacecraft import SpacecraftConfig
 from testbed.config.validation import file_key
+from testbed.control import AttitudeController, HoldReference, MrpFeedback, OpenLoop, SlewSequence, allocation_axes
 from testbed.geometry import axes_from_rows, theta_from_axes, unit_axes
 from testbed.physics.analytic_plant import AnalyticPlant
 from testbed.physics.environment import Environment, make_environment
@@ -160,8 +161,30 @@ PLANNERS: Registry[Planner] = Registry(KINDS["planner"], {
     "receding-horizon": _receding_horizon,
 })
 
+def make_reference(scn: Scenario):
+    """The attitude reference of ``scn`` from its initial attitude (identity), slews on the control grid."""
+    r = scn.reference
+    if r.kind == "slews":
+        return SlewSequence(r.slews, r.slew_max_rate, r.slew_max_accel, r.slew_dwell, grid=scn.control_dt)
+    return HoldReference()
+
+
+def _mrp_pd(scn: Scenario, G_true_B: np.ndarray, nominal: Callable[[float], np.ndarray]) -> AttitudeController:
+    c = scn.control
+    return AttitudeController(make_reference(scn), MrpFeedback(c.K, c.P, c.Ki, c.integral_limit), scn.model_J_B,
+                              scn.model_I_w, allocation_axes(c.allocation, axes_from_rows(scn.estimator.theta0), G_true_B))
+
+
+#: What commands the wheels beside the excitation, built from (scenario, the true axes (3, n), which
+#: only the allocation "true" takes (a reference, not a flight option), the nominal D(t)).
+CONTROLLERS: Registry[AttitudeController | OpenLoop] = Registry(KINDS["controller"], {
+    "none": lambda scn, G_true_B, nominal: OpenLoop(nominal),
+    "mrp-pd": _mrp_pd,
+})
+
 #: One registry per part kind, keyed as :data:`~testbed.config.kinds.KINDS`.
-FACTORIES: dict[str, Registry] = {"plant": PLANTS, "sensors": SENSORS, "estimator": ESTIMATORS, "planner": PLANNERS}
+FACTORIES: dict[str, Registry] = {"plant": PLANTS, "sensors": SENSORS, "estimator": ESTIMATORS, "planner": PLANNERS,
+                                  "controller": CONTROLLERS}
 if tuple(FACTORIES) != tuple(KINDS):
     raise RuntimeError(f"registries for {tuple(FACTORIES)}, part kinds {tuple(KINDS)}")
 
@@ -291,6 +314,7 @@ class Parts:
     nominal: Callable[[float], np.ndarray]
     momentum: MomentumModel
     model: FlightModel
+    controller: AttitudeController | OpenLoop
 
 
 def _noise_keys(scn: Scenario) -> str:
@@ -336,7 +360,7 @@ def _check_plant(scn: Scenario, plant: Plant) -> None:
 def build_parts(scn: Scenario, *, plant: Plant | None = None, sensors: Sensors | None = None,
                 estimator: Estimator | None = None, planner: Planner | None = None,
                 nominal: Callable[[float], np.ndarray] | None = None, momentum: MomentumModel | None = None,
-                model: FlightModel | None = None) -> Parts:
+                model: FlightModel | None = None, controller: AttitudeController | OpenLoop | None = None) -> Parts:
     """Every part of ``scn``'s run: those given as they are, the others built from ``scn``, and the
     start-of-run checks.
 
@@ -362,6 +386,9 @@ def build_parts(scn: Scenario, *, plant: Plant | None = None, sensors: Sensors |
     if planner is None:
         planner = make_planner(scn, model.R, nominal)
     estimator = make_estimator(scn, model.R) if estimator is None else estimator
+    if controller is None:
+        controller = CONTROLLERS.build(scn.control.kind, scn, plant.G_B, nominal)
     return Parts(plant=plant, sensors=make_sensors(scn) if sensors is None else sensors, estimator=estimator,
-                 planner=planner, nominal=nominal, momentum=momentum_model(scn, estimator) if momentum is None else momentum,
-                 model=model)
+                 planner=planner, nominal=nominal,
+                 momentum=momentum_model(scn, estimator) if momentum is None else momentum, model=model,
+                 controller=controller)

@@ -10,6 +10,7 @@ import pytest
 from testbed.campaign.spec import Campaign, Dispersions
 from testbed.config import SCENARIOS, EstimatorConfig, ModelConfig, PlannerConfig, SensorConfig
 from testbed.config.environment import EnvironmentConfig, OrbitConfig
+from testbed.config.control import ControlConfig, ReferenceConfig
 from testbed.config.files import ScenarioFileError, scenario_from_toml
 from testbed.config.spacecraft import PAPER
 from testbed.config.validation import RANGES, WHEEL_KEYS, file_key, number_text
@@ -32,6 +33,7 @@ def numeric_fields():
     instances = [("", SCENARIOS["tumble-unknown-H"]), ("", campaign), ("spacecraft", PAPER),
                  ("sensors", SensorConfig()), ("estimator", EstimatorConfig()), ("planner", PlannerConfig()),
                  ("dispersions", Dispersions()), ("orbit", OrbitConfig()), ("environment", EnvironmentConfig()),
+                 ("control", ControlConfig()), ("reference", ReferenceConfig()),
                  ("model", ModelConfig(J_B=PAPER.J_B, I_w=0.001, sigma_gyro=5e-4, sigma_wheel=2.0))]
     paths = set()
     for table, obj in instances:
