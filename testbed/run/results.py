@@ -258,6 +258,12 @@ def summary_lines(s: dict) -> list[str]:
         lines.append(f"  final trace P, max 1-sigma    {s['trace_P']:.3g}, {s['max_sigma']:.3g}")
     if s.get("theta_nees") is not None:
         lines.append(f"  final NEES of theta           {s['theta_nees']:.3g} ({len(s['theta_hat'])} parameters)")
+    if s.get("max_environment_torque") is not None:
+        lines.append(f"  max environment torque [N m]  {s['max_environment_torque']:.3g}")
+    if s.get("parameters_nees") is not None:
+        lines += [f"  residual torque [N m]         {_numbers(s['residual_torque_hat'])} "
+                  f"(error {s['residual_torque_error_norm']:.2g})",
+                  f"  final NEES, axes and torque   {s['parameters_nees']:.3g} ({s['parameters_nees_dof']} parameters)"]
     c = s.get("control")
     if c:
         lines.append(f"  pointing RMS, peak [arcsec]   {c['pointing_rms_arcsec']:.4g}, {c['pointing_peak_arcsec']:.4g}")

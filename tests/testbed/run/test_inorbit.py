@@ -64,3 +64,12 @@ def test_the_recording_shows_the_environment_the_momenta_and_the_residual_band(i
     assert np.allclose(values[:, 3] - values[:, 2], 6 * S.residual_torque_sigma[:, 0], equal_nan=True)
     assert np.allclose(rec.scalars["orbit/H_N_true"][1], S.H_N_true)
     assert {"orbit/environment_torque_B", "orbit/H_N_predicted", "orbit/H_N_prediction_error"} <= set(rec.scalars)
+
+
+def test_the_summary_lines_name_the_in_orbit_numbers(in_orbit):
+    from testbed.run.results import summary_lines
+
+    text = "\n".join(summary_lines(in_orbit.summary.to_dict()))
+    assert "max environment torque [N m]" in text and "(15 parameters)" in text and "residual torque [N m]" in text
+    vacuum = "\n".join(summary_lines(run(get_scenario("case3-best").replace(duration=3.0)).summary.to_dict()))
+    assert "environment" not in vacuum and "residual" not in vacuum
