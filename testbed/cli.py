@@ -66,7 +66,8 @@ def _cmd_crosscheck(args: argparse.Namespace) -> int:
               f"{'' if args.duration else ' (--quick for a shorter check)'}", file=sys.stderr, flush=True)
     with _progress("crosscheck", args.quiet) as progress:
         report = crosscheck(duration, engine=args.engine, mjcf=args.mjcf, spacecraft=args.spacecraft, dt=args.dt,
-                            dt_sweep=args.dt_sweep, out=args.out, force=args.force, progress=progress)
+                            dt_sweep=args.dt_sweep, out=args.out, force=args.force, progress=progress,
+                            environment=args.environment)
     if report.recording is not None:
         print(f"wrote {report.recording}", file=sys.stderr)
     print(report.json() if args.json else report.text)

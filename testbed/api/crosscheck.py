@@ -12,6 +12,7 @@ from pathlib import Path
 from testbed.api.runs import load_scenario, refuse_existing
 from testbed.config.spacecraft import PRESETS, SpacecraftConfig
 from testbed.outputs import check_output_path, interrupts_held, strict_json
+from testbed.physics.environment import Environment, make_environment
 from testbed.run.crosscheck import MARGIN, TARGETS, run_crosscheck, run_three_way, sweep
 
 #: (summary key, row label, unit) of the cross-check table of MuJoCo against the twin
@@ -19,6 +20,7 @@ CROSSCHECK_ROWS = (
     ("max_omega_err", "max |omega_mj - omega_an|", "rad/s"), ("max_omega", "max |omega|", "rad/s"),
     ("max_nu_err", "max |nu_mj - nu_an|", "rad/s"), ("max_attitude_err", "max attitude error", "rad"),
     ("momentum_drift_rel", "max |H_N - H_N(0)|, relative", "-"),
+    ("momentum_balance_err", "max |dH_N - int tau_N dt|", "N m s"),
     ("max_drive_accel_err", "max drive error", "rad/s^2"), ("mujoco_wall_s", "MuJoCo wall time", "s"),
     ("analytic_wall_s", "analytic wall time", "s"), ("passes", "passes every target", ""),
 )
@@ -26,7 +28,7 @@ ENGINE_NAMES = {"mujoco": ("MuJoCo", "mj"), "basilisk": ("Basilisk", "bsk"), "an
 
 
 def _fmt(v) -> str:
-    return str(v) if isinstance(v, (bool, str)) else f"{v:.3e}"
+    return str(v) if isinstance(v, (bool, str)) or v is None else f"{v:.3e}"
 
 
 def crosscheck_table(summaries: dict, duration_s: float, pair: tuple[str, str] = ("mujoco", "analytic"),
@@ -36,15 +38,18 @@ def crosscheck_table(summaries: dict, duration_s: float, pair: tuple[str, str] =
     (name_a, a), (name_b, b) = ENGINE_NAMES[pair[0]], ENGINE_NAMES[pair[1]]
     labels = {"max_omega_err": f"max |omega_{a} - omega_{b}|", "max_nu_err": f"max |nu_{a} - nu_{b}|",
               "mujoco_wall_s": "MuJoCo wall time", "analytic_wall_s": "analytic wall time"}
-    rows = [(key, labels.get(key, label), unit) for key, label, unit in CROSSCHECK_ROWS if not key.endswith("_wall_s")]
+    in_orbit = any(s.get("in_orbit") for s in summaries.values())  # the balance row only under a torque
+    rows = [(key, labels.get(key, label), unit) for key, label, unit in CROSSCHECK_ROWS if not key.endswith("_wall_s")
+            and (key != "momentum_balance_err" or in_orbit)]
     rows[-1:-1] = [(f"{e}_wall_s", f"{ENGINE_NAMES[e][0]} wall time", "s") for e in pair]
     targets = {"max_omega_err": f"<= {TARGETS['max_omega_err_rel']:g} x max |omega|",
                "max_nu_err": f"<= {TARGETS['max_nu_err']:g}", "max_attitude_err": f"<= {TARGETS['max_attitude_err']:g}",
-               "momentum_drift_rel": f"<= {TARGETS['momentum_drift_rel_tumble']:g} (tumble)"}
+               "momentum_drift_rel": f"<= {TARGETS['momentum_drift_rel_tumble']:g} (tumble, vacuum)",
+               "momentum_balance_err": f"<= {TARGETS['momentum_balance']:g} (in orbit, no walk)"}
     lines = [title or f"{name_a} truth vs {name_b} {'twin' if pair[1] == 'analytic' else 'truth'} over {duration_s:g} s",
              f"{'quantity':<30}{'unit':<9}" + "".join(f"{s:>12}" for s in summaries) + "  target"]
     for key, label, unit in rows:
-        lines.append(f"{label:<30}{unit:<9}" + "".join(f"{_fmt(s[key]):>12}" for s in summaries.values())
+        lines.append(f"{label:<30}{unit:<9}" + "".join(f"{_fmt(s.get(key)):>12}" for s in summaries.values())
                      + (f"  {targets[key]}" if key in targets else ""))
     return "\n".join(lines)
 
@@ -93,6 +98,20 @@ def crosscheck_spacecraft(mjcf: str | None = None, spacecraft: str | None = None
                          f"{e}") from None
 
 
+def crosscheck_environment(environment: str | None, cfg: SpacecraftConfig) -> Environment | None:
+    """The external torque of the scenario ``environment`` (name or FILE.toml) on ``cfg`` (its J), or None;
+    ValueError naming the option for a scenario without ``[orbit]``/``[environment]``."""
+    if environment is None:
+        return None
+    try:
+        scn = load_scenario(environment)
+    except ValueError as e:
+        raise ValueError(f"--environment {environment!r}: {e}") from None
+    if scn.environment is None:
+        raise ValueError(f"--environment {environment!r}: the scenario has no [orbit] or [environment]")
+    return make_environment(scn.orbit, scn.environment, cfg.J_B_array, scn.seed)
+
+
 @dataclass(frozen=True)
 class CrosscheckReport:
     """A cross-check's outcome: ``data`` (its JSON), ``text`` (its tables), ``passes`` (every
@@ -110,13 +129,17 @@ class CrosscheckReport:
 
 def crosscheck(duration_s: float = 5000.0, *, engine: str = "mujoco", mjcf: str | None = None,
                spacecraft: str | None = None, dt: float | None = None, dt_sweep: bool = False,
-               out: str | Path | None = None, force: bool = False, progress=None) -> CrosscheckReport:
+               out: str | Path | None = None, force: bool = False, progress=None,
+               environment: str | None = None) -> CrosscheckReport:
     """The truth engines against the analytic twin (and each other) over ``duration_s`` [s].
 
     ``engine`` "mujoco": MuJoCo against the twin from rest and from a tumble, optionally
     recorded to ``out`` (``.rrd``); "basilisk": Basilisk, MuJoCo and the twin pair by pair.
     ``dt`` [s] is the physics step (default the model's own); ``dt_sweep`` runs each step of
     :data:`testbed.run.crosscheck.STEPS` instead. ``progress(k, N)`` follows the MuJoCo one.
+    ``environment`` (a scenario, name or FILE.toml, with ``[orbit]``/``[environment]``) puts its
+    orbit's gravity gradient and residual torques in every engine, and the truth's momentum
+    balance is checked (:func:`crosscheck_environment`).
 
     Raises
     ------
@@ -130,13 +153,14 @@ def crosscheck(duration_s: float = 5000.0, *, engine: str = "mujoco", mjcf: str 
         out = check_output_path(out)
         refuse_existing([out], force)
     cfg = crosscheck_spacecraft(mjcf, spacecraft, engine)
+    env = crosscheck_environment(environment, cfg)
     if dt_sweep:
-        result = sweep(duration_s, cfg, engine)
+        result = sweep(duration_s, cfg, engine, environment=env)
         return CrosscheckReport(result, sweep_table(result), all(
             s["passes"] for by_start in result["pairs"].values() for r in by_start.values() for s in r["summaries"]),
             True, None)
     if engine == "basilisk":
-        results = run_three_way(duration_s, cfg, dt)
+        results = run_three_way(duration_s, cfg, dt, environment=env)
         step = "its own physics step" if dt is None else f"physics step {dt:g} s"
         text = "\n".join([f"Basilisk, MuJoCo and the analytic twin over {duration_s:g} s, spacecraft {cfg.name!r}, {step}",
                           *("\n" + crosscheck_table(summaries, duration_s, tuple(pair.split("_vs_")))
@@ -144,13 +168,14 @@ def crosscheck(duration_s: float = 5000.0, *, engine: str = "mujoco", mjcf: str 
         return CrosscheckReport(results, text, all(s["passes"] for by_start in results.values()
                                                    for s in by_start.values()), True, None)
     with interrupts_held():  # the cross-check polls in its progress; the write completes
-        summaries, traces = run_crosscheck(duration_s, cfg, dt, progress=progress)
+        summaries, traces = run_crosscheck(duration_s, cfg, dt, progress=progress, environment=env)
         if out is not None:
             from testbed.recording import shell_command, write_crosscheck_recording
 
             options = [*([] if mjcf is None else ["--mjcf", str(mjcf)]),
                        *([] if spacecraft is None else ["--spacecraft", spacecraft]),
-                       *([] if dt is None else ["--dt", repr(dt)])]
+                       *([] if dt is None else ["--dt", repr(dt)]),
+                       *([] if environment is None else ["--environment", environment])]
             command = shell_command(["crosscheck", "--duration", repr(duration_s), *options, "--out", str(out)])
             out = write_crosscheck_recording(summaries, traces, out, command)
     return CrosscheckReport(summaries, crosscheck_table(summaries, duration_s),

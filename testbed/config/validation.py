@@ -58,6 +58,8 @@ RANGES = {
     "estimator.theta0": (1e-3, 1e3, "(norm of each row)"),
     "estimator.pH0": (1e-12, 1e6, "(N m s)^2"),
     "estimator.sigma_drive": (0.0, 10.0, "rad/s^2"),
+    "estimator.sigma_torque0": (0.0, 1.0, "N m"),
+    "estimator.torque_walk": (0.0, 1e-2, "N m/sqrt(s)"),
     "planner.gain": (1e-9, 100.0, "rad/s^2"),
     "planner.window": (1, 1000, "samples"),
     "planner.horizon": (1, 1000, "steps of control_dt"),
@@ -80,6 +82,13 @@ RANGES = {
     "model.I_w": (1e-8, 10.0, "kg m^2"),
     "model.sigma_gyro": (0.0, 1.0, "rad/s"),
     "model.sigma_wheel": (0.0, 1e3, "rad/s"),
+    "orbit.altitude_km": (100.0, 1e6, "km"),
+    "orbit.inclination_deg": (0.0, 180.0, "deg"),
+    "orbit.raan_deg": (-360.0, 360.0, "deg"),
+    "orbit.arg_latitude0_deg": (-360.0, 360.0, "deg"),
+    "environment.residual_torque_N": (0.0, 1.0, "N m (magnitude of each)"),
+    "environment.residual_torque_B": (0.0, 1.0, "N m (magnitude of each)"),
+    "environment.residual_torque_walk": (0.0, 1e-2, "N m/sqrt(s)"),
     # Campaign files.
     "runs": (1, 10_000, "runs per scenario"),
     "series_interval": (0.01, 1e7, "s"),
@@ -88,6 +97,9 @@ RANGES = {
     "dispersions.noise_scale_sigma": (0.0, 3.0, "(log-sigma)"),
     "dispersions.inertia_scale_sigma": (0.0, 3.0, "(log-sigma)"),
     "dispersions.wheel_inertia_scale_sigma": (0.0, 3.0, "(log-sigma)"),
+    "dispersions.orbit_phase_deg": (0.0, 180.0, "deg"),
+    "dispersions.inclination_sigma_deg": (0.0, 90.0, "deg"),
+    "dispersions.residual_torque_sigma": (0.0, 1e-3, "N m"),
 }
 
 

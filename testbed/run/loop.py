@@ -45,6 +45,7 @@ from testbed.physics.plant import PlantInstability, PlantState
 from testbed.planning import Planner, limit_excitation
 from testbed.control.attitude import pointing_error
 from testbed.run.control_summary import control_section
+from testbed.run.inorbit import InOrbit
 from testbed.run.parts import Parts, build_parts, part_name
 from testbed.run.results import RunResult, RunSeries, RunSummary, SeriesBuffer
 
@@ -91,7 +92,10 @@ def run(scenario: Scenario, parts: Parts | None = None, *, progress: Callable[[i
     state = parts.plant.reset(scenario.omega0_BN_B, scenario.nu0)
     H_N_true = state.H_N.copy()  # the truth's, for the summary
     parts.momentum.start(H_N_true)  # the paper's assumption, where the momentum model makes it
-    loop = _ControlLoop(parts, dt, SeriesBuffer.allocate(N, parts.model.n_wheels))
+    # In orbit, or a bus-rate-predicting planner with a known non-zero momentum: the in-orbit record.
+    told_momentum = hasattr(parts.planner, "momentum_B") and np.linalg.norm(H_N_true) > 0
+    orbit = InOrbit(scenario, parts, H_N_true, N + 1) if scenario.in_orbit or told_momentum else None
+    loop = _ControlLoop(parts, dt, SeriesBuffer.allocate(N, parts.model.n_wheels), orbit)
     status, k_done = "completed", 0
     try:
         for k in range(N + 1):
@@ -108,17 +112,19 @@ def run(scenario: Scenario, parts: Parts | None = None, *, progress: Callable[[i
         status = f"failed: {e}"
     except NUMERICAL_FAILURES as e:  # an estimator or plant that broke down numerically: keep what came before
         status = f"failed: {type(e).__name__} at t = {(k_done - 1) * dt:g} s: {e}"
-    series = _series(parts, loop.buffer.finish(k_done), k_done)
+    series = _series(parts, loop.buffer.finish(k_done), k_done, {} if orbit is None else orbit.series(k_done))
+    in_orbit = {} if orbit is None else orbit.summary(k_done, parts.estimator, series.theta_true)
     control = None if parts.controller.reference is None or status != "completed" else control_section(
         scenario, parts.controller, series, loop.inertia_scale)
-    return RunResult(_summarise(scenario, parts, series, status, loop.faults, H_N_true, wall0, control), series)
+    return RunResult(_summarise(scenario, parts, series, status, loop.faults, H_N_true, wall0, control, in_orbit),
+                     series)
 
 
 class _ControlLoop:
     """One run's steps: :meth:`sample` at every control instant, :meth:`command` between them,
     into one :class:`SeriesBuffer` (see the module docstring)."""
 
-    def __init__(self, parts: Parts, dt: float, buffer: SeriesBuffer):
+    def __init__(self, parts: Parts, dt: float, buffer: SeriesBuffer, orbit: InOrbit | None = None):
         m = parts.model
         self.plant, self.sensors, self.estimator, self.planner = parts.plant, parts.sensors, parts.estimator, parts.planner
         self.controller = parts.controller
@@ -127,6 +133,7 @@ class _ControlLoop:
         self.true_rates, self.n_w, self.max_wheel_speed = m.regressor_rates == "true", m.n_wheels, m.max_wheel_speed
         self.inertia_scale = spin_inertia_scale(m.I_w)[1]
         self.in_null_space, self.speed_limited = parts.planner.in_null_space, bool(np.isfinite(m.max_wheel_speed))
+        self.orbit = orbit  # the in-orbit record (testbed.run.inorbit), None in the vacuum
         self.faults = {"planner_fallbacks": 0, "covariance_repairs": 0, "dropouts": 0, "excitation_limited": 0}
         self.last_valid = None  # the last sample that arrived
         # The commanded change of the wheel rates since the last absorbed sample (what the flight
@@ -142,9 +149,11 @@ class _ControlLoop:
             S.sample_lost[k] = True
         else:  # what the flight computer saw, for `testbed export`
             S.omega_meas_B[k], S.nu_meas[k], S.q_meas_BN[k] = meas.omega_BN_B, meas.nu, meas.q_BN
-        if meas.valid and k > 0:
+        if meas.valid:  # the momentum model sees every sample's attitude (one that propagates needs t = 0)
             C_BN = quat_to_dcm(meas.q_BN)
-            y = measurement(C_BN.T @ self.momentum.at(k * dt, C_BN), self.J_B, meas.omega_BN_B)
+            H_N = self.momentum.at(k * dt, C_BN)
+        if meas.valid and k > 0:
+            y = measurement(C_BN.T @ H_N, self.J_B, meas.omega_BN_B)
             nu_reg = state.nu if self.true_rates else meas.nu
             est.update(nu_reg, y, dt, UpdateContext(C_BN=C_BN, nu_cmd_change=self.nu_cmd_change,
                                                     elapsed_s=self.elapsed_s))
@@ -165,6 +174,8 @@ class _ControlLoop:
             S.H_N_hat[k] = est.H_N_
         if P is not None:
             S.record_covariance(k, P)
+        if self.orbit is not None:
+            self.orbit.record(k, state, None if self.last_valid is None else self.last_valid.q_BN, est, self.planner)
 
     def command(self, k: int) -> PlantState:
         """Plan n_k, hold ``nu_dot = D(t_k) - Gamma(theta_hat) n_k`` (eq. 5) until t_{k+1}; the state then."""
@@ -204,7 +215,7 @@ class _ControlLoop:
         return state
 
 
-def _series(parts: Parts, S: dict[str, np.ndarray], k_done: int) -> RunSeries:
+def _series(parts: Parts, S: dict[str, np.ndarray], k_done: int, in_orbit: dict) -> RunSeries:
     """The completed rows ``S`` (:meth:`SeriesBuffer.finish`) with what follows from them and the truth's axes."""
     m, G_true = parts.model, parts.plant.G_B
     theta_true, n_w = theta_from_axes(G_true), m.n_wheels
@@ -218,7 +229,7 @@ def _series(parts: Parts, S: dict[str, np.ndarray], k_done: int) -> RunSeries:
         axis_error_deg=axis_angles_deg(np.swapaxes(S["theta_hat"].reshape(k_done, n_w, 3), 1, 2), G_true),
         h_error=np.einsum("kn,kni->ki", S["nu"] * m.I_w, theta_error.reshape(k_done, n_w, 3)),  # Y_1(nu_k) e_k (eq. 4)
         gram_eig=np.linalg.eigvalsh(gram),
-        info_min_eig=weakest_information(gram, m.R, I_ref, m.prior_information))
+        info_min_eig=weakest_information(gram, m.R, I_ref, m.prior_information), **in_orbit)
 
 
 def _optional(x: float) -> float | None:
@@ -226,7 +237,7 @@ def _optional(x: float) -> float | None:
 
 
 def _summarise(scn: Scenario, parts: Parts, S: RunSeries, status: str, faults: dict, H_N_true: np.ndarray,
-               wall0: float, control: dict | None) -> RunSummary:
+               wall0: float, control: dict | None, in_orbit: dict) -> RunSummary:
     plant, estimator = parts.plant, parts.estimator
     G_true = axes_from_theta(S.theta_true)
     # Unit-norm axes (|a_i| = 1): the most likely ones under the final covariance.
@@ -264,4 +275,5 @@ def _summarise(scn: Scenario, parts: Parts, S: RunSeries, status: str, faults: d
         theta_true=[float(x) for x in S.theta_true],
         control=control,
         wall_s=time.perf_counter() - wall0,
+        **in_orbit,
     )

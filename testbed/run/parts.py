@@ -27,6 +27,7 @@ from estimators.gradient_law import GradientAdaptation
 from estimators.measurement import measurement_covariance
 from estimators.protocol import Estimator
 from estimators.rate_filtered_rls import RateFilteredRLS
+from estimators.residual_torque_ekf import ResidualTorqueEKF
 from estimators.rls import RecursiveLeastSquares
 from testbed.config import Scenario
 from testbed.config.kinds import KINDS, RATE_ESTIMATORS, PartKind
@@ -35,12 +36,13 @@ from testbed.config.validation import file_key
 from testbed.control import AttitudeController, HoldReference, MrpFeedback, OpenLoop, SlewSequence, allocation_axes
 from testbed.geometry import axes_from_rows, theta_from_axes, unit_axes
 from testbed.physics.analytic_plant import AnalyticPlant
+from testbed.physics.environment import Environment, make_environment
 from testbed.physics.mujoco_plant import MujocoPlant
 from testbed.physics.nominal import PaperNominal
 from testbed.physics.plant import EngineUnavailable, Plant, steps_in
 from testbed.physics.sensors import Sensors
 from testbed.planning import ComplementDither, LocalGradient, NoExcitation, Planner, RecedingHorizon, RhoSchedule
-from testbed.run.momentum import KnownMomentum, MomentumModel, UnknownMomentum
+from testbed.run.momentum import KnownMomentum, MomentumModel, PropagatedMomentumModel, UnknownMomentum
 
 T = TypeVar("T")
 
@@ -66,18 +68,19 @@ class Registry(Generic[T]):
         return part
 
 
-def _basilisk(cfg: SpacecraftConfig, dt: float | None) -> Plant:
+def _basilisk(cfg: SpacecraftConfig, dt: float | None, environment: Environment | None) -> Plant:
     try:
         from testbed.physics.basilisk_plant import BasiliskPlant  # optional: imported only on use
     except ImportError as e:
         raise EngineUnavailable(str(e)) from None
-    return BasiliskPlant(cfg) if dt is None else BasiliskPlant(cfg, dt)
+    return BasiliskPlant(cfg, 0.01 if dt is None else dt, environment=environment)
 
 
-#: Truth engines, built from (spacecraft, physics step [s] or None for the engine's own).
+#: Truth engines, built from (spacecraft, physics step [s] or None for the engine's own, the
+#: environment's external torque or None for the vacuum).
 PLANTS: Registry[Plant] = Registry(KINDS["plant"], {
-    "mujoco": MujocoPlant,
-    "analytic": lambda cfg, dt: AnalyticPlant(cfg),  # it chooses its own steps
+    "mujoco": lambda cfg, dt, environment: MujocoPlant(cfg, dt, environment=environment),
+    "analytic": lambda cfg, dt, environment: AnalyticPlant(cfg, environment=environment),  # its own steps
     "basilisk": _basilisk,
 })
 
@@ -115,6 +118,19 @@ def _rate_estimator(cls: type) -> Callable[[Scenario, np.ndarray], Estimator]:
     return build
 
 
+def _axes_rates() -> Callable[[Scenario, np.ndarray], Estimator]:
+    """The axes-and-rates EKF, with residual-torque states where ``sigma_torque0 > 0`` (in orbit)."""
+    plain = _rate_estimator(AxesRatesEKF)
+
+    def build(scn: Scenario, R: np.ndarray) -> Estimator:
+        e, se, theta0 = scn.estimator, scn.model_sensors, _theta0(scn)
+        if e.sigma_torque0 == 0:
+            return plain(scn, R)
+        return ResidualTorqueEKF(theta0, e.p0 * np.eye(theta0.size), scn.model_J_B, se.sigma_gyro, se.sigma_wheel,
+                                 e.sigma_drive, scn.model_I_w, e.sigma_torque0, e.torque_walk, e.residual_frame)
+    return build
+
+
 #: Estimators, built from (scenario, R of eq. 8).
 ESTIMATORS: Registry[Estimator] = Registry(KINDS["estimator"], {
     "rls": _rls,
@@ -122,7 +138,7 @@ ESTIMATORS: Registry[Estimator] = Registry(KINDS["estimator"], {
     "rls-bc": _bias_compensated,
     "rls-unknown-H": _augmented_momentum,
     "rls-rate-filter": _rate_estimator(RateFilteredRLS),
-    "ekf-axes-rates": _rate_estimator(AxesRatesEKF),
+    "ekf-axes-rates": _axes_rates(),
 })
 
 
@@ -173,21 +189,28 @@ if tuple(FACTORIES) != tuple(KINDS):
     raise RuntimeError(f"registries for {tuple(FACTORIES)}, part kinds {tuple(KINDS)}")
 
 
-def build_plant(kind: str, cfg: SpacecraftConfig, dt: float | None = None) -> Plant:
+def build_plant(kind: str, cfg: SpacecraftConfig, dt: float | None = None,
+                environment: Environment | None = None) -> Plant:
     """The engine ``kind`` (:data:`PLANTS`) for ``cfg`` at the physics step ``dt`` [s] (None: the
     engine's default, 0.01 s, or an MJCF spacecraft's own time step in MuJoCo; the analytic twin
-    chooses its own steps).
+    chooses its own steps), under the external torque of ``environment`` (None: the vacuum).
 
     Basilisk is an optional dependency, imported only here: without it this raises
     :class:`testbed.physics.plant.EngineUnavailable`; for a spacecraft it cannot simulate,
     ValueError saying why.
     """
-    return PLANTS.build(kind, cfg, dt)
+    return PLANTS.build(kind, cfg, dt, environment)
+
+
+def scenario_environment(scn: Scenario) -> Environment | None:
+    """The truth's external torque of ``scn`` (None in the vacuum), J the truth's locked inertia."""
+    return make_environment(scn.orbit, scn.environment, scn.spacecraft.J_B_array, scn.seed)
 
 
 def make_plant(scn: Scenario) -> Plant:
-    """The truth engine ``scn.plant`` for ``scn.spacecraft`` at ``scn.physics_dt`` (None: its own)."""
-    return build_plant(scn.plant, scn.spacecraft, scn.physics_dt)
+    """The truth engine ``scn.plant`` for ``scn.spacecraft`` at ``scn.physics_dt`` (None: its own),
+    under ``scn``'s environment."""
+    return build_plant(scn.plant, scn.spacecraft, scn.physics_dt, scenario_environment(scn))
 
 
 def make_sensors(scn: Scenario) -> Sensors:
@@ -252,9 +275,15 @@ def flight_model(scn: Scenario) -> FlightModel:
                        max_wheel_speed=scn.spacecraft.max_wheel_speed, regressor_rates=scn.estimator.regressor_rates)
 
 
-def momentum_model(estimator: Estimator) -> MomentumModel:
-    """The paper's known H_N, or nothing told for an ``estimator`` that estimates H_N itself."""
-    return UnknownMomentum() if estimator.estimates_momentum else KnownMomentum()
+def momentum_model(scn: Scenario, estimator: Estimator) -> MomentumModel:
+    """The paper's known H_N, H_N propagated with the modelled gravity gradient (``[estimator]
+    momentum = "propagated"``: the ``[orbit]``, the model J), or nothing told for an ``estimator``
+    that estimates H_N itself."""
+    if estimator.estimates_momentum:
+        return UnknownMomentum()
+    if scn.estimator.momentum == "propagated":
+        return PropagatedMomentumModel(None if scn.orbit is None else scn.orbit.circular_orbit, scn.model_J_B)
+    return KnownMomentum()
 
 
 def part_name(part) -> str:
@@ -328,14 +357,6 @@ def _check_plant(scn: Scenario, plant: Plant) -> None:
                          f"{dt:g} s physics step: at most I_w / {dt:g} s = {I_w / dt:.3g} N m s/rad")
 
 
-def _check_dither(scn: Scenario, plant: Plant) -> None:
-    state = plant.reset(scn.omega0_BN_B, scn.nu0)
-    if np.linalg.norm(state.H_N) > 0.0:  # the dither's bus-rate prediction has no momentum term
-        raise ValueError(f"{file_key('planner.dither_max_bus_rate')} needs a spacecraft at rest (zero total "
-                         f"momentum); {file_key('omega0_BN_B')} and {file_key('nu0')} give "
-                         f"|H| = {np.linalg.norm(state.H_N):.3g} N m s (set both to zero, or the dither off)")
-
-
 def build_parts(scn: Scenario, *, plant: Plant | None = None, sensors: Sensors | None = None,
                 estimator: Estimator | None = None, planner: Planner | None = None,
                 nominal: Callable[[float], np.ndarray] | None = None, momentum: MomentumModel | None = None,
@@ -363,12 +384,11 @@ def build_parts(scn: Scenario, *, plant: Plant | None = None, sensors: Sensors |
     _check_plant(scn, plant)
     nominal = nominal_command(scn) if nominal is None else nominal
     if planner is None:
-        if scn.planner.dither_max_bus_rate > 0:
-            _check_dither(scn, plant)
         planner = make_planner(scn, model.R, nominal)
     estimator = make_estimator(scn, model.R) if estimator is None else estimator
     if controller is None:
         controller = CONTROLLERS.build(scn.control.kind, scn, plant.G_B, nominal)
     return Parts(plant=plant, sensors=make_sensors(scn) if sensors is None else sensors, estimator=estimator,
-                 planner=planner, nominal=nominal, momentum=momentum_model(estimator) if momentum is None else momentum,
-                 model=model, controller=controller)
+                 planner=planner, nominal=nominal,
+                 momentum=momentum_model(scn, estimator) if momentum is None else momentum, model=model,
+                 controller=controller)
