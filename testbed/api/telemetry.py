@@ -69,6 +69,10 @@ def export_run(recording, fmt: str = "parquet", out=None, *, force: bool = False
     if rec.kind != "run" or "sensors/nu" not in rec.scalars or "scenario" not in rec.properties:
         raise ValueError(f"{recording} holds no sensor telemetry (not a run recording of this testbed version); "
                          "record the run again with `testbed run`")
+    scenario = rec.properties["scenario"]
+    if scenario.get("orbit") is not None or scenario.get("environment") is not None:
+        raise ValueError(f"{recording} is a run in orbit, whose total momentum changes; the telemetry schema holds "
+                         "a constant H_N (docs/telemetry.md): export a run in vacuum")
     log = Path(out) if out is not None else recording.with_suffix(f".{fmt}")
     check_output_file(log, f".{fmt}")
     truth_path = log.with_name(log.stem + ".truth.toml")
