@@ -25,8 +25,9 @@ import sys
 import warnings
 from pathlib import Path
 
-from testbed.outputs import (AtomicFiles, install_interrupt_handlers, interrupts_held, pause_point,
-                             raise_if_interrupted, restore_handlers, strict_json)
+from testbed.outputs import AtomicFiles, guard_stdout, os_error_line, replacing, strict_json
+from testbed.signals import (hold_interrupts, install_interrupt_handlers, interrupts_held, pause_point,
+                             raise_if_interrupted, restore_handlers, signal_received)
 
 FIGURE_FORMATS = ("png", "svg", "pdf")  # testbed.analysis.figures.FORMATS, without importing matplotlib
 
@@ -68,7 +69,7 @@ def _default_run_path(scn) -> Path:
 @contextlib.contextmanager
 def _progress(label: str, quiet: bool, unit: str = "step"):
     """A ``progress(done, total)`` callback: where a held SIGINT/SIGTERM stops a loop between
-    steps (:func:`testbed.outputs.raise_if_interrupted`; the pause point ``loop`` after the first
+    steps (:func:`testbed.signals.raise_if_interrupted`; the pause point ``loop`` after the first
     step, for the tests), drawing a tqdm bar on stderr when it is a terminal (a log file or a
     pipe stays clean) and not with ``--quiet``."""
     bar, paused = None, False
@@ -226,6 +227,7 @@ def _cmd_export_model(args: argparse.Namespace) -> int:
     if args.preset not in PRESETS:
         raise UsageError(f"unknown spacecraft preset {args.preset!r}; choose from {sorted(PRESETS)}")
     path = check_output_file(args.path, ".xml")
+    _refuse_existing([path], args.force)
     from testbed.physics.mjcf import export_model
 
     with interrupts_held():
@@ -246,10 +248,10 @@ def _cmd_list(args: argparse.Namespace) -> int:
 def _resolve_scenario(ref: str, model: str | None = None):
     """A registered scenario by name, or a scenario file (``*.toml``); ``model``, an MJCF file
     (``--model``), replaces its spacecraft as the truth."""
-    from testbed.config.files import scenario_from_toml
+    from testbed.config.files import is_scenario_file, scenario_from_toml
     from testbed.config import get_scenario
 
-    scn = scenario_from_toml(ref) if ref.endswith(".toml") else get_scenario(ref)
+    scn = scenario_from_toml(ref) if is_scenario_file(ref) else get_scenario(ref)
     if model is None:
         return scn
     from testbed.config.mjcf_reader import read_mjcf
@@ -362,14 +364,23 @@ def _cmd_view(args: argparse.Namespace) -> int:
     return run_viewer(argv)
 
 
-def _cmd_info(args: argparse.Namespace) -> int:
-    from testbed.recording import describe, read_recording
+def _recording(path: str):
+    """The recording at ``path``, a regular file (a FIFO would block the reader)."""
+    from testbed.inputs import regular_file
+    from testbed.recording import read_recording
 
-    print(describe(read_recording(args.path)))
+    return read_recording(regular_file(path, "recording"))
+
+
+def _cmd_info(args: argparse.Namespace) -> int:
+    from testbed.recording import describe
+
+    print(describe(_recording(args.path)))
     return 0
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
+    from testbed.inputs import regular_file
     from testbed.outputs import check_not_input, check_output_path
     from testbed.recording import compare_name, shell_command, write_compare_recording
 
@@ -377,6 +388,8 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     check_not_input(out, args.paths)  # not even with --force: it would replace a run's recording
     _refuse_existing([out], args.force)
     command = shell_command(["compare", *args.paths, "--out", str(out)])
+    for path in args.paths:
+        regular_file(path, "recording")
     with interrupts_held():
         path = write_compare_recording(args.paths, out, command)
     print(f"wrote {path}")
@@ -385,12 +398,11 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
 def _cmd_figures(args: argparse.Namespace) -> int:
     from testbed.analysis.figures import build_figures, save_figures
-    from testbed.recording import read_recording
 
     from testbed.outputs import check_output_dir
 
     out = check_output_dir(args.out)
-    figures = build_figures([read_recording(p) for p in args.paths])
+    figures = build_figures([_recording(p) for p in args.paths])
     _refuse_existing([out / f"{stem}.{args.format}" for stem in figures], args.force)
     with interrupts_held():
         paths = save_figures(figures, out, args.format)
@@ -436,7 +448,8 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
         with _progress(campaign.name, args.quiet, unit="run") as bar:
             result = run_campaign(campaign, out, client, progress=_campaign_progress(bar))
     if result.damaged:
-        print(f"re-ran {len(result.damaged)} runs whose result files were damaged: {', '.join(result.damaged)}",
+        print(f"re-ran {len(result.damaged)} runs whose result files could not be trusted (moved to "
+              f"{out / 'damaged'}): {', '.join(result.damaged)}",
               file=sys.stderr)
     print(f"{campaign.name}: {result.completed} completed, {result.failed} failed, {result.skipped} completed "
           f"before; results in {out} (summarise with `testbed report {out}`)")
@@ -458,12 +471,11 @@ def _cmd_identifiability(args: argparse.Namespace) -> int:
     from testbed.analysis.identifiability_report import analyse_recording, analyse_run, format_analysis, format_comparison
     from testbed.config import Scenario
     from testbed.config.files import validated
-    from testbed.recording import read_recording
     from testbed.run import run
     from testbed.run.parts import build_parts
 
     # Every source is checked before the first run starts.
-    sources = [read_recording(s) if s.endswith(".rrd") else _scenario(s, args) for s in args.sources]
+    sources = [_recording(s) if s.endswith(".rrd") else _scenario(s, args) for s in args.sources]
     parts = {i: validated(args.sources[i], lambda s=s: build_parts(s)) for i, s in enumerate(sources)
              if isinstance(s, Scenario)}
     analyses = []
@@ -727,6 +739,7 @@ def build_parser() -> argparse.ArgumentParser:
     t = command("report", "percentile table and fan chart of a campaign's results", _cmd_report)
     t.add_argument("campaign_dir", metavar="CAMPAIGN_DIR", help="directory written by `testbed campaign`")
     t.add_argument("--out", metavar="DIR", help="where report.md and param_error_fan.png go (default CAMPAIGN_DIR)")
+    outputs(t, progress=False)
 
     d = command("identifiability", "what a run's wheel rates can teach about the axes: information "
                 "eigen-structure, wheel directions x bus axes", _cmd_identifiability)
@@ -749,10 +762,12 @@ def build_parser() -> argparse.ArgumentParser:
     e = command("export-model", "write a spacecraft preset as MJCF", _cmd_export_model)
     e.add_argument("preset", help="spacecraft preset name (paper, realizable)")
     e.add_argument("path", help="output .xml path")
+    outputs(e, progress=False)
     return p
 
 
 def _interrupted() -> int:
+    hold_interrupts()  # a second signal must not break the ending
     print("testbed: interrupted", file=sys.stderr)
     return 130
 
@@ -773,41 +788,57 @@ def _one_line_warning(message, category, filename, lineno, line=None) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     """The program (``argv`` None: ``sys.argv``), or one command run in-process (``argv`` given)."""
-    # First of all: SIGINT and SIGTERM become KeyboardInterrupt, handled below, imports included.
+    # First of all: SIGINT, SIGTERM and SIGHUP become KeyboardInterrupt, handled below, imports included.
     previous = install_interrupt_handlers()
     format_warning, warnings.formatwarning = warnings.formatwarning, _one_line_warning
+    stdout = sys.stdout
     try:
         return _main(argv)
+    except KeyboardInterrupt:  # a second signal while the first one was being reported
+        return 130
     finally:
-        warnings.formatwarning = format_warning
+        warnings.formatwarning, sys.stdout = format_warning, stdout
         # The program is done and about to exit with its status: a signal now changes nothing.
         restore_handlers(previous if argv is not None else dict.fromkeys(previous, signal.SIG_IGN))
 
 
+def _quiet_matplotlib_cache_notice() -> None:
+    """Matplotlib logs a paragraph when its config folder is read-only (it then uses a temporary
+    one, which works): nothing the user of a command has to act on."""
+    import logging
+
+    logging.getLogger("matplotlib").addFilter(lambda r: not str(r.msg).startswith("Matplotlib created a temporary"))
+
+
+def _error_line(e: Exception) -> str:
+    return os_error_line(e) if isinstance(e, OSError) and e.errno is not None else str(e) or "out of memory"
+
+
 def _main(argv: list[str] | None) -> int:
+    args = None
     try:
         args = build_parser().parse_args(argv)
-    except KeyboardInterrupt:
-        return _interrupted()
-    try:
-        pause_point("imports")
-        single_threaded_blas()
-        return args.func(args)
+        guard_stdout()
+        _quiet_matplotlib_cache_notice()
+        with replacing(getattr(args, "force", False)):
+            pause_point("imports")
+            single_threaded_blas()
+            code = args.func(args)
+            sys.stdout.flush()  # a full disk behind a redirection is this command's failure
     except KeyboardInterrupt:
         return _interrupted()
     except BrokenPipeError:  # the reader of stdout went away (`| head`): nothing left to tell it
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # no second error at exit
         return 141  # as a program stopped by SIGPIPE
-    except (UsageError, ValueError, FileNotFoundError) as e:
-        if args.debug:
+    except Exception as e:
+        if signal_received():  # a library turned the KeyboardInterrupt into its own error (ImportError, ...)
+            return _interrupted()
+        if args is None or args.debug or not isinstance(e, (ValueError, RuntimeError, OSError, MemoryError)):
             raise
-        print(f"testbed: error: {e}", file=sys.stderr)
-        return 2
-    except (RuntimeError, OSError, MemoryError) as e:
-        if args.debug:
-            raise
-        print(f"testbed: error: {e or 'out of memory'}", file=sys.stderr)
-        return 1
+        print(f"testbed: error: {_error_line(e)}", file=sys.stderr)
+        # Bad usage or input (a taken output name included) is refused before any work: exit 2.
+        return 2 if isinstance(e, (ValueError, FileNotFoundError)) else 1
+    return _interrupted() if signal_received() and code != 130 else code
 
 
 if __name__ == "__main__":

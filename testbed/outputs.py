@@ -1,36 +1,65 @@
-"""Output files: checked before a run, written atomically, and never left broken by a signal.
+"""Output files: checked before a run, claimed exclusively, written atomically; failures of
+the streams and the disk in one line. (Signals: :mod:`testbed.signals`.)
 
 * :func:`check_output_file` and :func:`check_output_dir` refuse a bad output path before
-  any simulation (ValueError, exit 2); :func:`check_not_input` refuses an output that would
-  replace one of the command's inputs.
-* :class:`AtomicFiles` writes each file to a temporary beside its target (same folder, so
-  the rename cannot cross file systems), flushes and fsyncs it, and renames it into place
-  with ``os.replace``: a file that exists is always whole, the previous version or the new
-  one. A failed write (disk full, file-size limit) raises :class:`OutputError` (an OSError,
-  exit 1) and replaces nothing.
-* :func:`install_interrupt_handlers` makes SIGINT and SIGTERM raise KeyboardInterrupt;
-  inside :func:`interrupts_held` they are held instead, polled by :func:`raise_if_interrupted`
-  (a run's progress callback) and honoured when the outermost block ends, so the final
-  write of a run always completes.
-* :func:`strict_json` writes JSON that strict parsers accept: a NaN or infinite number is
-  written as ``null``.
+  any simulation (ValueError, exit 2): a wrong suffix, a name longer in bytes than the file
+  system holds (``PC_NAME_MAX``), something that is not a regular file (named for what it
+  is), a folder that cannot be made or written. :func:`check_not_input` refuses an output
+  that would replace one of the command's inputs.
+* :class:`AtomicFiles` writes each file to a temporary beside its target (same folder, so the
+  move cannot cross file systems), flushes and fsyncs it, then **claims** the name: the
+  temporary is moved onto it with a primitive that refuses an existing name
+  (``renameat2(RENAME_NOREPLACE)``, else ``link`` + ``unlink``). Of any number of
+  concurrent writers of one new name exactly one wins; the others get
+  :class:`OutputExistsError` (a ValueError, exit 2, "exists") and leave nothing behind. A
+  group of files (a run's recording and summary, a folder of figures) is claimed all or
+  none. With ``--force`` (:func:`replacing`) the move is ``os.replace``: atomic, the
+  previous version or the new one. A failed write (disk full, file-size limit) raises
+  :class:`OutputError` (an OSError, exit 1) and replaces nothing. A temporary left by a
+  process that died (SIGKILL) is removed by the next write to that name.
+* :func:`guard_stdout` makes a failed write to standard output say so;
+  :func:`os_error_line` turns an errno failure into one line naming the path and the fix;
+  :func:`strict_json` writes JSON that strict parsers accept (NaN and infinities as ``null``).
 """
 
 from __future__ import annotations
 
 import contextlib
+import contextvars
+import errno
+import functools
+import hashlib
 import json
 import math
 import os
-import signal
+import re
 import sys
-import time
 import uuid
 from pathlib import Path
+
+from testbed.inputs import path_kind
 
 
 class OutputError(OSError):
     """An output file could not be written; nothing was replaced."""
+
+
+class OutputExistsError(ValueError):
+    """An output name is taken (by an earlier command, or by a concurrent one that won it)."""
+
+
+_REPLACE = contextvars.ContextVar("replace_existing_outputs", default=False)
+
+
+@contextlib.contextmanager
+def replacing(force: bool):
+    """Inside the block, :class:`AtomicFiles` replaces existing outputs (``force``, a command's
+    ``--force``) or refuses them (the default)."""
+    token = _REPLACE.set(bool(force))
+    try:
+        yield
+    finally:
+        _REPLACE.reset(token)
 
 
 # ------------------------------------------------------------------ checks before a run
@@ -40,25 +69,42 @@ def _first_existing(folder: Path) -> Path:
     return folder
 
 
+def name_max(folder: Path) -> int:
+    """The longest file name [bytes] the file system of ``folder`` (or its first existing
+    ancestor) holds: ``PC_NAME_MAX``, 255 where the system does not say."""
+    try:
+        return os.pathconf(_first_existing(Path(folder)), "PC_NAME_MAX")
+    except (OSError, ValueError):
+        return 255
+
+
+def _check_name(path: Path, what: str = "output") -> None:
+    size, limit = len(os.fsencode(path.name)), name_max(path.parent)
+    if size > limit:
+        raise ValueError(f"{what} {path.parent / (path.name[:24] + '...')}: the name is {size} bytes and its file "
+                         f"system holds at most {limit}; give a shorter name")
+
+
 def _check_folder(path: Path, folder: Path, create: bool) -> None:
     """``folder`` can hold ``path``: it is (or can be created as) a writable directory."""
     existing = _first_existing(folder)
     if not existing.is_dir():
-        raise ValueError(f"output {path}: cannot create folder {folder}: {existing} is not a directory")
+        raise ValueError(f"output {path}: cannot create folder {folder}: {existing} is not a directory (it is "
+                         f"{path_kind(existing) or 'a file'}); give another path")
     if not os.access(existing, os.W_OK | os.X_OK):
-        raise ValueError(f"output {path}: cannot write into {existing}: Permission denied")
+        raise ValueError(f"output {path}: cannot write into {existing}: permission denied; write elsewhere")
     if not create:
         return
     try:
         folder.mkdir(parents=True, exist_ok=True)
     except OSError as e:
-        raise ValueError(f"output {path}: cannot create folder {folder}: {e.strerror}") from None
-    probe = folder / f".{path.name}.{uuid.uuid4().hex[:8]}.probe"
+        raise ValueError(f"output {path}: cannot create folder {folder}: {e.strerror}; give another path") from None
+    probe = folder / f"{_temp_prefix(path)}{uuid.uuid4().hex[:8]}.probe"
     try:
         probe.touch()
         probe.unlink()
     except OSError as e:
-        raise ValueError(f"output {path}: cannot write into {folder}: {e.strerror}") from None
+        raise ValueError(f"output {path}: cannot write into {folder}: {e.strerror}; write elsewhere") from None
 
 
 def check_output_file(path, suffix: str, *, create: bool = True) -> Path:
@@ -70,17 +116,23 @@ def check_output_file(path, suffix: str, *, create: bool = True) -> Path:
     Raises
     ------
     ValueError
-        The suffix is wrong, the path is a directory, or the file or its folder cannot be
-        created or written.
+        The suffix is wrong, the name too long, the path is not a regular file, or the file
+        or its folder cannot be created or written.
     """
     path = Path(path)
+    if path.name == suffix:
+        raise ValueError(f"output {path} has no name before {suffix}; give one, e.g. {path.parent / ('run' + suffix)}")
     if path.suffix != suffix:
         raise ValueError(f"output {path} must end in {suffix}")
-    if path.is_dir():
+    _check_name(path)
+    kind = path_kind(path)
+    if kind == "a directory":
         raise ValueError(f"output {path} is a directory; give a file name ending in {suffix}")
+    if kind not in (None, "missing"):
+        raise ValueError(f"output {path} is {kind}; give the name of a regular file ending in {suffix}")
     _check_folder(path, path.parent, create)
-    if path.exists() and not (path.is_file() and os.access(path, os.W_OK)):
-        raise ValueError(f"output {path} exists and is not a writable regular file")
+    if kind is None and not os.access(path, os.W_OK):
+        raise ValueError(f"output {path} exists and is not writable; write elsewhere")
     return path
 
 
@@ -92,8 +144,11 @@ def check_output_path(path, *, create: bool = True) -> Path:
 def check_output_dir(path, *, create: bool = True) -> Path:
     """Make sure ``path`` is, or can be made, a writable directory (ValueError otherwise)."""
     path = Path(path)
-    if path.exists() and not path.is_dir():
-        raise ValueError(f"output folder {path} exists and is not a directory")
+    _check_name(path, "output folder")
+    kind = path_kind(path)
+    if kind not in ("a directory", "missing"):
+        raise ValueError(f"output folder {path} exists and is not a directory (it is {kind or 'a file'}); "
+                         "give another path")
     _check_folder(path, path, create)
     return path
 
@@ -112,29 +167,99 @@ def summary_path(recording: Path) -> Path:
     return Path(recording).with_suffix(".json")
 
 
-# ------------------------------------------------------------------ atomic writes
-def _fsync_folder(folder: Path) -> None:
+# ------------------------------------------------------------------ exclusive, atomic writes
+_TEMP_TAIL = re.compile(r"(?:^|\.)(\d+)-[0-9a-f]{8}\.tmp$")  # ...<pid>-<random>.tmp
+_TEMP_ROOM = 32  # bytes of a temporary's name after its prefix
+
+
+def _temp_prefix(path: Path) -> str:
+    """``.NAME.``: the hidden prefix of ``path``'s temporaries (a hash of the name where the
+    name itself leaves no room under the file system's limit)."""
+    prefix = f".{path.name}."
+    if len(os.fsencode(prefix)) + _TEMP_ROOM > name_max(path.parent):
+        prefix = f".{hashlib.sha256(os.fsencode(path.name)).hexdigest()[:16]}."
+    return prefix
+
+
+def _alive(pid: int) -> bool:
     try:
-        fd = os.open(folder, os.O_RDONLY)
-    except OSError:
-        return  # a platform without directory fsync
-    try:
-        os.fsync(fd)
-    except OSError:
+        os.kill(pid, 0)  # PermissionError: another user's process, alive
+    except ProcessLookupError:
+        return False
+    except PermissionError:
         pass
-    finally:
-        os.close(fd)
+    return True
+
+
+def remove_stale_temporaries(folder: Path, prefix: str = ".") -> list[Path]:
+    """Remove the temporaries in ``folder`` whose names start with ``prefix`` (``.NAME.`` for
+    the temporaries of NAME; the default, all) and whose writer no longer runs (killed during
+    its write: ``...<pid>-<random>.tmp``); return them. A live writer's temporary stays."""
+    removed = []
+    with contextlib.suppress(OSError):
+        for entry in os.scandir(folder):
+            m = _TEMP_TAIL.search(entry.name[len(prefix):]) if entry.name.startswith(prefix) else None
+            if m and not _alive(int(m.group(1))):
+                with contextlib.suppress(OSError):
+                    os.unlink(entry.path)
+                    removed.append(Path(entry.path))
+    return removed
+
+
+@functools.cache
+def _renameat2():
+    """libc's ``renameat2``, or None (not Linux, an old libc)."""
+    import ctypes
+
+    try:
+        f = ctypes.CDLL(None, use_errno=True).renameat2
+    except (OSError, AttributeError):
+        return None
+    f.argtypes = [ctypes.c_int, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p, ctypes.c_uint]
+    f.restype = ctypes.c_int
+    return f
+
+
+_AT_FDCWD, _RENAME_NOREPLACE = -100, 1
+
+
+def move_no_replace(src, dst) -> None:
+    """Move ``src`` onto ``dst`` atomically, only if ``dst`` does not exist (FileExistsError
+    otherwise): ``renameat2(RENAME_NOREPLACE)``, or where the system or the file system lacks
+    it, ``link`` (which never replaces) then ``unlink``."""
+    rename = _renameat2()
+    if rename is not None:
+        import ctypes
+
+        if rename(_AT_FDCWD, os.fsencode(src), _AT_FDCWD, os.fsencode(dst), _RENAME_NOREPLACE) == 0:
+            return
+        err = ctypes.get_errno()
+        if err not in (errno.EINVAL, errno.ENOSYS, errno.ENOTSUP):  # not "unsupported here"
+            raise OSError(err, os.strerror(err), str(dst))
+    os.link(src, dst)
+    os.unlink(src)
+
+
+def _fsync_folder(folder: Path) -> None:
+    with contextlib.suppress(OSError):  # a platform without directory fsync
+        fd = os.open(folder, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
 
 
 class AtomicFiles:
-    """Stage files next to their targets, then rename them all into place.
+    """Stage files next to their targets, then claim (or with ``replace``, replace) them all.
 
     ``with AtomicFiles() as files: files.stage(a, data); files.stage(b, data); files.commit()``;
     leaving the block without :meth:`commit` (an exception) removes the temporaries and
-    leaves every target as it was.
+    leaves every target as it was. ``replace`` defaults to the command's ``--force``
+    (:func:`replacing`).
     """
 
-    def __init__(self):
+    def __init__(self, replace: bool | None = None):
+        self.replace = _REPLACE.get() if replace is None else replace
         self._staged: list[tuple[Path, Path]] = []
 
     def __enter__(self) -> "AtomicFiles":
@@ -146,7 +271,8 @@ class AtomicFiles:
     def stage(self, path, data: bytes) -> Path:
         """Write ``data`` to a temporary beside ``path`` and fsync it; return the temporary."""
         path = Path(path)
-        tmp = path.parent / f".{path.name}.{uuid.uuid4().hex[:8]}.tmp"
+        remove_stale_temporaries(path.parent, _temp_prefix(path))
+        tmp = path.parent / f"{_temp_prefix(path)}{os.getpid()}-{uuid.uuid4().hex[:8]}.tmp"
         try:
             with open(tmp, "wb") as f:
                 self._staged.append((tmp, path))
@@ -158,14 +284,31 @@ class AtomicFiles:
         return tmp
 
     def commit(self) -> list[Path]:
-        """Rename every staged file onto its target; return the targets."""
-        targets = []
+        """Move every staged file onto its target, in the order staged; return the targets.
+
+        Without ``replace``, a target that exists raises :class:`OutputExistsError` and the
+        targets this commit had claimed are removed again: all or none. Concurrent writers of
+        one group stage it in the same order, so the first name decides which of them wins.
+        """
+        targets, claimed = [], []  # claimed: (path, inode) moved into place by this commit
         try:
             while self._staged:
                 tmp, path = self._staged[0]
-                os.replace(tmp, path)
+                if self.replace:
+                    os.replace(tmp, path)
+                else:
+                    inode = os.stat(tmp).st_ino
+                    move_no_replace(tmp, path)
+                    claimed.append((path, inode))
                 self._staged.pop(0)
                 targets.append(path)
+        except FileExistsError:
+            for path, inode in claimed:
+                with contextlib.suppress(OSError):
+                    if os.stat(path).st_ino == inode:
+                        os.unlink(path)
+            raise OutputExistsError(f"output {self._staged[0][1]} exists (written by another command); pass --force "
+                                    "to overwrite, or write elsewhere") from None
         except OSError as e:
             raise OutputError(f"cannot write {self._staged[0][1]}: {e.strerror or e}") from None
         for folder in {p.parent for p in targets}:
@@ -179,9 +322,9 @@ class AtomicFiles:
         self._staged.clear()
 
 
-def write_bytes_atomic(path, data: bytes) -> Path:
-    """Write one file atomically (see :class:`AtomicFiles`); return its path."""
-    with AtomicFiles() as files:
+def write_bytes_atomic(path, data: bytes, *, replace: bool | None = None) -> Path:
+    """Write one file atomically and exclusively (see :class:`AtomicFiles`); return its path."""
+    with AtomicFiles(replace) as files:
         files.stage(path, data)
         return files.commit()[0]
 
@@ -201,70 +344,59 @@ def strict_json(value, **kwargs) -> str:
     return json.dumps(_finite_or_null(value), allow_nan=False, **kwargs)
 
 
-# ------------------------------------------------------------------ signals
-INTERRUPT_SIGNALS = (signal.SIGINT, signal.SIGTERM)
-_held = 0  # depth of interrupts_held blocks
-_pending: int | None = None  # a signal that arrived while held
+# ------------------------------------------------------------------ streams and errno failures
+class _NamedStream:
+    """A text stream (standard output) whose failed writes name it; after one, the file
+    descriptor points at /dev/null so that the interpreter's final flush stays quiet."""
+
+    def __init__(self, stream, name: str):
+        self._stream, self._name = stream, name
+
+    def _failed(self, e: OSError):
+        with contextlib.suppress(OSError, ValueError):
+            os.dup2(os.open(os.devnull, os.O_WRONLY), self._stream.fileno())
+        return OutputError(f"cannot write to {self._name}: {e.strerror or e}; {_HINTS.get(e.errno, 'redirect it elsewhere')}")
+
+    def _call(self, method, *args):
+        try:
+            return method(*args)
+        except BrokenPipeError:  # the reader went away: the command ends quietly
+            raise
+        except OSError as e:
+            raise self._failed(e) from None
+
+    def write(self, text: str) -> int:
+        return self._call(self._stream.write, text)
+
+    def flush(self) -> None:
+        self._call(self._stream.flush)
+
+    def __getattr__(self, name):
+        return getattr(self._stream, name)
 
 
-def _on_signal(signum, frame) -> None:
-    global _pending
-    if _held:
-        _pending = signum
-        return
-    raise KeyboardInterrupt  # SIGTERM stops a command the way Ctrl-C does
+def guard_stdout() -> None:
+    """Make a failed write to ``sys.stdout`` (``--json > /dev/full``) an :class:`OutputError`
+    that says it was standard output."""
+    if not isinstance(sys.stdout, _NamedStream) and sys.stdout is not None:
+        sys.stdout = _NamedStream(sys.stdout, "standard output")
 
 
-def install_interrupt_handlers() -> dict:
-    """SIGINT and SIGTERM raise KeyboardInterrupt (held inside :func:`interrupts_held`);
-    returns the previous handlers for :func:`restore_handlers`."""
-    previous = {sig: signal.getsignal(sig) for sig in INTERRUPT_SIGNALS}
-    for sig in INTERRUPT_SIGNALS:
-        signal.signal(sig, _on_signal)
-    return previous
+_HINTS = {
+    errno.EACCES: "check its permissions, or write elsewhere", errno.EPERM: "check its permissions, or write elsewhere",
+    errno.EROFS: "it is on a read-only file system: write elsewhere",
+    errno.ENOSPC: "free space on its disk, or write elsewhere", errno.EDQUOT: "your disk quota is full: free space",
+    errno.EFBIG: "the file-size limit (ulimit -f) is reached: raise it, or write elsewhere",
+    errno.ENAMETOOLONG: "give a shorter name", errno.EISDIR: "it is a directory: give a file name",
+    errno.ENOTDIR: "a folder on its path is a file: give another path", errno.ELOOP: "it is a symlink loop: fix the link",
+    errno.EEXIST: "it exists: move it away, or give another path", errno.ENOENT: "check the path",
+    errno.EMFILE: "too many open files: raise the limit (ulimit -n)",
+}
 
 
-def restore_handlers(previous: dict) -> None:
-    global _pending
-    for sig, handler in previous.items():
-        signal.signal(sig, handler)
-    _pending = None
-
-
-@contextlib.contextmanager
-def interrupts_held():
-    """Hold SIGINT/SIGTERM while the block runs; honour one (KeyboardInterrupt) when the
-    outermost block ends normally. Work inside polls with :func:`raise_if_interrupted`."""
-    global _held, _pending
-    _held += 1
-    try:
-        yield
-    finally:
-        _held -= 1
-    if not _held and _pending is not None:
-        _pending = None
-        raise KeyboardInterrupt
-
-
-def raise_if_interrupted() -> None:
-    """Raise KeyboardInterrupt if a held signal arrived (and forget it: it is being honoured)."""
-    global _pending
-    if _pending is not None:
-        _pending = None
-        raise KeyboardInterrupt
-
-
-PAUSE_ENV = "TESTBED_PAUSE_AT"  # test hook: the name of a pause point to wait at
-PAUSE_MAX_S = 60.0
-
-
-def pause_point(name: str) -> None:
-    """Test hook: with ``TESTBED_PAUSE_AT=name`` in the environment, say so on stderr and wait
-    (at most a minute) until a signal arrives, so that a test signals this exact moment.
-    Held signals stay held; an unheld one raises KeyboardInterrupt here."""
-    if os.environ.get(PAUSE_ENV) != name:
-        return
-    print(f"testbed: paused at {name}", file=sys.stderr, flush=True)
-    end = time.monotonic() + PAUSE_MAX_S
-    while _pending is None and time.monotonic() < end:
-        time.sleep(0.005)
+def os_error_line(e: OSError) -> str:
+    """One line for an errno failure: the path, what went wrong, what to change."""
+    if e.filename is None:
+        return str(e) if e.strerror is None or not e.errno else f"{e.strerror}; {_HINTS.get(e.errno, 'try again')}"
+    hint = _HINTS.get(e.errno)
+    return f"{e.filename}: {e.strerror}" + (f"; {hint}" if hint else "")

@@ -24,7 +24,7 @@ import numpy as np
 from matplotlib.figure import Figure  # no pyplot: no backend to choose, nothing global to change
 from matplotlib.lines import Line2D
 
-from testbed.outputs import write_bytes_atomic
+from testbed.outputs import AtomicFiles, write_bytes_atomic
 from testbed.recording.streams import PALETTE, XYZ_COLORS, index_colors, wheel_colors
 from testbed.recording.write import COMPARED, compare_name, run_labels
 from testbed.run.crosscheck import TARGETS
@@ -345,18 +345,23 @@ def save_figures(figures: dict[str, Figure], outdir, fmt: str = "png") -> list[P
         raise ValueError(f"figure format {fmt!r}: choose from {', '.join(FORMATS)}")
     outdir = Path(outdir)
     outdir.mkdir(parents=True, exist_ok=True)
-    paths = []
-    with matplotlib.rc_context({"svg.hashsalt": "testbed"}):  # fixed SVG ids: same data, same file
+    # Claimed together (testbed.outputs.AtomicFiles): of two commands writing one folder, one wins.
+    with matplotlib.rc_context({"svg.hashsalt": "testbed"}), AtomicFiles() as files:  # fixed SVG ids
         for stem, fig in figures.items():
-            paths.append(save_figure(fig, outdir / f"{stem}.{fmt}", dpi=DPI, metadata=SAVE_METADATA[fmt]))
-    return paths
+            files.stage(outdir / f"{stem}.{fmt}", figure_bytes(fig, fmt, dpi=DPI, metadata=SAVE_METADATA[fmt]))
+        return files.commit()
+
+
+def figure_bytes(fig: Figure, fmt: str, dpi: int, **savefig) -> bytes:
+    """``fig`` as a file of format ``fmt`` (png, svg, pdf)."""
+    data = io.BytesIO()
+    fig.savefig(data, format=fmt, dpi=dpi, **savefig)
+    return data.getvalue()
 
 
 def save_figure(fig: Figure, path: str | Path, dpi: int, **savefig) -> Path:
     """Write ``fig`` in the format of ``path``'s suffix, atomically (:func:`testbed.outputs.write_bytes_atomic`)."""
-    data = io.BytesIO()
-    fig.savefig(data, format=Path(path).suffix[1:], dpi=dpi, **savefig)
-    return write_bytes_atomic(path, data.getvalue())
+    return write_bytes_atomic(path, figure_bytes(fig, Path(path).suffix[1:], dpi, **savefig))
 
 
 def write_figures(recordings, outdir, fmt: str = "png") -> list[Path]:

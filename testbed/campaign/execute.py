@@ -16,13 +16,11 @@ import numpy as np
 
 from testbed.campaign.draws import Draws, dispersed_scenario, draw
 from testbed.campaign.spec import Campaign, series_stride
-from testbed.campaign.store import campaign_lock, consolidate, run_state, write_record
+from testbed.campaign.store import (STATUSES, campaign_lock, clean_runs_dir, consolidate, run_state, set_aside,
+                                   write_record)
 from testbed.config import Scenario
-from testbed.outputs import interrupts_held
+from testbed.signals import interrupts_held
 from testbed.run import RunSeries, run
-
-STATUSES = ("completed", "failed")
-
 
 @dataclass(frozen=True)
 class RunSpec:
@@ -162,10 +160,14 @@ def _run_locked(campaign: Campaign, out_dir: Path, client, progress) -> Campaign
 
     runs_dir = out_dir / "runs"
     runs_dir.mkdir(parents=True, exist_ok=True)
+    clean_runs_dir(runs_dir)
     specs = run_specs(campaign)
     states = [run_state(runs_dir, s) for s in specs]
     todo = [s for s, state in zip(specs, states) if state != "completed"]
     damaged = tuple(s.key for s, state in zip(specs, states) if state == "damaged")
+    for s, state in zip(specs, states):
+        if state == "damaged":  # kept for whoever wants to know what happened; the run is redone
+            set_aside(runs_dir, s)
     futures = {client.submit(execute_run, s, pure=False): s for s in todo}
     counts = dict.fromkeys(STATUSES, 0)
     try:

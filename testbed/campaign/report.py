@@ -15,8 +15,9 @@ from matplotlib import colormaps
 from matplotlib.figure import Figure  # no pyplot: no backend to choose, nothing global to change
 
 from estimators.consistency import chi2_band
-from testbed.analysis.figures import save_figure
-from testbed.outputs import write_bytes_atomic
+from testbed.analysis.figures import figure_bytes
+from testbed.inputs import regular_file
+from testbed.outputs import AtomicFiles, check_output_dir, check_output_file
 
 # summary column -> label (no '|': the labels go into Markdown tables);
 # "axis_error_deg_max" is the worst of the axis_error_deg_i columns.
@@ -32,15 +33,69 @@ PERCENTILES = (5, 50, 95)
 FAN_BANDS = ((5, 95, 0.15), (25, 75, 0.3))  # (low, high percentile, fill opacity)
 
 
+def _read_table(path: Path, what: str) -> pa.Table:
+    regular_file(path, what)
+    try:
+        return pq.read_table(path)
+    except (pa.ArrowException, OSError) as e:
+        raise ValueError(f"{path} is not a readable Parquet table ({' '.join(str(e).split())[:120]}); run "
+                         "`testbed campaign` on its campaign file again to rewrite it") from None
+
+
+def _require_columns(table: pa.Table, path: Path, columns: dict) -> None:
+    """``columns``: name -> (type test, type in words); a missing or mistyped column is refused."""
+    for name, (test, words) in columns.items():
+        if name not in table.column_names:
+            raise ValueError(f"{path} has no column {name!r}; it was not written by `testbed campaign` (run the "
+                             "campaign again to rewrite it)")
+        kind = table.schema.field(name).type
+        if not (test(kind) or pa.types.is_null(kind)):
+            raise ValueError(f"{path}: column {name!r} holds {kind}, not {words}; it was not written by "
+                             "`testbed campaign` (run the campaign again to rewrite it)")
+
+
+def _numeric(kind) -> bool:
+    return pa.types.is_floating(kind) or pa.types.is_integer(kind)
+
+
+def _text(kind) -> bool:
+    return pa.types.is_string(kind) or pa.types.is_large_string(kind)
+
+
+KEY_COLUMNS = {"scenario": (_text, "text"), "run": (pa.types.is_integer, "integers"), "status": (_text, "text")}
+SERIES_COLUMNS = {"scenario": (_text, "text"), "run": (pa.types.is_integer, "integers"), "t": (_numeric, "numbers"),
+                  "param_error_norm": (_numeric, "numbers")}
+
+
 def load_results(campaign_dir: str | Path) -> tuple[pa.Table, pa.Table | None]:
-    """The summary table and the series table (None when no run produced a series)."""
+    """The summary table and the series table (None when no run produced a series), checked:
+    the columns the report reads are there with their types, and there is at least one run.
+
+    Raises
+    ------
+    FileNotFoundError
+        No ``summary.parquet`` (the campaign has not run).
+    ValueError
+        A table that does not read, lacks a column or has none of the runs.
+    """
     campaign_dir = Path(campaign_dir)
-    summary = campaign_dir / "summary.parquet"
-    if not summary.is_file():
-        raise FileNotFoundError(f"{campaign_dir} has no summary.parquet: run `testbed campaign` on its "
-                                "campaign file first (a campaign that was stopped resumes)")
-    series = campaign_dir / "series.parquet"
-    return pq.read_table(summary), pq.read_table(series) if series.is_file() else None
+    summary_file = campaign_dir / "summary.parquet"
+    if not summary_file.exists() and not summary_file.is_symlink():
+        raise FileNotFoundError(f"{campaign_dir} has no summary.parquet: run `testbed campaign` on its campaign file "
+                                "first (a campaign that was stopped resumes)")
+    summary = _read_table(summary_file, "campaign summary")
+    _require_columns(summary, summary_file, KEY_COLUMNS)
+    if summary.num_rows == 0:
+        raise ValueError(f"{summary_file} holds no runs; run `testbed campaign` on its campaign file first")
+    if _completed_mask(summary).any():
+        metrics = {m: (_numeric, "numbers") for m in METRICS if m != "axis_error_deg_max"}
+        _require_columns(summary, summary_file, {"axis_error_deg_1": (_numeric, "numbers"), **metrics})
+    series_file = campaign_dir / "series.parquet"
+    if not series_file.exists():
+        return summary, None
+    series = _read_table(series_file, "campaign series")
+    _require_columns(series, series_file, SERIES_COLUMNS)
+    return summary, series
 
 
 def _scenarios(table: pa.Table) -> list[str]:
@@ -112,8 +167,8 @@ def percentile_bands(t: np.ndarray, values: np.ndarray, percentiles) -> tuple[np
     return times, np.array([np.percentile(g, percentiles) for g in groups]).T
 
 
-def write_fan_chart(summary: pa.Table, series: pa.Table, path: str | Path) -> Path:
-    """PNG of the parameter error over time: median and percentile bands of every scenario's
+def fan_chart(summary: pa.Table, series: pa.Table) -> Figure:
+    """The parameter error over time: median and percentile bands of every scenario's
     completed runs, on one set of (log) axes."""
     ok = _completed_mask(summary)
     done = set(zip(np.array(summary["scenario"].to_pylist())[ok], summary["run"].to_numpy()[ok]))
@@ -140,22 +195,20 @@ def write_fan_chart(summary: pa.Table, series: pa.Table, path: str | Path) -> Pa
     ax.grid(True, which="both", alpha=0.3)
     ax.legend()
     fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    save_figure(fig, path, dpi=120)
-    return path
+    return fig
 
 
 def write_report(campaign_dir: str | Path, out_dir: str | Path | None = None) -> tuple[str, list[Path]]:
     """The Markdown table, and the files written into ``out_dir`` (default: the campaign
-    directory): ``report.md`` and, when there are series, ``param_error_fan.png``."""
+    directory): ``report.md`` and, when there are series, ``param_error_fan.png``, claimed
+    together (:class:`testbed.outputs.AtomicFiles`: an existing report is replaced only with
+    ``--force``)."""
     summary, series = load_results(campaign_dir)
-    out_dir = Path(out_dir if out_dir is not None else campaign_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    out_dir = check_output_dir(out_dir if out_dir is not None else campaign_dir)
     table = format_table(scenario_statistics(summary))
-    report = out_dir / "report.md"
-    write_bytes_atomic(report, (table + "\n").encode())
-    paths = [report]
-    if series is not None:
-        paths.append(write_fan_chart(summary, series, out_dir / "param_error_fan.png"))
-    return table, paths
+    with AtomicFiles() as files:
+        files.stage(check_output_file(out_dir / "report.md", ".md"), (table + "\n").encode())
+        if series is not None:
+            fan = check_output_file(out_dir / "param_error_fan.png", ".png")
+            files.stage(fan, figure_bytes(fan_chart(summary, series), "png", dpi=120))
+        return table, files.commit()

@@ -7,8 +7,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from testbed.config import Scenario, get_scenario
-from testbed.config.files import (ScenarioFileError, check_keys, default_name, read_toml, scenario_from_toml,
-                                  validated)
+from testbed.config.files import (ScenarioFileError, check_keys, default_name, is_scenario_file, read_toml,
+                                  scenario_from_toml, validated)
 from testbed.config.scenario import PLANTS
 from testbed.config.validation import (MAX_SEED, require_choice, require_file_stem, require_in_range,
                                        require_integer)
@@ -126,7 +126,7 @@ def series_stride(interval: float, scn: Scenario) -> int:
 def _load_scenario(entry, folder: Path, where: str) -> Scenario:
     if not isinstance(entry, str):
         raise ScenarioFileError(f"{where}: entries must be scenario names or .toml paths, got {entry!r}")
-    if entry.endswith(".toml"):
+    if is_scenario_file(entry):
         return scenario_from_toml(folder / entry)
     return validated(where, lambda: get_scenario(entry))
 

@@ -1,9 +1,15 @@
 """Campaign results on disk: one Parquet pair per run, written atomically, the consolidated
-tables, and the lock that keeps one campaign per directory."""
+tables, and the lock that keeps one campaign per directory.
+
+A per-run file is trusted only if it reads, has the campaign's schema (the columns of the
+run's record, with their types: :func:`record_problem`) and names its own run (scenario,
+index, seed and configuration hash). Anything else, a file cut short, forged, or copied from
+another run, is moved aside into ``damaged/`` (kept, not deleted) and its run is redone."""
 
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import fcntl
 import os
 from pathlib import Path
@@ -12,14 +18,20 @@ from typing import TYPE_CHECKING, Iterator
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from testbed.outputs import write_bytes_atomic
+from testbed.inputs import path_kind
+from testbed.outputs import move_no_replace, remove_stale_temporaries, write_bytes_atomic
+from testbed.run.results import RunSummary
 
 if TYPE_CHECKING:  # the spec is only named here; execute writes through this module
     from testbed.campaign.execute import RunSpec
 
 LOCK_FILE = ".lock"
+DAMAGED_DIR = "damaged"  # where per-run files that cannot be trusted are moved
+#: What each entry of a campaign directory must be when it exists (True: a folder).
+LAYOUT = {"runs": True, DAMAGED_DIR: True, LOCK_FILE: False, "summary.parquet": False, "series.parquet": False}
 #: What :func:`run_state` reports for a planned run.
 RUN_STATES = ("missing", "completed", "failed", "damaged")
+STATUSES = ("completed", "failed")
 
 
 class CampaignBusyError(RuntimeError):
@@ -37,7 +49,7 @@ def campaign_lock(out_dir: str | Path) -> Iterator[Path]:
     :class:`CampaignBusyError` naming the holder's pid. The lock goes with the process, so
     a campaign killed outright leaves nothing to clean up.
     """
-    out_dir = Path(out_dir)
+    out_dir = check_layout(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     key = out_dir.resolve()
     if key in _held_locks:
@@ -70,11 +82,27 @@ def campaign_lock(out_dir: str | Path) -> Iterator[Path]:
         f.close()
 
 
+def check_layout(out_dir: str | Path) -> Path:
+    """``out_dir`` as a campaign directory: each entry of :data:`LAYOUT` that exists is a folder
+    or a regular file as it should be (ValueError naming it otherwise)."""
+    out_dir = Path(out_dir)
+    kind = path_kind(out_dir)
+    if kind not in ("a directory", "missing"):
+        raise ValueError(f"campaign directory {out_dir} is {kind or 'a file'}; give another --out")
+    for name, folder in LAYOUT.items():
+        kind = path_kind(out_dir / name)
+        if kind != "missing" and kind != ("a directory" if folder else None):
+            raise ValueError(f"campaign directory {out_dir}: {name} is {kind or 'a file'}, not "
+                             f"{'a folder' if folder else 'a regular file'}; move it away, or give another --out")
+    return out_dir
+
+
 def write_atomic(table: pa.Table, path: Path) -> None:
-    """Write Parquet so that a file that exists is whole, even if the process dies mid-write."""
+    """Write Parquet so that a file that exists is whole, even if the process dies mid-write
+    (a campaign's own files: replaced when a run is redone or the tables are consolidated)."""
     sink = pa.BufferOutputStream()
     pq.write_table(table, sink)
-    write_bytes_atomic(path, sink.getvalue().to_pybytes())
+    write_bytes_atomic(path, sink.getvalue().to_pybytes(), replace=True)
 
 
 def summary_path(runs_dir: Path, spec: RunSpec) -> Path:
@@ -95,21 +123,125 @@ def write_record(runs_dir: Path, spec: RunSpec, record: dict) -> None:
     write_atomic(summary, summary_path(runs_dir, spec))
 
 
-def run_state(runs_dir: Path, spec: RunSpec) -> str:
-    """One of :data:`RUN_STATES`: no summary yet; completed (summary and series read back);
-    failed; or damaged (a file that exists but does not read back, e.g. cut short by a full
-    disk or another program). Only a completed run is skipped when a campaign resumes."""
-    path = summary_path(runs_dir, spec)
-    if not path.is_file():
-        return "missing"
+def _text(kind) -> bool:
+    return pa.types.is_string(kind) or pa.types.is_large_string(kind)
+
+
+def _numeric(kind) -> bool:
+    return pa.types.is_floating(kind) or pa.types.is_integer(kind) or pa.types.is_null(kind)
+
+
+_TYPES = {"str": _text, "int": pa.types.is_integer, "float": _numeric, "list": _numeric}
+#: RunSummary fields as summary columns: name -> (type test, None allowed), as :func:`_record` writes them
+SUMMARY_FIELDS = {f.name: (_TYPES[f.type.split("|")[0].strip()], "None" in f.type)
+                  for f in dataclasses.fields(RunSummary) if f.name not in ("scenario", "seed", "status", "wall_s")}
+
+
+def _summary_problem(table: pa.Table, spec: RunSpec) -> str | None:
+    """What is wrong with a per-run summary table, or None: one row naming this run, with
+    the columns of its record (key, draws, summary fields; lists as ``name_1..name_n``)."""
+    if table.num_rows != 1:
+        return f"{table.num_rows} rows"
+    row = table.to_pylist()[0]
+    own = {"scenario": spec.scenario.name, "run": spec.index, "seed": spec.seed, "config_hash": spec.config_hash}
+    for name, value in own.items():
+        if row.get(name) != value:
+            return f"{name} is {row.get(name)!r}, not this run's {value!r}"
+    if row.get("status") not in STATUSES:
+        return f"status {row.get('status')!r}"
+    expected = {"scenario": _text, "run": pa.types.is_integer, "seed": pa.types.is_integer, "config_hash": _text,
+                "status": _text, "error": lambda k: _text(k) or pa.types.is_null(k), "wall_s": _numeric}
+    expected |= {c: _numeric for c in spec.draws.columns()}
+    missing = [c for c in expected if c not in row]
+    seen = set()
+    for name in table.column_names:
+        field, _, index = name.rpartition("_")
+        field = field if index.isdigit() and field in SUMMARY_FIELDS else name
+        test, optional = (expected[name], False) if name in expected else SUMMARY_FIELDS.get(field, (None, False))
+        kind = table.schema.field(name).type
+        if test is None:
+            return f"column {name!r} is not one of a run's"
+        if not (test(kind) or (optional and pa.types.is_null(kind))):
+            return f"column {name!r} holds {kind}"
+        seen.add(field)
+    if row["status"] == "completed":
+        missing += [f for f in SUMMARY_FIELDS if f not in seen]
+    return f"no column {missing[0]!r}" if missing else None
+
+
+def _series_problem(table: pa.Table, spec: RunSpec) -> str | None:
+    """What is wrong with a per-run series table, or None: this run's rows, the series' columns."""
+    n = spec.scenario.spacecraft.n_wheels
+    columns = ["scenario", "run", "t", "param_error_norm", *(f"axis_error_deg_{i + 1}" for i in range(n)),
+               "excitation_norm", "momentum_error_norm", "trace_P", "max_sigma"]
+    if sorted(table.column_names) != sorted(columns):
+        return f"columns {', '.join(table.column_names)[:80]}"
+    if not (_text(table.schema.field("scenario").type) and all(_numeric(table.schema.field(c).type)
+                                                                for c in columns[1:])):
+        return "column types"
+    if table.num_rows == 0 or set(table["scenario"].to_pylist()) != {spec.scenario.name} \
+            or set(table["run"].to_pylist()) != {spec.index}:
+        return "rows of another run"
+    return None
+
+
+def record_problem(runs_dir: Path, spec: RunSpec) -> str | None:
+    """Why the run's files cannot be trusted (they do not read, are not regular files, have
+    another schema or name another run), or None."""
+    path, series = summary_path(runs_dir, spec), series_path(runs_dir, spec)
     try:
+        kind = path_kind(path)
+        if kind is not None:
+            return f"{path.name} is {kind}"
+        problem = _summary_problem(pq.read_table(path), spec)
+        if problem is not None:
+            return f"{path.name}: {problem}"
         status = pq.read_table(path, columns=["status"])["status"][0].as_py()
-        series = series_path(runs_dir, spec)
-        if status == "completed" or series.is_file():  # a completed run has its series
-            pq.read_table(series)
-    except (pa.ArrowException, OSError, KeyError, IndexError):
+        kind = path_kind(series)
+        if status == "completed" or kind != "missing":  # a completed run has its series
+            problem = _series_problem(pq.read_table(series), spec) if kind is None else f"is {kind}"
+            return None if problem is None else f"{series.name}: {problem}"
+    except (pa.ArrowException, OSError) as e:
+        return f"does not read ({' '.join(str(e).split())[:80]})"
+    return None
+
+
+def run_state(runs_dir: Path, spec: RunSpec) -> str:
+    """One of :data:`RUN_STATES`: no summary yet; completed (summary and series read back and
+    are this run's); failed; or damaged (:func:`record_problem`). Only a completed run is
+    skipped when a campaign resumes."""
+    path = summary_path(runs_dir, spec)
+    if path_kind(path) == "missing":
+        return "missing"
+    if record_problem(runs_dir, spec) is not None:
         return "damaged"
-    return "completed" if status == "completed" else "failed"
+    return pq.read_table(path, columns=["status"])["status"][0].as_py()
+
+
+def set_aside(runs_dir: Path, spec: RunSpec) -> list[Path]:
+    """Move the run's files into ``damaged/`` beside ``runs/`` (a number appended where a
+    name is taken: nothing is overwritten); return where they went."""
+    folder = runs_dir.parent / DAMAGED_DIR
+    folder.mkdir(exist_ok=True)
+    moved = []
+    for path in (summary_path(runs_dir, spec), series_path(runs_dir, spec)):
+        if path_kind(path) == "missing":
+            continue
+        for n in range(1000):
+            target = folder / (path.name if n == 0 else f"{path.name}.{n}")
+            try:
+                move_no_replace(path, target)
+            except FileExistsError:
+                continue
+            moved.append(target)
+            break
+    return moved
+
+
+def clean_runs_dir(runs_dir: Path) -> None:
+    """Remove the temporaries that writers killed outright left in ``runs/``: once per campaign,
+    not per write (the folder holds two files per run)."""
+    remove_stale_temporaries(runs_dir)
 
 
 def _concat(paths: list[Path]) -> pa.Table | None:

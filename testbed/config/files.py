@@ -41,6 +41,7 @@ from testbed.config.registry import get_scenario
 from testbed.config.scenario import EstimatorConfig, ModelConfig, PlannerConfig, Scenario, SensorConfig
 from testbed.config.spacecraft import PRESETS, SpacecraftConfig
 from testbed.config.validation import MAX_NAME_CHARS, WHEEL_KEYS
+from testbed.inputs import regular_file
 
 TOP_LEVEL = ("base", "name", "description", "duration", "seed", "control_dt", "physics_dt", "omega0_BN_B", "nu0",
              "plant")
@@ -87,10 +88,10 @@ def validated(where: str, build):
 
 def read_toml(path: Path, what: str) -> dict:
     """The TOML document at ``path``; ``what`` ("scenario", "campaign") names it in errors."""
-    if path.is_dir():
-        raise ScenarioFileError(f"{what} file {str(path)!r} is a directory")
-    if not path.is_file():
-        raise ScenarioFileError(f"{what} file {str(path)!r} does not exist")
+    try:
+        regular_file(path, f"{what} file")  # a FIFO would block, /dev/zero never end
+    except (FileNotFoundError, ValueError) as e:
+        raise ScenarioFileError(str(e)) from None
     try:
         text = path.read_bytes().decode("utf-8-sig")  # a byte-order mark is valid UTF-8
     except OSError as e:
@@ -103,6 +104,11 @@ def read_toml(path: Path, what: str) -> dict:
         raise ScenarioFileError(f"{path}: malformed TOML: {e}") from None
     except RecursionError:
         raise ScenarioFileError(f"{path}: malformed TOML: arrays or tables nested too deeply") from None
+
+
+def is_scenario_file(ref: str) -> bool:
+    """Whether ``ref`` names a scenario file (``*.toml``, in any case) rather than a registered scenario."""
+    return ref.lower().endswith(".toml")
 
 
 def default_name(path: Path) -> str:

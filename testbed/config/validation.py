@@ -27,6 +27,7 @@ WHEEL_KEYS = {"axes": "spin_axes_B", "positions": "wheel_positions_B", "max_torq
 MAX_CONTROL_STEPS = 100_000  # duration / control_dt: the series of a run are held in memory
 MIN_WHEELS, MAX_WHEELS = 4, 8  # the unit-norm axes of a run summary cost 2^n Newton solves (n = 8: ~2 s)
 MAX_NAME_CHARS = 150  # a scenario or campaign name is a file stem (with room for "-seed<N>-<duration>s.rrd")
+MAX_NAME_BYTES = 150  # the same in UTF-8 bytes: file systems count names in bytes (255 on most)
 MAX_TEXT_CHARS = 2000  # descriptions and notes
 MAX_SEED = 2**63 - 1  # stored as a 64-bit integer (Parquet, JSON readers)
 
@@ -208,6 +209,10 @@ def require_file_stem(value, name: str) -> str:
     or control characters, not starting with ``.``, ``-`` or a space, not ending with ``.`` or a
     space (outputs named after it stay inside the folder they are written to)."""
     require_text(value, name, MAX_NAME_CHARS)
+    size = len(value.encode("utf-8", "surrogatepass"))
+    if size > MAX_NAME_BYTES:
+        raise ValueError(f"{file_key(name)} = {shown(value)} is {size} bytes in UTF-8; it becomes a file name, which "
+                         f"holds at most {MAX_NAME_BYTES} bytes here: give a shorter name")
     if (not value or _UNSAFE.search(value) or ".." in value or value[0] in ".- " or value[-1] in ". "):
         raise ValueError(f"{file_key(name)} = {shown(value)} is not a safe file name: no path separators or '..', "
                          "none of : * ? \" < > | or control characters, not starting with '.', '-' or a space")

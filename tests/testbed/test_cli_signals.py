@@ -1,7 +1,7 @@
 """Nothing lost, ever: SIGINT and SIGTERM at any moment of a command leave either the previous
 complete outputs or complete new ones, never a broken file, and exit 130 without a traceback.
 
-The moments are hit exactly with the ``TESTBED_PAUSE_AT`` hook (:func:`testbed.outputs.pause_point`):
+The moments are hit exactly with the ``TESTBED_PAUSE_AT`` hook (:func:`testbed.signals.pause_point`):
 the child says ``testbed: paused at NAME`` on stderr and waits for the signal. A sweep of
 timed signals covers the moments in between (imports, model build, run, final write).
 """
@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from testbed.outputs import PAUSE_ENV
+from testbed.signals import PAUSE_ENV
 from testbed.recording import read_recording
 from tests.helpers import strict_json_loads
 

@@ -35,7 +35,7 @@ def test_atomic_files_replace_together_or_not_at_all(tmp_path):
             files.stage(b, b"new json")
             raise RuntimeError("stopped before the commit")
     assert listing(tmp_path) == {"a.rrd": b"old rrd", "a.json": b"old json"}  # no temporaries left
-    with AtomicFiles() as files:
+    with AtomicFiles(replace=True) as files:  # as with --force
         files.stage(a, b"new rrd")
         files.stage(b, b"new json")
         assert files.commit() == [a, b]
@@ -51,7 +51,7 @@ def test_a_write_the_disk_refuses_raises_output_error_and_replaces_nothing(tmp_p
 
     monkeypatch.setattr(os, "fsync", full)  # fsync reports a full disk for delayed allocation
     with pytest.raises(OutputError, match="cannot write .*x.rrd: No space left on device; it was left as it was"):
-        write_bytes_atomic(target, b"new")
+        write_bytes_atomic(target, b"new", replace=True)
     assert listing(tmp_path) == {"x.rrd": b"previous"}
 
 

@@ -1,0 +1,122 @@
+"""Signals, from the first instruction of a command to the last.
+
+:func:`install_interrupt_handlers` makes SIGINT, SIGTERM and SIGHUP raise
+KeyboardInterrupt; inside :func:`interrupts_held` they are held instead, polled by
+:func:`raise_if_interrupted` (a run's progress callback) and honoured when the outermost
+block ends, so the final write of a run always completes. :func:`signal_received` says
+whether one arrived at all, for the exit code of a command whose libraries turned the
+KeyboardInterrupt into another error (an ImportError, Dask's AssertionError).
+
+:func:`pause_point` is the tests' hook to signal an exact moment.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import signal
+import sys
+import threading
+import time
+
+INTERRUPT_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)  # a closed terminal stops a command as Ctrl-C
+_held = 0  # depth of interrupts_held blocks
+_pending: int | None = None  # a signal that arrived while held
+_received: int | None = None  # the last signal that arrived, held or not
+
+
+REDELIVER_S = 0.05  # a signal that arrives during an import is delivered again after this long
+
+
+def _importing(frame) -> bool:
+    while frame is not None:
+        if frame.f_code.co_filename.startswith("<frozen importlib"):
+            return True
+        frame = frame.f_back
+    return False
+
+
+def _on_signal(signum, frame) -> None:
+    global _pending, _received
+    _received = signum
+    if _held:
+        _pending = signum
+        return
+    if _importing(frame):
+        # A KeyboardInterrupt inside an import breaks the module ("ImportError: initialization
+        # failed"), or lands in an extension's own code; the signal comes again once it is done.
+        threading.Timer(REDELIVER_S, signal.raise_signal, (signum,)).start()
+        return
+    raise KeyboardInterrupt  # SIGTERM stops a command the way Ctrl-C does
+
+
+def install_interrupt_handlers() -> dict:
+    """SIGINT, SIGTERM and SIGHUP raise KeyboardInterrupt (held inside :func:`interrupts_held`);
+    returns the previous handlers for :func:`restore_handlers`. Installed a second time (``python
+    -m testbed`` installs them before importing the command line), a signal already received
+    is kept."""
+    global _held, _pending, _received
+    if signal.getsignal(signal.SIGTERM) is not _on_signal:
+        _held, _pending, _received = 0, None, None
+    previous = {sig: signal.getsignal(sig) for sig in INTERRUPT_SIGNALS}
+    for sig in INTERRUPT_SIGNALS:
+        signal.signal(sig, _on_signal)
+    return previous
+
+
+def restore_handlers(previous: dict) -> None:
+    global _pending
+    for sig, handler in previous.items():
+        signal.signal(sig, handler)
+    _pending = None
+
+
+def signal_received() -> bool:
+    """Whether SIGINT, SIGTERM or SIGHUP arrived since :func:`install_interrupt_handlers`."""
+    return _received is not None
+
+
+def hold_interrupts() -> None:
+    """From now on hold every signal (the command is ending: its exit code says it was
+    interrupted, and a second signal must not break the ending)."""
+    global _held
+    _held += 1
+
+
+@contextlib.contextmanager
+def interrupts_held():
+    """Hold SIGINT/SIGTERM while the block runs; honour one (KeyboardInterrupt) when the
+    outermost block ends normally. Work inside polls with :func:`raise_if_interrupted`."""
+    global _held, _pending
+    _held += 1
+    try:
+        yield
+    finally:
+        _held -= 1
+    if not _held and _pending is not None:
+        _pending = None
+        raise KeyboardInterrupt
+
+
+def raise_if_interrupted() -> None:
+    """Raise KeyboardInterrupt if a held signal arrived (and forget it: it is being honoured)."""
+    global _pending
+    if _pending is not None:
+        _pending = None
+        raise KeyboardInterrupt
+
+
+PAUSE_ENV = "TESTBED_PAUSE_AT"  # test hook: the name of a pause point to wait at
+PAUSE_MAX_S = 60.0
+
+
+def pause_point(name: str) -> None:
+    """Test hook: with ``TESTBED_PAUSE_AT=name`` in the environment, say so on stderr and wait
+    (at most a minute) until a signal arrives, so that a test signals this exact moment.
+    Held signals stay held; an unheld one raises KeyboardInterrupt here."""
+    if os.environ.get(PAUSE_ENV) != name:
+        return
+    print(f"testbed: paused at {name}", file=sys.stderr, flush=True)
+    end = time.monotonic() + PAUSE_MAX_S
+    while _pending is None and time.monotonic() < end:
+        time.sleep(0.005)
