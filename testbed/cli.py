@@ -384,12 +384,12 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     from testbed.outputs import check_not_input, check_output_path
     from testbed.recording import compare_name, shell_command, write_compare_recording
 
+    for path in args.paths:
+        regular_file(path, "recording")
     out = check_output_path(args.out or Path(args.paths[0]).parent / f"compare_{compare_name(args.paths)}.rrd")
     check_not_input(out, args.paths)  # not even with --force: it would replace a run's recording
     _refuse_existing([out], args.force)
     command = shell_command(["compare", *args.paths, "--out", str(out)])
-    for path in args.paths:
-        regular_file(path, "recording")
     with interrupts_held():
         path = write_compare_recording(args.paths, out, command)
     print(f"wrote {path}")

@@ -45,7 +45,8 @@ def _on_signal(signum, frame) -> None:
     if _importing(frame):
         # A KeyboardInterrupt inside an import breaks the module ("ImportError: initialization
         # failed"), or lands in an extension's own code; the signal comes again once it is done.
-        threading.Timer(REDELIVER_S, signal.raise_signal, (signum,)).start()
+        # To the main thread, so that a blocking call there (a sleep, a wait) is woken.
+        threading.Timer(REDELIVER_S, signal.pthread_kill, (threading.main_thread().ident, signum)).start()
         return
     raise KeyboardInterrupt  # SIGTERM stops a command the way Ctrl-C does
 

@@ -170,7 +170,8 @@ def _summary_problem(table: pa.Table, spec: RunSpec) -> str | None:
 
 
 def _series_problem(table: pa.Table, spec: RunSpec) -> str | None:
-    """What is wrong with a per-run series table, or None: this run's rows, the series' columns."""
+    """What is wrong with a per-run series table, or None: this run's rows in time order, the
+    series' columns."""
     n = spec.scenario.spacecraft.n_wheels
     columns = ["scenario", "run", "t", "param_error_norm", *(f"axis_error_deg_{i + 1}" for i in range(n)),
                "excitation_norm", "momentum_error_norm", "trace_P", "max_sigma"]
@@ -182,7 +183,8 @@ def _series_problem(table: pa.Table, spec: RunSpec) -> str | None:
     if table.num_rows == 0 or set(table["scenario"].to_pylist()) != {spec.scenario.name} \
             or set(table["run"].to_pylist()) != {spec.index}:
         return "rows of another run"
-    return None
+    t = table["t"].to_numpy(zero_copy_only=False)
+    return None if (t[1:] > t[:-1]).all() else "times not increasing"
 
 
 def record_problem(runs_dir: Path, spec: RunSpec) -> str | None:

@@ -242,7 +242,10 @@ def test_a_damaged_per_run_file_is_re_run_and_said_so(tmp_path, client2, capsys)
     assert main(argv) == 0
     err, stdout = capsys.readouterr()[::-1]
     damaged = sorted(p.name.split(".")[0] for p in (series_files[1], summary_files[2]))
-    assert f"re-ran 2 runs whose result files were damaged: {', '.join(damaged)}" in err
+    assert (f"re-ran 2 runs whose result files could not be trusted (moved to {out / 'damaged'}): "
+            f"{', '.join(damaged)}") in err
+    kept = sorted(p.name for p in (out / "damaged").iterdir())  # moved aside, not deleted
+    assert {series_files[1].name, summary_files[2].name} <= set(kept)
     assert "2 completed, 0 failed, 1 completed before" in stdout
     again = pq.read_table(out / "summary.parquet")
     assert again["run"].to_pylist() == [0, 1, 2] and set(again["status"].to_pylist()) == {"completed"}
