@@ -24,7 +24,7 @@ import numpy as np
 from matplotlib.figure import Figure  # no pyplot: no backend to choose, nothing global to change
 from matplotlib.lines import Line2D
 
-from testbed.outputs import AtomicFiles, write_bytes_atomic
+from testbed.outputs import AtomicFiles
 from testbed.recording.streams import PALETTE, XYZ_COLORS, index_colors, wheel_colors
 from testbed.recording.write import COMPARED, compare_name, run_labels
 from testbed.run.crosscheck import TARGETS
@@ -357,11 +357,6 @@ def figure_bytes(fig: Figure, fmt: str, dpi: int, **savefig) -> bytes:
     data = io.BytesIO()
     fig.savefig(data, format=fmt, dpi=dpi, **savefig)
     return data.getvalue()
-
-
-def save_figure(fig: Figure, path: str | Path, dpi: int, **savefig) -> Path:
-    """Write ``fig`` in the format of ``path``'s suffix, atomically (:func:`testbed.outputs.write_bytes_atomic`)."""
-    return write_bytes_atomic(path, figure_bytes(fig, Path(path).suffix[1:], dpi, **savefig))
 
 
 def write_figures(recordings, outdir, fmt: str = "png") -> list[Path]:

@@ -198,15 +198,16 @@ def fan_chart(summary: pa.Table, series: pa.Table) -> Figure:
     return fig
 
 
-def write_report(campaign_dir: str | Path, out_dir: str | Path | None = None) -> tuple[str, list[Path]]:
+def write_report(campaign_dir: str | Path, out_dir: str | Path | None = None,
+                 force: bool = False) -> tuple[str, list[Path]]:
     """The Markdown table, and the files written into ``out_dir`` (default: the campaign
     directory): ``report.md`` and, when there are series, ``param_error_fan.png``, claimed
     together (:class:`testbed.outputs.AtomicFiles`: an existing report is replaced only with
-    ``--force``)."""
+    ``force``)."""
     summary, series = load_results(campaign_dir)
     out_dir = check_output_dir(out_dir if out_dir is not None else campaign_dir)
     table = format_table(scenario_statistics(summary))
-    with AtomicFiles() as files:
+    with AtomicFiles(replace=force) as files:
         files.stage(check_output_file(out_dir / "report.md", ".md"), (table + "\n").encode())
         if series is not None:
             fan = check_output_file(out_dir / "param_error_fan.png", ".png")

@@ -8,6 +8,7 @@ import pathlib
 
 import pytest
 
+import testbed.api.runs
 import testbed.campaign.cluster
 import testbed.run
 from testbed.cli import main
@@ -20,6 +21,7 @@ def trap(*args, **kwargs):
 @pytest.fixture
 def traps(monkeypatch):
     monkeypatch.setattr(testbed.run, "run", trap)
+    monkeypatch.setattr(testbed.api.runs, "run", trap)  # bound when the workflow layer was imported
     monkeypatch.setattr(testbed.campaign.cluster, "dask_client", trap)
 
 
@@ -85,6 +87,11 @@ def test_export_model_paths(tmp_path, capsys):
     assert "file is not a directory" in refused(capsys, "export-model", "paper", tmp_path / "file" / "m.xml")
     assert "unknown spacecraft preset" in refused(capsys, "export-model", "iss", tmp_path / "m.xml")
     assert main(["export-model", "paper", str(tmp_path / "m.xml")]) == 0
+    assert (tmp_path / "m.xml").read_text().startswith("<mujoco")
+    (tmp_path / "m.xml").write_text("mine")
+    assert "m.xml exists; pass --force" in refused(capsys, "export-model", "paper", tmp_path / "m.xml")
+    assert (tmp_path / "m.xml").read_text() == "mine"
+    assert main(["export-model", "paper", str(tmp_path / "m.xml"), "--force"]) == 0
     assert (tmp_path / "m.xml").read_text().startswith("<mujoco")
 
 

@@ -57,7 +57,7 @@ def test_an_error_a_library_makes_of_the_interrupt_exits_130(monkeypatch, capsys
             time.sleep(0.01)
             raise AssertionError("what Dask's close says when interrupted")  # ... but a library raised first
 
-    monkeypatch.setattr(testbed.cli, "_cmd_list", interrupted_then_broken)
+    monkeypatch.setitem(testbed.cli.COMMANDS, "list", interrupted_then_broken)
     assert main(["list"]) == 130
     assert capsys.readouterr().err.strip() == "testbed: interrupted"
 
