@@ -19,6 +19,7 @@ import numpy as np
 
 AXIS_MIN_NORM = 1e-9  # an axis shorter than this has no direction
 SPAN_MIN_SINGULAR = 1e-6  # smallest singular value of G_B for the axes to span R^3
+MIN_AXIS_SEPARATION_DEG = 1.0  # two wheel axes at least this far from parallel (or anti-parallel)
 # Guaranteed lower bound on s_3 / s_1 of the axes for the closed-form null-space projector:
 # its round-off then stays within ~1e-12 (nullspace_projector).
 PROJECTOR_CLOSED_FORM_MIN = 1e-2
@@ -63,7 +64,11 @@ def unit_axes(G_B: np.ndarray) -> np.ndarray:
 def check_wheel_set(G_B: np.ndarray) -> None:
     """Refuse a wheel set that cannot control three axes with redundancy.
 
-    Needs at least 4 wheels (the null space must be non-empty) whose axes span R^3.
+    Needs at least 4 wheels (the null space must be non-empty) whose axes span R^3, no two of
+    them within :data:`MIN_AXIS_SEPARATION_DEG` of parallel: the null motion between two
+    parallel wheels moves no bus axis (it spends wheel speed and excites nothing), and the
+    closer two axes are, the worse the identification of each is conditioned. A testbed
+    choice, applied alike to a scenario file's axes and to an MJCF model's.
     """
     G_B = np.asarray(G_B, dtype=float)
     n = G_B.shape[1]
@@ -75,6 +80,15 @@ def check_wheel_set(G_B: np.ndarray) -> None:
             "wheel axes do not span R^3 (coplanar or parallel: smallest singular value "
             f"{s[2]:.3g} < {SPAN_MIN_SINGULAR}); tilt at least one axis out of the plane"
         )
+    U = unit_axes(G_B)
+    cosines = np.abs(np.clip(U.T @ U, -1.0, 1.0))
+    np.fill_diagonal(cosines, 0.0)
+    i, j = np.unravel_index(np.argmax(cosines), cosines.shape)
+    angle = np.degrees(np.arccos(cosines[i, j]))
+    if angle < MIN_AXIS_SEPARATION_DEG:
+        raise ValueError(f"the axes of wheels {min(i, j) + 1} and {max(i, j) + 1} are {angle:.3g} deg from parallel; "
+                         f"give them at least {MIN_AXIS_SEPARATION_DEG:g} deg (parallel wheels' null motion moves "
+                         "no bus axis)")
 
 
 def nullspace_projector(G_B: np.ndarray, inertia_scale: float | np.ndarray = 1.0) -> np.ndarray:

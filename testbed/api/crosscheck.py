@@ -6,14 +6,19 @@ tables with units and targets, pass or fail, and optionally its recording.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
 from testbed.api.runs import load_scenario, refuse_existing
 from testbed.config.spacecraft import PRESETS, SpacecraftConfig
+from testbed.config.validation import MAX_CONTROL_STEPS, RANGES, number_text, require_option
 from testbed.outputs import check_output_path, replacing, strict_json
 from testbed.signals import interrupts_held
-from testbed.run.crosscheck import MARGIN, TARGETS, run_crosscheck, run_three_way, sweep
+from testbed.run.crosscheck import MARGIN, STEPS, TARGETS, run_crosscheck, run_three_way, sweep
+
+COMMAND_DT = 1.0  # [s] between the cross-check's commands (testbed.run.crosscheck.drive_engines)
+DEFAULT_STEP = 0.01  # [s] MuJoCo's physics step for a preset (testbed.config.mjcf.build_model)
 
 #: (summary key, row label, unit) of the cross-check table of MuJoCo against the twin
 CROSSCHECK_ROWS = (
@@ -94,6 +99,50 @@ def crosscheck_spacecraft(mjcf: str | None = None, spacecraft: str | None = None
                          f"{e}") from None
 
 
+def _whole(ratio: float) -> bool:
+    return round(ratio) >= 1 and abs(ratio - round(ratio)) <= 1e-9 * max(1.0, ratio)
+
+
+def check_numbers(duration_s: float, dt: float | None, cfg: SpacecraftConfig, dt_sweep: bool = False) -> None:
+    """``--duration`` and ``--dt`` through the ranges of the scenario file's ``duration`` and
+    ``physics_dt``; at most :data:`MAX_CONTROL_STEPS` commands (the traces are held in memory);
+    every physics step used (``--dt``, the MJCF's own, 0.01 s, or the sweep's) a divisor of the
+    1 s between commands and of the duration. ValueError naming the option and the fix."""
+    require_option(duration_s, "--duration", "duration")
+    commands = math.ceil(duration_s / COMMAND_DT - 1e-9)
+    if commands > MAX_CONTROL_STEPS:
+        raise ValueError(f"--duration {number_text(duration_s)} s is {commands} commands of {COMMAND_DT:g} s; a "
+                         f"cross-check holds at most {MAX_CONTROL_STEPS} in memory: give --duration <= "
+                         f"{number_text(MAX_CONTROL_STEPS * COMMAND_DT)}")
+    if dt is not None:
+        require_option(dt, "--dt", "physics_dt")
+    if dt_sweep:
+        steps, option = STEPS, "the sweep's physics step"
+    elif dt is None and cfg.mjcf is not None:
+        from testbed.config.mjcf import compile_mjcf
+
+        steps, option = (float(compile_mjcf(cfg.mjcf).opt.timestep),), f"the timestep of {cfg.mjcf}"
+    else:
+        steps, option = (DEFAULT_STEP if dt is None else dt,), "--dt"
+    for step in steps:
+        for span, what in ((COMMAND_DT, f"the {COMMAND_DT:g} s between commands"),
+                           (duration_s, f"--duration {number_text(duration_s)} s")):
+            if not _whole(span / step):
+                fix = (f"a --duration that is a whole number of {number_text(max(STEPS))} s" if dt_sweep
+                       else _divisors(step, duration_s))
+                raise ValueError(f"{option} {number_text(step)} s must divide {what}; give {fix}")
+
+
+def _divisors(step: float, duration_s: float) -> str:
+    """The round physics steps nearest ``step`` that divide the command step and the duration."""
+    low, high, _ = RANGES["physics_dt"]
+    fit = [c * 10.0**k for k in range(-4, 1) for c in (1, 2, 2.5, 4, 5)
+           if low <= c * 10.0**k <= high and _whole(COMMAND_DT / (c * 10.0**k)) and _whole(duration_s / (c * 10.0**k))]
+    below, above = [f for f in fit if f < step], [f for f in fit if f > step]
+    near = [number_text(f) for f in (below[-1:] + above[:1])]
+    return f"--dt {' or '.join(near)} s" if near else "a --duration that is a whole number of seconds"
+
+
 @dataclass(frozen=True)
 class CrosscheckReport:
     """A cross-check's outcome: ``data`` (its JSON), ``text`` (its tables), ``passes`` (every
@@ -131,6 +180,8 @@ def crosscheck(duration_s: float = 5000.0, *, engine: str = "mujoco", mjcf: str 
         out = check_output_path(out)
         refuse_existing([out], force)
     cfg = crosscheck_spacecraft(mjcf, spacecraft, engine)
+    if engine == "mujoco" or dt is not None:  # Basilisk's own step is its own business
+        check_numbers(duration_s, dt, cfg, dt_sweep)
     if dt_sweep:
         result = sweep(duration_s, cfg, engine)
         return CrosscheckReport(result, sweep_table(result), all(

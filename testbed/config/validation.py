@@ -158,6 +158,16 @@ def require_in_range(value, name: str) -> float:
     return float(value)
 
 
+def require_option(value, option: str, name: str) -> float:
+    """A command-line number ``option`` (``--dt``) within the range of the file's key ``name``
+    (``physics_dt``): the command line takes no value the scenario file would refuse."""
+    if not _in_range(value, name):
+        low, high, unit = _range_text(name)
+        raise ValueError(f"{option} must be a number in [{low}, {high}]{unit}, got "
+                         f"{number_text(value) if _is_real(value) else shown(value)}")
+    return float(value)
+
+
 def require_limit(value, name: str) -> float:
     """A number within ``RANGES[name]``, or inf (no limit)."""
     if not (_is_real(value) and value == float("inf")) and not _in_range(value, name):

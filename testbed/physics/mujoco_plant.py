@@ -45,8 +45,24 @@ import numpy as np
 from testbed.config.mjcf import build_model, spin_axes, wheel_layout
 from testbed.config.spacecraft import SpacecraftConfig
 from testbed.physics.plant import PlantInstability, PlantState, initial_state, steps_in
+from testbed.signals import raise_if_interrupted
 
 ZERO_MOMENTUM = 1e-12  # |H| [N m s] below which the hold-torque path is exact
+MAX_STEPS_PER_CALL = 2000  # physics steps per mj_step call: a signal is seen between calls (well under 1 s)
+WARNINGS = {"mjWARN_BADQACC": "an acceleration", "mjWARN_BADQVEL": "a velocity", "mjWARN_BADQPOS": "a position",
+            "mjWARN_BADCTRL": "a motor command"}  # ... became NaN, infinite or huge
+
+
+def _step(m: mujoco.MjModel, d: mujoco.MjData, nsteps: int) -> None:
+    """``mj_step(m, d, nstep=nsteps)`` in calls of at most :data:`MAX_STEPS_PER_CALL` steps (the
+    same steps, the same bits): a long command at a small step would otherwise hold off
+    SIGINT and SIGTERM for as long as it runs; a held one is honoured between the calls."""
+    while nsteps > 0:
+        k = min(nsteps, MAX_STEPS_PER_CALL)
+        mujoco.mj_step(m, d, nstep=k)
+        nsteps -= k
+        if nsteps:
+            raise_if_interrupted()
 
 
 class MujocoPlant:
@@ -186,13 +202,13 @@ class MujocoPlant:
         nu_start = d.qvel[self._w].copy()
         if self._hold:
             clipped = self._set_torque(u + (self._nu_ref - nu_start) / duration, duration)
-            mujoco.mj_step(m, d, nstep=nsteps)
+            _step(m, d, nsteps)
             self._forwarded = False
         elif self._per_stage:
             self._u, self._t0, self._stage_clipped = u, d.time, False
             mujoco.set_mjcb_control(self._stage_torque)
             try:
-                mujoco.mj_step(m, d, nstep=nsteps)
+                _step(m, d, nsteps)
             finally:
                 mujoco.set_mjcb_control(None)  # the callback is global: other models must not see it
             self._forwarded = False
@@ -224,5 +240,8 @@ class MujocoPlant:
             return
         new = np.flatnonzero(counts > self._warnings)
         self._warnings = counts.copy()
-        names = ", ".join(mujoco.mjtWarning(int(i)).name for i in new)
-        raise PlantInstability(f"MuJoCo warning at t = {self.data.time:.3f} s: {names}")
+        names = [mujoco.mjtWarning(int(i)).name for i in new]
+        what = " and ".join(WARNINGS.get(n, n) for n in names)
+        raise PlantInstability(f"the MuJoCo simulation diverged at t = {self.data.time:.3f} s ({what} became NaN or "
+                               f"huge: {', '.join(names)}): give a smaller physics step than {self.dt:g} s "
+                               "(physics_dt, --dt, or the MJCF's timestep), or gentler rates and torques")

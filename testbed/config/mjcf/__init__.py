@@ -1,6 +1,7 @@
 """MJCF, the spacecraft's MuJoCo model, in one place: read a user's file and check it
 (:mod:`~testbed.config.mjcf.read`), or build one from a configuration
-(:mod:`~testbed.config.mjcf.build`). Nothing here writes a file: ``testbed export-model``
+(:mod:`~testbed.config.mjcf.build`); what MuJoCo is handed and what it says
+(:mod:`~testbed.config.mjcf.source`). Nothing here writes a file: ``testbed export-model``
 writes :func:`model_xml` (:func:`testbed.api.recordings.export_model`).
 
 Importing this package imports MuJoCo; :mod:`testbed.config` imports it only where a

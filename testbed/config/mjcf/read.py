@@ -48,6 +48,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from testbed.config.mjcf.source import check_options, check_source, mujoco_message
 from testbed.config.spacecraft import SpacecraftConfig
 from testbed.geometry import check_wheel_set, rows_from_axes, triangle_problem
 
@@ -78,22 +79,20 @@ class WheelLayout:
     torque_per_ctrl: np.ndarray
 
 
-def _one_line(text: str) -> str:
-    return " ".join(str(text).split())
-
-
 def compile_mjcf(path: str | Path) -> mujoco.MjModel:
     """Compile the MJCF at ``path``, with the exact bus inertia when the file carries one.
 
-    Raises :class:`MjcfError` with MuJoCo's message on one line when it does not compile.
+    Raises :class:`MjcfError` where the file or an include is not a regular file or too large,
+    with MuJoCo's message in the user's words when it does not compile, and where its time
+    step or integrator cannot be used (:mod:`testbed.config.mjcf.source`).
     """
     path = Path(path)
-    if not path.is_file():
-        raise MjcfError(f"MJCF file {str(path)!r} does not exist")
+    check_source(path, MjcfError)
     try:
         model = mujoco.MjModel.from_xml_path(str(path))
     except ValueError as e:
-        raise MjcfError(f"{path}: MuJoCo cannot compile it: {_one_line(e)}") from None
+        raise MjcfError(f"{path}: MuJoCo cannot compile it: {mujoco_message(e)}") from None
+    check_options(model, path, MjcfError)
     apply_exact_bus_inertia(model, wheel_layout(model, path).bus, path)
     return model
 
