@@ -25,7 +25,7 @@ import warnings
 from testbed.cli_parser import build_parser
 from testbed.outputs import guard_stdout, os_error_line, replacing, strict_json
 from testbed.signals import (hold_interrupts, install_interrupt_handlers, interrupts_held, pause_point,
-                             raise_if_interrupted, restore_handlers, signal_received)
+                             raise_if_interrupted, restore_handlers, signal_expected, signal_received)
 
 @contextlib.contextmanager
 def _progress(label: str, quiet: bool, unit: str = "step"):
@@ -162,14 +162,16 @@ def _cmd_view(args: argparse.Namespace) -> int:
     if args.web:
         check_ports_free(args.bind, {"--port": args.port, "--grpc-port": args.grpc_port})
         print(f"serving the web viewer at {url} (Ctrl-C stops it)", flush=True)
-    return run_viewer(argv)
+    code = run_viewer(argv)
+    signal_expected()  # Ctrl-C is how the viewer ends: its exit code is the viewer's
+    return code
 
 
 def _cmd_info(args: argparse.Namespace) -> int:
     from testbed.inputs import regular_file
     from testbed.recording import describe, read_recording
 
-    print(describe(read_recording(regular_file(args.path, "recording"))))
+    print(describe(read_recording(regular_file(args.path, "recording", missing_ok=True))))
     return 0
 
 

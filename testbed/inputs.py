@@ -38,9 +38,10 @@ def path_kind(path) -> str | None:
     return f"a symlink to {os.path.realpath(path)}, {kind}" if path.is_symlink() else kind
 
 
-def regular_file(path, what: str) -> Path:
+def regular_file(path, what: str, missing_ok: bool = False) -> Path:
     """``path`` if it is a regular file (a symlink to one included); ``what`` ("scenario file",
-    "MJCF file", "recording") names it in the error.
+    "MJCF file", "recording") names it in the error. ``missing_ok``: nothing there is left to
+    the reader to say (in its own words).
 
     Raises
     ------
@@ -51,6 +52,8 @@ def regular_file(path, what: str) -> Path:
     """
     path = Path(path)
     kind = path_kind(path)
+    if kind == "missing" and missing_ok:
+        return path
     if kind == "missing":
         raise FileNotFoundError(f"{what} {str(path)!r} does not exist")
     if kind is not None:

@@ -13,6 +13,7 @@ KeyboardInterrupt into another error (an ImportError, Dask's AssertionError).
 from __future__ import annotations
 
 import contextlib
+import importlib.machinery
 import os
 import signal
 import sys
@@ -25,12 +26,14 @@ _pending: int | None = None  # a signal that arrived while held
 _received: int | None = None  # the last signal that arrived, held or not
 
 
-REDELIVER_S = 0.05  # a signal that arrives during an import is delivered again after this long
+REDELIVER_S = 0.05  # a signal that arrives while an extension module loads is delivered again after this long
 
 
-def _importing(frame) -> bool:
+def _in_extension_init(frame) -> bool:
+    """Whether ``frame`` runs inside the initialisation of a compiled extension module (NumPy's,
+    MuJoCo's): its loader is an ExtensionFileLoader somewhere up the stack."""
     while frame is not None:
-        if frame.f_code.co_filename.startswith("<frozen importlib"):
+        if isinstance(frame.f_locals.get("self"), importlib.machinery.ExtensionFileLoader):
             return True
         frame = frame.f_back
     return False
@@ -42,9 +45,10 @@ def _on_signal(signum, frame) -> None:
     if _held:
         _pending = signum
         return
-    if _importing(frame):
-        # A KeyboardInterrupt inside an import breaks the module ("ImportError: initialization
-        # failed"), or lands in an extension's own code; the signal comes again once it is done.
+    if _in_extension_init(frame):
+        # A KeyboardInterrupt there breaks the module ("ImportError: initialization failed") or
+        # lands in the extension's own Python calls (and the interpreter then exits by SIGINT
+        # whatever the command returns); the signal comes again once the extension is loaded.
         # To the main thread, so that a blocking call there (a sleep, a wait) is woken.
         threading.Timer(REDELIVER_S, signal.pthread_kill, (threading.main_thread().ident, signum)).start()
         return
@@ -75,6 +79,13 @@ def restore_handlers(previous: dict) -> None:
 def signal_received() -> bool:
     """Whether SIGINT, SIGTERM or SIGHUP arrived since :func:`install_interrupt_handlers`."""
     return _received is not None
+
+
+def signal_expected() -> None:
+    """Forget the signals received so far: they ended the command as it meant to end (the
+    viewer runs until Ctrl-C)."""
+    global _received
+    _received = None
 
 
 def hold_interrupts() -> None:

@@ -38,8 +38,8 @@ def identifiability_sources(sources: list[str], *, mjcf: str | None = None, dura
     """Each source read or checked, all before the first run starts: a run recording (``*.rrd``)
     read, a scenario (name or ``*.toml``, with the overrides of :func:`~testbed.api.runs.load_scenario`)
     loaded and its parts built. ValueError names the source."""
-    loaded = [read_recording(regular_file(s, "recording")) if s.endswith(".rrd") else load_scenario(s, mjcf=mjcf, duration=duration, seed=seed,
-                                                                        plant=plant) for s in sources]
+    loaded = [read_recording(regular_file(s, "recording", missing_ok=True)) if s.endswith(".rrd")
+              else load_scenario(s, mjcf=mjcf, duration=duration, seed=seed, plant=plant) for s in sources]
     return [ScenarioSource(s, check_scenario(s, ref)) if isinstance(s, Scenario) else s
             for ref, s in zip(sources, loaded)]
 

@@ -21,7 +21,7 @@ def compare(paths: list[str | Path], out: str | Path | None = None, force: bool 
     from testbed.recording import compare_name, shell_command, write_compare_recording
 
     for path in paths:
-        regular_file(path, "recording")
+        regular_file(path, "recording", missing_ok=True)
     out = check_output_path(out or Path(paths[0]).parent / f"compare_{compare_name(paths)}.rrd")
     check_not_input(out, paths)  # not even with force: it would replace a run's recording
     refuse_existing([out], force)
@@ -37,7 +37,7 @@ def figures(paths: list[str | Path], out: str | Path = "figures", fmt: str = "pn
     from testbed.recording import read_recording
 
     out = check_output_dir(out)
-    built = build_figures([read_recording(regular_file(p, "recording")) for p in paths])
+    built = build_figures([read_recording(regular_file(p, "recording", missing_ok=True)) for p in paths])
     refuse_existing([out / f"{stem}.{fmt}" for stem in built], force)
     with interrupts_held(), replacing(force):  # the folder's files claimed together
         return save_figures(built, out, fmt)

@@ -66,7 +66,7 @@ def export_run(recording, fmt: str = "parquet", out=None, *, force: bool = False
     if fmt not in ("parquet", "csv"):
         raise ValueError(f"--format must be parquet or csv, got {fmt!r}")
     recording = Path(recording)
-    rec = read_recording(regular_file(recording, "recording"))
+    rec = read_recording(regular_file(recording, "recording", missing_ok=True))
     if rec.kind != "run" or "sensors/nu" not in rec.scalars or "scenario" not in rec.properties:
         raise ValueError(f"{recording} holds no sensor telemetry (not a run recording of this testbed version); "
                          "record the run again with `testbed run`")

@@ -123,7 +123,7 @@ def test_compare_never_replaces_an_input(tmp_path, capsys):
 
 def test_identifiability_checks_every_source_before_the_first_run(tmp_path, capsys, traps):
     assert "unknown scenario 'nope'" in refused(capsys, "identifiability", "paper-case3", "nope")
-    assert "x.rrd' does not exist" in refused(capsys, "identifiability", "paper-case3", tmp_path / "x.rrd")
+    assert "no such recording file" in refused(capsys, "identifiability", "paper-case3", tmp_path / "x.rrd")
 
 
 def test_overrides_name_the_flag(capsys, traps):

@@ -3,6 +3,7 @@ failures give one line that says what to change."""
 
 import errno
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -15,13 +16,13 @@ from testbed.outputs import os_error_line
 
 ROOT = Path(__file__).resolve().parents[2]
 
-KINDS = {  # kind -> (make it at path, words the message must hold)
-    "fifo": (os.mkfifo, "is a FIFO (named pipe)"),
+KINDS = {  # kind -> (make it at path, words the message must hold, a regular expression)
+    "fifo": (os.mkfifo, r"is a FIFO \(named pipe\)"),
     "directory": (os.mkdir, "is a directory"),
     "symlink to a device": (lambda p: os.symlink("/dev/zero", p), "is a symlink to /dev/zero, a character device"),
     "symlink loop": (lambda p: os.symlink(p, p), "is a symlink loop"),
     "broken symlink": (lambda p: os.symlink(str(p) + ".gone", p), "is a broken symlink to"),
-    "missing": (lambda p: None, "does not exist"),
+    "missing": (lambda p: None, "does not exist|no such recording file"),
 }
 COMMANDS = {  # input -> argv with the path, the suffix it takes
     "scenario file": (lambda p: ["validate", p], ".toml"),
@@ -41,7 +42,7 @@ def test_an_input_that_is_not_a_regular_file_is_named_for_what_it_is(tmp_path_fa
     make(path)
     code = main([str(a) for a in argv(str(path))])
     lines = capsys.readouterr().err.strip().splitlines()
-    assert code == 2 and len(lines) == 1 and str(path) in lines[0] and words in lines[0], lines
+    assert code == 2 and len(lines) == 1 and str(path) in lines[0] and re.search(words, lines[0]), lines
 
 
 def test_a_dotfile_output_name_is_told_it_has_no_name(tmp_path, capsys):

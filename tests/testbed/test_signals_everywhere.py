@@ -1,13 +1,11 @@
-"""Signals from the first instruction to the last: a signal during an import is delivered once
-the import is done (the module whole, no ImportError); any error after a signal exits 130;
-SIGHUP stops a command as SIGTERM does."""
+"""Signals from the first instruction to the last: a signal during the imports exits 130 (one
+that arrives while an extension module loads is delivered once it is loaded: no ImportError,
+no exit by SIGINT); any error after a signal exits 130; SIGHUP stops a command as SIGTERM does."""
 
-import importlib
 import os
 import signal
 import subprocess
 import sys
-import textwrap
 import time
 from pathlib import Path
 
@@ -17,37 +15,24 @@ from hypothesis import given, settings, strategies as st
 import testbed.cli
 from testbed.cli import main
 from testbed.recording import read_recording
-from testbed.signals import INTERRUPT_SIGNALS, PAUSE_ENV, install_interrupt_handlers, interrupts_held, restore_handlers
+from testbed.signals import INTERRUPT_SIGNALS, PAUSE_ENV, interrupts_held
 
 ROOT = Path(__file__).resolve().parents[2]
 
 
-@settings(max_examples=12, deadline=None)
-@given(sig=st.sampled_from(INTERRUPT_SIGNALS), before_s=st.floats(0, 0.05), after_s=st.floats(0, 0.1))
-def test_a_signal_during_an_import_arrives_after_it_and_the_module_is_whole(tmp_path_factory, sig, before_s,
-                                                                          after_s):
-    folder = tmp_path_factory.mktemp("mod")
-    name = f"signalled_{folder.name}"
-    (folder / f"{name}.py").write_text(textwrap.dedent(f"""
-        import os, signal, time
-        time.sleep({before_s})
-        os.kill(os.getpid(), {int(sig)})
-        time.sleep({after_s})
-        WHOLE = True
-    """))
-    sys.path.insert(0, str(folder))
-    previous = install_interrupt_handlers()
-    try:
-        with pytest.raises(KeyboardInterrupt):
-            try:
-                module = importlib.import_module(name)
-            finally:
-                imported = time.monotonic()
-            time.sleep(1.0)  # the signal must come now, within a second
-        assert module.WHOLE and time.monotonic() - imported < 1.0
-    finally:
-        restore_handlers(previous)
-        sys.path.remove(str(folder))
+@settings(max_examples=4, deadline=None)
+@given(sig=st.sampled_from(INTERRUPT_SIGNALS), delay_s=st.floats(0.2, 1.5))
+def test_a_signal_during_the_imports_exits_130_without_a_traceback(sig, delay_s):
+    """Through the imports of NumPy and MuJoCo (extension modules: the signal waits until one is
+    loaded) and the pure-Python ones (interrupted where they are)."""
+    proc = subprocess.Popen([sys.executable, "-m", "testbed", "validate", "paper-fig18"], cwd=ROOT, text=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    time.sleep(delay_s)
+    sent = time.monotonic()
+    proc.send_signal(sig)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode in (130, 0) and "Traceback" not in err, (proc.returncode, err)  # 0: done before it
+    assert proc.returncode == 0 or time.monotonic() - sent < 5.0  # a loaded machine; 0.1-0.3 s on an idle one
 
 
 def test_an_error_a_library_makes_of_the_interrupt_exits_130(monkeypatch, capsys):

@@ -120,6 +120,6 @@ def test_mujoco_warning_stops_the_plant(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)  # MuJoCo writes MUJOCO_LOG.TXT into the working directory
     plant = MujocoPlant(dataclasses.replace(PAPER))
     plant.data.qvel[3] = 1e30  # far beyond MuJoCo's velocity bound
-    with pytest.raises(PlantInstability, match="MuJoCo warning"):
+    with pytest.raises(PlantInstability, match="MuJoCo simulation diverged at t = .* give a smaller physics step"):
         plant._hold = False
         plant.step([0, 0, 0, 0], 0.01)
