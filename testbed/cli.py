@@ -59,9 +59,15 @@ def _progress(label: str, quiet: bool, unit: str = "step"):
 
 def _cmd_crosscheck(args: argparse.Namespace) -> int:
     from testbed.api import crosscheck
+    from testbed.cli_parser import CROSSCHECK_FULL_S
 
+    duration = args.duration or CROSSCHECK_FULL_S
+    if not args.quiet:  # the bar is drawn on a terminal only: a log or a pipe is told what runs
+        print(f"testbed crosscheck: {'Basilisk, ' if args.engine == 'basilisk' else ''}MuJoCo and the analytic twin, "
+              f"{duration:g} s from rest and from a tumble{', at each step of the sweep' if args.dt_sweep else ''}"
+              f"{'' if args.duration else ' (--quick for a shorter check)'}", file=sys.stderr, flush=True)
     with _progress("crosscheck", args.quiet) as progress:
-        report = crosscheck(args.duration, engine=args.engine, mjcf=args.mjcf, spacecraft=args.spacecraft, dt=args.dt,
+        report = crosscheck(duration, engine=args.engine, mjcf=args.mjcf, spacecraft=args.spacecraft, dt=args.dt,
                             dt_sweep=args.dt_sweep, out=args.out, force=args.force, progress=progress)
     if report.recording is not None:
         print(f"wrote {report.recording}", file=sys.stderr)
@@ -177,8 +183,12 @@ def _cmd_info(args: argparse.Namespace) -> int:
 
 def _cmd_compare(args: argparse.Namespace) -> int:
     from testbed.api import compare
+    from testbed.recording import read_recording
+    from testbed.recording.read import compared_lines
 
-    print(f"wrote {compare(args.paths, args.out, args.force)}")
+    path = compare(args.paths, args.out, args.force)
+    print(f"wrote {path}")
+    print("\n".join(compared_lines(read_recording(path).summary)))
     return 0
 
 
@@ -263,7 +273,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
     if args.quick:  # a smoke run of every measurement, minutes shorter; not for quoting
         out = benchmark(duration=200.0, crosscheck_duration=50.0, scaling_durations=(50.0, 100.0, 200.0),
-                        planner_duration=30.0)
+                        planner_duration=30.0, identify_rows=10**4)
     else:
         out = benchmark(repeat=args.repeat)
     print(strict_json(out, indent=2) if args.json else format_table(out))

@@ -36,8 +36,9 @@ def figures(paths: list[str | Path], out: str | Path = "figures", fmt: str = "pn
     from testbed.analysis.figures import build_figures, save_figures
     from testbed.recording import read_recording
 
+    recordings = [read_recording(regular_file(p, "recording", missing_ok=True)) for p in paths]  # before the folder
     out = check_output_dir(out)
-    built = build_figures([read_recording(regular_file(p, "recording", missing_ok=True)) for p in paths])
+    built = build_figures(recordings)
     refuse_existing([out / f"{stem}.{fmt}" for stem in built], force)
     with interrupts_held(), replacing(force):  # the folder's files claimed together
         return save_figures(built, out, fmt)
