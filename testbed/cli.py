@@ -62,13 +62,27 @@ def _cmd_crosscheck(args: argparse.Namespace) -> int:
     from testbed.cli_parser import CROSSCHECK_FULL_S
 
     duration = args.duration or CROSSCHECK_FULL_S
-    if not args.quiet:  # the bar is drawn on a terminal only: a log or a pipe is told what runs
-        print(f"testbed crosscheck: {'Basilisk, ' if args.engine == 'basilisk' else ''}MuJoCo and the analytic twin, "
-              f"{duration:g} s from rest and from a tumble{', at each step of the sweep' if args.dt_sweep else ''}"
-              f"{'' if args.duration else ' (--quick for a shorter check)'}", file=sys.stderr, flush=True)
+    announced = args.quiet
+
+    def announce() -> None:
+        """The bar is drawn on a terminal only: a log or a pipe is told what runs, once its inputs are
+        checked (a refusal stays the one line on stderr)."""
+        nonlocal announced
+        if not announced:
+            announced = True
+            print(f"testbed crosscheck: {'Basilisk, ' if args.engine == 'basilisk' else ''}MuJoCo and the analytic "
+                  f"twin, {duration:g} s from rest and from a tumble"
+                  f"{', at each step of the sweep' if args.dt_sweep else ''}"
+                  f"{'' if args.duration else ' (--quick for a shorter check)'}", file=sys.stderr, flush=True)
+
     with _progress("crosscheck", args.quiet) as progress:
+        def announced_progress(done: int, total: int) -> None:
+            announce()
+            progress(done, total)
+
         report = crosscheck(duration, engine=args.engine, mjcf=args.mjcf, spacecraft=args.spacecraft, dt=args.dt,
-                            dt_sweep=args.dt_sweep, out=args.out, force=args.force, progress=progress)
+                            dt_sweep=args.dt_sweep, out=args.out, force=args.force, progress=announced_progress)
+    announce()  # the sweep and Basilisk report no progress
     if report.recording is not None:
         print(f"wrote {report.recording}", file=sys.stderr)
     print(report.json() if args.json else report.text)
