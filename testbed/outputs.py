@@ -48,13 +48,14 @@ class OutputExistsError(ValueError):
     """An output name is taken (by an earlier command, or by a concurrent one that won it)."""
 
 
-_REPLACE = contextvars.ContextVar("replace_existing_outputs", default=False)
+# Outside a command (library calls) a write replaces, as os.replace does; a command claims.
+_REPLACE = contextvars.ContextVar("replace_existing_outputs", default=True)
 
 
 @contextlib.contextmanager
 def replacing(force: bool):
-    """Inside the block, :class:`AtomicFiles` replaces existing outputs (``force``, a command's
-    ``--force``) or refuses them (the default)."""
+    """Inside the block, :class:`AtomicFiles` replaces existing outputs (``force``: a command's
+    ``--force``) or claims the names exclusively (the command line sets this for each command)."""
     token = _REPLACE.set(bool(force))
     try:
         yield
@@ -384,14 +385,12 @@ def guard_stdout() -> None:
 
 _HINTS = {
     errno.EACCES: "check its permissions, or write elsewhere", errno.EPERM: "check its permissions, or write elsewhere",
-    errno.EROFS: "it is on a read-only file system: write elsewhere",
+    errno.EROFS: "it is on a read-only file system: write elsewhere", errno.ENOENT: "check the path",
     errno.ENOSPC: "free space on its disk, or write elsewhere", errno.EDQUOT: "your disk quota is full: free space",
     errno.EFBIG: "the file-size limit (ulimit -f) is reached: raise it, or write elsewhere",
     errno.ENAMETOOLONG: "give a shorter name", errno.EISDIR: "it is a directory: give a file name",
     errno.ENOTDIR: "a folder on its path is a file: give another path", errno.ELOOP: "it is a symlink loop: fix the link",
-    errno.EEXIST: "it exists: move it away, or give another path", errno.ENOENT: "check the path",
-    errno.EMFILE: "too many open files: raise the limit (ulimit -n)",
-}
+    errno.EEXIST: "it exists: move it away, or give another path", errno.EMFILE: "too many open files: ulimit -n"}
 
 
 def os_error_line(e: OSError) -> str:

@@ -46,7 +46,7 @@ def test_exactly_one_of_n_concurrent_writers_claims_a_new_group(tmp_path_factory
 
     def writer(i):
         def write():
-            with AtomicFiles() as files:
+            with AtomicFiles(replace=False) as files:  # as a command without --force
                 for path in names:
                     files.stage(path, bytes([i]) * size + path.name.encode())
                 files.commit()
@@ -67,7 +67,7 @@ def test_a_group_is_claimed_all_or_none_and_the_taken_file_is_kept(tmp_path_fact
     names = [folder / f"f{j}.png" for j in range(group)]
     k = taken.draw(st.integers(0, group - 1))
     names[k].write_bytes(b"someone else's")
-    with pytest.raises(OutputExistsError, match=f"{names[k].name} exists"):
+    with pytest.raises(OutputExistsError, match=f"{names[k].name} exists"), replacing(False):
         with AtomicFiles() as files:
             for path in names:
                 files.stage(path, b"mine")
