@@ -18,7 +18,7 @@ LAYERS = [
     {"testbed.geometry", "testbed.inputs", "testbed.outputs", "testbed.signals", "testbed.telemetry"},
     {"testbed.config"},
     {"testbed.physics"},
-    {"testbed.planning"},
+    {"testbed.planning", "testbed.control"},
     {"testbed.run"},
     {"testbed.recording"},
     {"testbed.analysis"},

@@ -40,6 +40,8 @@ class RunSummary:
     max_drive_accel_err : largest |achieved - commanded| mean wheel acceleration of a command [rad/s^2]
     clipped_commands : commands the drive clipped (torque or speed limit)
     planner_fallbacks, covariance_repairs, dropouts, excitation_limited : faults handled (counts)
+    control : the attitude controller's section (testbed.run.control_summary: pointing, and the
+        payoff of the calibration; None without a controller)
     wall_s : wall-clock time of the run [s]
     """
 
@@ -73,6 +75,7 @@ class RunSummary:
     excitation_limited: int
     theta_hat: list
     theta_true: list
+    control: dict | None
     wall_s: float
 
     def to_dict(self) -> dict:
@@ -101,7 +104,10 @@ class RunSeries:
     excitation; rho (.,) the planner's excitation weight (NaN for a planner without one);
     drive_error (.,) [rad/s^2] |achieved - commanded| mean wheel acceleration;
     planner_fallback (.,) flags; nu_dot_cmd (., n) [rad/s^2] the commanded relative wheel
-    accelerations ``D - Gamma n`` (eq. 5).
+    accelerations ``D - Gamma n`` (eq. 5, D the controller's command where one flies);
+    control_torque_B (., 3) [N m] the torque the controller wanted on the bus (NaN without one).
+    Per sample also pointing_error (.,) [rad], of the true attitude against the controller's
+    reference (NaN without one).
 
     theta_true (3n,): the truth's axes, as the engine has them.
     """
@@ -125,6 +131,8 @@ class RunSeries:
     drive_error: np.ndarray
     planner_fallback: np.ndarray
     nu_dot_cmd: np.ndarray
+    pointing_error: np.ndarray
+    control_torque_B: np.ndarray
     theta_true: np.ndarray
     theta_error: np.ndarray
     axis_error_deg: np.ndarray
@@ -132,7 +140,7 @@ class RunSeries:
     gram_eig: np.ndarray
     info_min_eig: np.ndarray
 
-    PER_COMMAND = ("n", "rho", "drive_error", "planner_fallback", "nu_dot_cmd")
+    PER_COMMAND = ("n", "rho", "drive_error", "planner_fallback", "nu_dot_cmd", "control_torque_B")
 
     def to_dict(self) -> dict[str, np.ndarray]:
         return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
@@ -164,6 +172,8 @@ class SeriesBuffer:
     drive_error: np.ndarray
     planner_fallback: np.ndarray
     nu_dot_cmd: np.ndarray
+    pointing_error: np.ndarray
+    control_torque_B: np.ndarray
     P_diag: np.ndarray | None = None
 
     @classmethod
@@ -176,7 +186,8 @@ class SeriesBuffer:
                    nu_meas=np.full((N + 1, n_wheels), np.nan), q_meas_BN=np.full((N + 1, 4), np.nan),
                    sample_lost=np.zeros(N + 1, dtype=bool), n=np.zeros((N, n_wheels)), rho=np.full(N, np.nan),
                    drive_error=np.zeros(N), planner_fallback=np.zeros(N, dtype=bool),
-                   nu_dot_cmd=np.zeros((N, n_wheels)))
+                   nu_dot_cmd=np.zeros((N, n_wheels)), pointing_error=np.full(N + 1, np.nan),
+                   control_torque_B=np.full((N, 3), np.nan))
 
     def record_covariance(self, k: int, P: np.ndarray) -> None:
         """The diagonal of P (dim P, dim P) at sample ``k``."""
@@ -219,4 +230,12 @@ def summary_lines(s: dict) -> list[str]:
         lines.append(f"  final trace P, max 1-sigma    {s['trace_P']:.3g}, {s['max_sigma']:.3g}")
     if s.get("theta_nees") is not None:
         lines.append(f"  final NEES of theta           {s['theta_nees']:.3g} ({len(s['theta_hat'])} parameters)")
+    c = s.get("control")
+    if c:
+        lines.append(f"  pointing RMS, peak [arcsec]   {c['pointing_rms_arcsec']:.4g}, {c['pointing_peak_arcsec']:.4g}")
+        for name in ("initial", "final", "true"):
+            if f"payoff_{name}_allocation_error_rms" in c:
+                lines.append(f"  payoff, {name + ' axes:':14s}allocation error RMS "
+                             f"{100 * c[f'payoff_{name}_allocation_error_rms']:.3g} %, slew pointing RMS "
+                             f"{c[f'payoff_{name}_slew_pointing_rms_arcsec']:.4g} arcsec")
     return lines
