@@ -131,7 +131,11 @@ def _numeric(kind) -> bool:
     return pa.types.is_floating(kind) or pa.types.is_integer(kind) or pa.types.is_null(kind)
 
 
-_TYPES = {"str": _text, "int": pa.types.is_integer, "float": _numeric, "list": _numeric}
+def _scalar(kind) -> bool:
+    return _numeric(kind) or _text(kind) or pa.types.is_boolean(kind)
+
+
+_TYPES = {"str": _text, "int": pa.types.is_integer, "float": _numeric, "list": _numeric, "dict": _scalar}
 #: RunSummary fields as summary columns: name -> (type test, None allowed), as :func:`_record` writes them
 SUMMARY_FIELDS = {f.name: (_TYPES[f.type.split("|")[0].strip()], "None" in f.type)
                   for f in dataclasses.fields(RunSummary) if f.name not in ("scenario", "seed", "status", "wall_s")}
@@ -155,8 +159,9 @@ def _summary_problem(table: pa.Table, spec: RunSpec) -> str | None:
     missing = [c for c in expected if c not in row]
     seen = set()
     for name in table.column_names:
-        field, _, index = name.rpartition("_")
-        field = field if index.isdigit() and field in SUMMARY_FIELDS else name
+        # A list is flattened to name_1..name_n, a section (dict) to name_key: the longest field it extends.
+        field = name if name in SUMMARY_FIELDS else max((f for f in SUMMARY_FIELDS if name.startswith(f + "_")),
+                                                        key=len, default=name)
         test, optional = (expected[name], False) if name in expected else SUMMARY_FIELDS.get(field, (None, False))
         kind = table.schema.field(name).type
         if test is None:
