@@ -81,7 +81,8 @@ def _cmd_crosscheck(args: argparse.Namespace) -> int:
             progress(done, total)
 
         report = crosscheck(duration, engine=args.engine, mjcf=args.mjcf, spacecraft=args.spacecraft, dt=args.dt,
-                            dt_sweep=args.dt_sweep, out=args.out, force=args.force, progress=announced_progress)
+                            dt_sweep=args.dt_sweep, out=args.out, force=args.force, progress=announced_progress,
+                            environment=args.environment)
     announce()  # the sweep and Basilisk report no progress
     if report.recording is not None:
         print(f"wrote {report.recording}", file=sys.stderr)

@@ -203,6 +203,9 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--spacecraft", metavar="PRESET|SCENARIO", help="a spacecraft preset (paper, realizable) or the "
                    "spacecraft of a scenario (name or FILE.toml) (default: paper; realizable for --engine basilisk)")
     step = c.add_mutually_exclusive_group()
+    c.add_argument("--environment", metavar="SCENARIO", help="the orbit and environment torques of a scenario (name "
+                   "or FILE.toml with [orbit]/[environment]) in every engine; the momentum balance is checked "
+                   "(default: the vacuum)")
     step.add_argument("--dt", type=_positive_seconds, default=None, metavar="S",
                       help="physics step [s] (default: the model's own, 0.01 for a preset)")
     step.add_argument("--dt-sweep", action="store_true", help="run at each physics step 0.005 .. 0.1 s: errors, observed "

@@ -5,8 +5,8 @@
 acts, so H_N stays what it was at t = 0. That assumption is the one place where the truth
 reaches the flight side, and it is this part's whole job: :meth:`MomentumModel.start` is
 told the truth's H_N at t = 0, and the loop asks :meth:`MomentumModel.at` at every sample.
-A model that propagates H_N(t) with a modelled external torque replaces it without touching
-the loop. An estimator that estimates H_N itself (``estimates_momentum``) is told nothing
+In orbit :class:`PropagatedMomentumModel` replaces it without touching the loop: H_N(t) moved
+by the modelled gravity gradient from the measured attitudes (estimators.gravity_gradient). An estimator that estimates H_N itself (``estimates_momentum``) is told nothing
 (:class:`UnknownMomentum`: H_N = 0, so ``y = -J omega``).
 """
 
@@ -15,6 +15,8 @@ from __future__ import annotations
 from typing import Protocol
 
 import numpy as np
+
+from estimators.gravity_gradient import CircularOrbit, PropagatedMomentum
 
 
 class MomentumModel(Protocol):
@@ -60,3 +62,32 @@ class UnknownMomentum:
 
     def at(self, t: float, C_BN: np.ndarray) -> np.ndarray:
         return self._H_N
+
+
+class PropagatedMomentumModel:
+    """H_N known at t = 0 and moved by the modelled gravity gradient of ``orbit`` (None: none, H_N
+    stays H_N(0)) with the flight software's ``J_B``, from the measured attitude of every sample
+    (:class:`estimators.gravity_gradient.PropagatedMomentum`, trapezoid rule between samples).
+
+    ``H_N_`` (3,) [N m s] is the model's momentum at the last sample; what the model leaves out (a
+    residual torque) is the estimator's (:mod:`estimators.residual_torque_ekf`).
+    """
+
+    name = "propagated"
+
+    def __init__(self, orbit: CircularOrbit | None, J_B: np.ndarray) -> None:
+        self.orbit, self.J_B = orbit, np.asarray(J_B, dtype=float)
+        self._model: PropagatedMomentum | None = None
+
+    def start(self, H_N0: np.ndarray) -> None:
+        self._model = PropagatedMomentum(H_N0, self.orbit, self.J_B)
+
+    @property
+    def H_N_(self) -> np.ndarray:
+        return self._model.H_N_.copy()
+
+    def at(self, t: float, C_BN: np.ndarray) -> np.ndarray:
+        """H_N at ``t``; a time already propagated to is answered as it was."""
+        if self._model.t_ is not None and t == self._model.t_:
+            return self._model.H_N_.copy()
+        return self._model.advance(t, C_BN)

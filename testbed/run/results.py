@@ -43,6 +43,14 @@ class RunSummary:
     control : the attitude controller's section (testbed.run.control_summary: pointing, and the
         payoff of the calibration; None without a controller)
     wall_s : wall-clock time of the run [s]
+
+    In orbit (None in the vacuum; testbed.run.inorbit): max_environment_torque [N m], the largest
+    external torque on the truth; momentum_prediction_error_norm [N m s], final |H_N predicted by
+    the filter - H_N|; residual_torque_hat (3,) [N m] the estimated residual torque (in the filter's
+    frame, [estimator] residual_frame) and
+    residual_torque_error_norm [N m] its final error; parameters_nees, the final NEES over every
+    estimated parameter (theta and the residual torque), chi-square with parameters_nees_dof
+    degrees of freedom (the last four only with residual-torque states).
     """
 
     scenario: str
@@ -77,6 +85,12 @@ class RunSummary:
     theta_true: list
     control: dict | None
     wall_s: float
+    max_environment_torque: float | None = None
+    momentum_prediction_error_norm: float | None = None
+    residual_torque_hat: list | None = None
+    residual_torque_error_norm: float | None = None
+    parameters_nees: float | None = None
+    parameters_nees_dof: int | None = None
 
     def to_dict(self) -> dict:
         """The ``testbed run --json`` object, keys in field order."""
@@ -110,6 +124,13 @@ class RunSeries:
     reference (NaN without one).
 
     theta_true (3n,): the truth's axes, as the engine has them.
+
+    In orbit (None in the vacuum; testbed.run.inorbit), per sample (., 3): environment_torque_B
+    [N m] the external torque on the truth; H_N_true, H_N_predicted [N m s] the true total
+    momentum and the filter's; residual_torque_true, residual_torque_hat,
+    residual_torque_sigma [N m] the true residual torque, its estimate and 1-sigma in the
+    filter's frame (NaN
+    without residual-torque states).
     """
 
     t: np.ndarray
@@ -139,11 +160,18 @@ class RunSeries:
     h_error: np.ndarray
     gram_eig: np.ndarray
     info_min_eig: np.ndarray
+    environment_torque_B: np.ndarray | None = None
+    H_N_true: np.ndarray | None = None
+    H_N_predicted: np.ndarray | None = None
+    residual_torque_true: np.ndarray | None = None
+    residual_torque_hat: np.ndarray | None = None
+    residual_torque_sigma: np.ndarray | None = None
 
     PER_COMMAND = ("n", "rho", "drive_error", "planner_fallback", "nu_dot_cmd", "control_torque_B")
 
     def to_dict(self) -> dict[str, np.ndarray]:
-        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        """The series the run has (the in-orbit ones only in orbit)."""
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if getattr(self, f.name) is not None}
 
 
 @dataclass
