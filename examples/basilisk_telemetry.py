@@ -142,7 +142,7 @@ def write(out: Path, duration_s: int, seed: int) -> tuple[Path, Path]:
     write_log(buffer, "parquet", header, Layout(has_attitude=True, has_commands=False, has_lost=True), [rows])
     log, truth = out / "basilisk_pyramid.parquet", out / "basilisk_pyramid.truth.toml"
     out.mkdir(parents=True, exist_ok=True)
-    with AtomicFiles() as files:
+    with AtomicFiles(replace=True) as files:  # regenerates the shipped files on purpose
         files.stage(log, buffer.getvalue())
         files.stage(truth, Truth(G_B.T.ravel(), np.zeros(3)).to_text(source=header.source).encode())
         files.commit()

@@ -2,14 +2,15 @@
 
 Errors print one line on stderr and exit 2 (bad usage or input, refused before any
 simulation) or 1 (failure at run time); ``--debug`` shows the traceback instead. An
-existing output file is never overwritten unless ``--force`` is given. SIGINT and SIGTERM
-exit 130 and never leave a broken output file (:mod:`testbed.outputs`). Progress bars (tqdm)
+existing output file is never overwritten unless ``--force`` is given. SIGINT, SIGTERM and
+SIGHUP exit 130 and never leave a broken output file (:mod:`testbed.signals`,
+:mod:`testbed.outputs`). Progress bars (tqdm)
 go to stderr when it is a terminal, and not with ``--quiet``.
 
 Each subcommand parses, calls the workflow layer (:mod:`testbed.api`) and prints its outcome;
-exit codes, help text and examples are here. Only the standard library and
-:mod:`testbed.outputs` are imported before the command runs, so that a signal during the
-imports is handled like any other.
+exit codes, help text and examples are here. Only the standard library,
+:mod:`testbed.signals` and :mod:`testbed.outputs` are imported before the command runs, so
+that a signal during the imports is handled like any other.
 """
 
 from __future__ import annotations
@@ -22,13 +23,14 @@ import sys
 import warnings
 
 from testbed.cli_parser import build_parser
-from testbed.outputs import (install_interrupt_handlers, interrupts_held, pause_point, raise_if_interrupted,
-                             restore_handlers, strict_json)
+from testbed.outputs import guard_stdout, os_error_line, replacing, strict_json
+from testbed.signals import (hold_interrupts, install_interrupt_handlers, interrupts_held, pause_point,
+                             raise_if_interrupted, restore_handlers, signal_expected, signal_received)
 
 @contextlib.contextmanager
 def _progress(label: str, quiet: bool, unit: str = "step"):
     """A ``progress(done, total)`` callback: where a held SIGINT/SIGTERM stops a loop between
-    steps (:func:`testbed.outputs.raise_if_interrupted`; the pause point ``loop`` after the first
+    steps (:func:`testbed.signals.raise_if_interrupted`; the pause point ``loop`` after the first
     step, for the tests), drawing a tqdm bar on stderr when it is a terminal (a log file or a
     pipe stays clean) and not with ``--quiet``."""
     bar, paused = None, False
@@ -60,14 +62,28 @@ def _cmd_crosscheck(args: argparse.Namespace) -> int:
     from testbed.cli_parser import CROSSCHECK_FULL_S
 
     duration = args.duration or CROSSCHECK_FULL_S
-    if not args.quiet:  # the bar is drawn on a terminal only: a log or a pipe is told what runs
-        print(f"testbed crosscheck: {'Basilisk, ' if args.engine == 'basilisk' else ''}MuJoCo and the analytic twin, "
-              f"{duration:g} s from rest and from a tumble{', at each step of the sweep' if args.dt_sweep else ''}"
-              f"{'' if args.duration else ' (--quick for a shorter check)'}", file=sys.stderr, flush=True)
+    announced = args.quiet
+
+    def announce() -> None:
+        """The bar is drawn on a terminal only: a log or a pipe is told what runs, once its inputs are
+        checked (a refusal stays the one line on stderr)."""
+        nonlocal announced
+        if not announced:
+            announced = True
+            print(f"testbed crosscheck: {'Basilisk, ' if args.engine == 'basilisk' else ''}MuJoCo and the analytic "
+                  f"twin, {duration:g} s from rest and from a tumble"
+                  f"{', at each step of the sweep' if args.dt_sweep else ''}"
+                  f"{'' if args.duration else ' (--quick for a shorter check)'}", file=sys.stderr, flush=True)
+
     with _progress("crosscheck", args.quiet) as progress:
+        def announced_progress(done: int, total: int) -> None:
+            announce()
+            progress(done, total)
+
         report = crosscheck(duration, engine=args.engine, mjcf=args.mjcf, spacecraft=args.spacecraft, dt=args.dt,
-                            dt_sweep=args.dt_sweep, out=args.out, force=args.force, progress=progress,
+                            dt_sweep=args.dt_sweep, out=args.out, force=args.force, progress=announced_progress,
                             environment=args.environment)
+    announce()  # the sweep and Basilisk report no progress
     if report.recording is not None:
         print(f"wrote {report.recording}", file=sys.stderr)
     print(report.json() if args.json else report.text)
@@ -167,13 +183,16 @@ def _cmd_view(args: argparse.Namespace) -> int:
     if args.web:
         check_ports_free(args.bind, {"--port": args.port, "--grpc-port": args.grpc_port})
         print(f"serving the web viewer at {url} (Ctrl-C stops it)", flush=True)
-    return run_viewer(argv)
+    code = run_viewer(argv)
+    signal_expected()  # Ctrl-C is how the viewer ends: its exit code is the viewer's
+    return code
 
 
 def _cmd_info(args: argparse.Namespace) -> int:
+    from testbed.inputs import regular_file
     from testbed.recording import describe, read_recording
 
-    print(describe(read_recording(args.path)))
+    print(describe(read_recording(regular_file(args.path, "recording", missing_ok=True))))
     return 0
 
 
@@ -219,7 +238,8 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
         result = run_planned_campaign(plan, progress=_campaign_progress(bar),
                                       on_dashboard=lambda url: print(f"dask dashboard: {url}", file=sys.stderr))
     if result.damaged:
-        print(f"re-ran {len(result.damaged)} runs whose result files were damaged: {', '.join(result.damaged)}",
+        print(f"re-ran {len(result.damaged)} runs whose result files could not be trusted (moved to "
+              f"{plan.out / 'damaged'}): {', '.join(result.damaged)}",
               file=sys.stderr)
     print(f"{plan.campaign.name}: {result.completed} completed, {result.failed} failed, {result.skipped} completed "
           f"before; results in {plan.out} (summarise with `testbed report {plan.out}`)")
@@ -230,7 +250,7 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
 def _cmd_report(args: argparse.Namespace) -> int:
     from testbed.campaign.report import write_report
 
-    table, paths = write_report(args.campaign_dir, args.out)
+    table, paths = write_report(args.campaign_dir, args.out, force=args.force)
     print(table)
     for path in paths:
         print(f"wrote {path}", file=sys.stderr)
@@ -282,6 +302,7 @@ COMMANDS = {"crosscheck": _cmd_crosscheck, "list": _cmd_list, "run": _cmd_run, "
 
 
 def _interrupted() -> int:
+    hold_interrupts()  # a second signal must not break the ending
     print("testbed: interrupted", file=sys.stderr)
     return 130
 
@@ -302,41 +323,57 @@ def _one_line_warning(message, category, filename, lineno, line=None) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     """The program (``argv`` None: ``sys.argv``), or one command run in-process (``argv`` given)."""
-    # First of all: SIGINT and SIGTERM become KeyboardInterrupt, handled below, imports included.
+    # First of all: SIGINT, SIGTERM and SIGHUP become KeyboardInterrupt, handled below, imports included.
     previous = install_interrupt_handlers()
     format_warning, warnings.formatwarning = warnings.formatwarning, _one_line_warning
+    stdout = sys.stdout
     try:
         return _main(argv)
+    except KeyboardInterrupt:  # a second signal while the first one was being reported
+        return 130
     finally:
-        warnings.formatwarning = format_warning
+        warnings.formatwarning, sys.stdout = format_warning, stdout
         # The program is done and about to exit with its status: a signal now changes nothing.
         restore_handlers(previous if argv is not None else dict.fromkeys(previous, signal.SIG_IGN))
 
 
+def _quiet_matplotlib_cache_notice() -> None:
+    """Matplotlib logs a paragraph when its config folder is read-only (it then uses a temporary
+    one, which works): nothing the user of a command has to act on."""
+    import logging
+
+    logging.getLogger("matplotlib").addFilter(lambda r: not str(r.msg).startswith("Matplotlib created a temporary"))
+
+
+def _error_line(e: Exception) -> str:
+    return os_error_line(e) if isinstance(e, OSError) and e.errno is not None else str(e) or "out of memory"
+
+
 def _main(argv: list[str] | None) -> int:
+    args = None
     try:
         args = build_parser().parse_args(argv)
-    except KeyboardInterrupt:
-        return _interrupted()
-    try:
-        pause_point("imports")
-        single_threaded_blas()
-        return COMMANDS[args.command](args)
+        guard_stdout()
+        _quiet_matplotlib_cache_notice()
+        with replacing(getattr(args, "force", False)):
+            pause_point("imports")
+            single_threaded_blas()
+            code = COMMANDS[args.command](args)
+            sys.stdout.flush()  # a full disk behind a redirection is this command's failure
     except KeyboardInterrupt:
         return _interrupted()
     except BrokenPipeError:  # the reader of stdout went away (`| head`): nothing left to tell it
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # no second error at exit
         return 141  # as a program stopped by SIGPIPE
-    except (ValueError, FileNotFoundError) as e:
-        if args.debug:
+    except Exception as e:
+        if signal_received():  # a library turned the KeyboardInterrupt into its own error (ImportError, ...)
+            return _interrupted()
+        if args is None or args.debug or not isinstance(e, (ValueError, RuntimeError, OSError, MemoryError)):
             raise
-        print(f"testbed: error: {e}", file=sys.stderr)
-        return 2
-    except (RuntimeError, OSError, MemoryError) as e:
-        if args.debug:
-            raise
-        print(f"testbed: error: {e or 'out of memory'}", file=sys.stderr)
-        return 1
+        print(f"testbed: error: {_error_line(e)}", file=sys.stderr)
+        # Bad usage or input (a taken output name included) is refused before any work: exit 2.
+        return 2 if isinstance(e, (ValueError, FileNotFoundError)) else 1
+    return _interrupted() if signal_received() and code != 130 else code
 
 
 if __name__ == "__main__":

@@ -272,6 +272,7 @@ def build_parser() -> argparse.ArgumentParser:
     t = command("report", "percentile table and fan chart of a campaign's results")
     t.add_argument("campaign_dir", metavar="CAMPAIGN_DIR", help="directory written by `testbed campaign`")
     t.add_argument("--out", metavar="DIR", help="where report.md and param_error_fan.png go (default CAMPAIGN_DIR)")
+    outputs(t, progress=False)
 
     d = command("identifiability", "what a run's wheel rates can teach about the axes: information "
                 "eigen-structure, wheel directions x bus axes")

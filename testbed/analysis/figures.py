@@ -26,7 +26,7 @@ from matplotlib.lines import Line2D
 from matplotlib.ticker import ScalarFormatter
 
 from testbed.analysis.payoff_figure import payoff_figure
-from testbed.outputs import write_bytes_atomic
+from testbed.outputs import AtomicFiles
 from testbed.recording.streams import PALETTE, XYZ_COLORS, index_colors, wheel_colors
 from testbed.recording.write import COMPARED, compare_name, run_labels
 from testbed.run.crosscheck import TARGETS
@@ -362,18 +362,18 @@ def save_figures(figures: dict[str, Figure], outdir, fmt: str = "png") -> list[P
         raise ValueError(f"figure format {fmt!r}: choose from {', '.join(FORMATS)}")
     outdir = Path(outdir)
     outdir.mkdir(parents=True, exist_ok=True)
-    paths = []
-    with matplotlib.rc_context({"svg.hashsalt": "testbed"}):  # fixed SVG ids: same data, same file
+    # Claimed together (testbed.outputs.AtomicFiles): of two commands writing one folder, one wins.
+    with matplotlib.rc_context({"svg.hashsalt": "testbed"}), AtomicFiles() as files:  # fixed SVG ids
         for stem, fig in figures.items():
-            paths.append(save_figure(fig, outdir / f"{stem}.{fmt}", dpi=DPI, metadata=SAVE_METADATA[fmt]))
-    return paths
+            files.stage(outdir / f"{stem}.{fmt}", figure_bytes(fig, fmt, dpi=DPI, metadata=SAVE_METADATA[fmt]))
+        return files.commit()
 
 
-def save_figure(fig: Figure, path: str | Path, dpi: int, **savefig) -> Path:
-    """Write ``fig`` in the format of ``path``'s suffix, atomically (:func:`testbed.outputs.write_bytes_atomic`)."""
+def figure_bytes(fig: Figure, fmt: str, dpi: int, **savefig) -> bytes:
+    """``fig`` as a file of format ``fmt`` (png, svg, pdf)."""
     data = io.BytesIO()
-    fig.savefig(data, format=Path(path).suffix[1:], dpi=dpi, **savefig)
-    return write_bytes_atomic(path, data.getvalue())
+    fig.savefig(data, format=fmt, dpi=dpi, **savefig)
+    return data.getvalue()
 
 
 def write_figures(recordings, outdir, fmt: str = "png") -> list[Path]:

@@ -10,7 +10,9 @@ from __future__ import annotations
 from pathlib import Path
 
 from testbed.api.runs import refuse_existing
-from testbed.outputs import check_not_input, check_output_dir, check_output_file, check_output_path, interrupts_held
+from testbed.inputs import regular_file
+from testbed.outputs import check_not_input, check_output_dir, check_output_file, check_output_path, replacing
+from testbed.signals import interrupts_held
 
 
 def compare(paths: list[str | Path], out: str | Path | None = None, force: bool = False) -> Path:
@@ -18,11 +20,13 @@ def compare(paths: list[str | Path], out: str | Path | None = None, force: bool 
     the first); returns its path. An output that is one of the inputs is refused, even with ``force``."""
     from testbed.recording import compare_name, shell_command, write_compare_recording
 
+    for path in paths:
+        regular_file(path, "recording", missing_ok=True)
     out = check_output_path(out or Path(paths[0]).parent / f"compare_{compare_name(paths)}.rrd")
     check_not_input(out, paths)  # not even with force: it would replace a run's recording
     refuse_existing([out], force)
     command = shell_command(["compare", *map(str, paths), "--out", str(out)])
-    with interrupts_held():
+    with interrupts_held(), replacing(force):  # claimed: of two writers of one name, one wins
         return write_compare_recording(paths, out, command)
 
 
@@ -32,11 +36,11 @@ def figures(paths: list[str | Path], out: str | Path = "figures", fmt: str = "pn
     from testbed.analysis.figures import build_figures, save_figures
     from testbed.recording import read_recording
 
-    recordings = [read_recording(p) for p in paths]  # a refused input leaves no folder behind
+    recordings = [read_recording(regular_file(p, "recording", missing_ok=True)) for p in paths]  # before the folder
     out = check_output_dir(out)
     built = build_figures(recordings)
     refuse_existing([out / f"{stem}.{fmt}" for stem in built], force)
-    with interrupts_held():
+    with interrupts_held(), replacing(force):  # the folder's files claimed together
         return save_figures(built, out, fmt)
 
 
@@ -52,4 +56,4 @@ def export_model(preset: str, path: str | Path, force: bool = False) -> Path:
     from testbed.config.mjcf import model_xml
 
     with interrupts_held():
-        return write_bytes_atomic(path, model_xml(PRESETS[preset]).encode())
+        return write_bytes_atomic(path, model_xml(PRESETS[preset]).encode(), replace=force)

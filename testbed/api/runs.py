@@ -13,10 +13,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from testbed.config import Scenario, get_scenario
-from testbed.config.files import scenario_from_toml, validated
-from testbed.outputs import (AtomicFiles, check_output_dir, check_output_file, check_output_path, pause_point,
+from testbed.config.files import is_scenario_file, scenario_from_toml, validated
+from testbed.outputs import (AtomicFiles, check_output_dir, check_output_file, check_output_path, replacing,
                              strict_json, summary_path)
 from testbed.recording import read_recording, run_recording_bytes, shell_command
+from testbed.signals import pause_point
 from testbed.run import RunResult, run
 from testbed.run.parts import Parts, build_parts
 
@@ -55,7 +56,7 @@ def load_scenario(scenario: str | Scenario, *, mjcf: str | None = None, duration
     if isinstance(scenario, Scenario):
         scn = scenario
     else:
-        scn = scenario_from_toml(scenario) if scenario.endswith(".toml") else get_scenario(scenario)
+        scn = scenario_from_toml(scenario) if is_scenario_file(scenario) else get_scenario(scenario)
     if mjcf is not None:
         from testbed.config.mjcf import read_mjcf
 
@@ -95,6 +96,7 @@ class RunPlan:
     summary: Path
     figures: Path | None
     command: str
+    force: bool = False
 
 
 def plan_run(scenario: str | Scenario, *, mjcf: str | None = None, duration: float | None = None,
@@ -139,7 +141,7 @@ def plan_run(scenario: str | Scenario, *, mjcf: str | None = None, duration: flo
         command = shell_command(["run", scenario, "--seed", str(scn.seed), "--duration", repr(scn.duration),
                                  "--plant", scn.plant, *([] if mjcf is None else ["--mjcf", str(mjcf)]),
                                  "--out", str(rrd)])
-    return RunPlan(scn, parts, rrd, summary, folder, command)
+    return RunPlan(scn, parts, rrd, summary, folder, command, force)
 
 
 @dataclass(frozen=True)
@@ -163,7 +165,7 @@ def run_and_record(plan: RunPlan, progress=None) -> RecordedRun:
     """
     result = run(plan.scenario, plan.parts, progress=progress)
     summary = result.summary.to_dict()
-    with AtomicFiles() as files:
+    with replacing(plan.force), AtomicFiles() as files:  # claimed together: of two runs, one wins
         files.stage(plan.recording, run_recording_bytes(result, plan.scenario, plan.command))
         pause_point("write")
         files.stage(plan.summary, (strict_json(summary, indent=2) + "\n").encode())
@@ -172,5 +174,6 @@ def run_and_record(plan: RunPlan, progress=None) -> RecordedRun:
     if plan.figures is not None:
         from testbed.analysis.figures import write_figures
 
-        figures = write_figures([read_recording(plan.recording)], plan.figures)
+        with replacing(plan.force):
+            figures = write_figures([read_recording(plan.recording)], plan.figures)
     return RecordedRun(result, summary, plan.recording, plan.summary, figures)

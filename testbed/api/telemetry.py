@@ -25,6 +25,7 @@ from testbed.config.kinds import KINDS, RATE_ESTIMATORS
 from testbed.geometry import axes_from_theta, quats_to_dcm, unit_axes
 from testbed.outputs import AtomicFiles, check_not_input, check_output_file, check_output_path, strict_json, \
     summary_path
+from testbed.inputs import regular_file
 from testbed.recording import read_recording, shell_command
 from testbed.recording.identification import HISTORY_POINTS, identification_recording_bytes
 from testbed.recording.read import flight_model
@@ -65,7 +66,7 @@ def export_run(recording, fmt: str = "parquet", out=None, *, force: bool = False
     if fmt not in ("parquet", "csv"):
         raise ValueError(f"--format must be parquet or csv, got {fmt!r}")
     recording = Path(recording)
-    rec = read_recording(recording)
+    rec = read_recording(regular_file(recording, "recording", missing_ok=True))
     if rec.kind != "run" or "sensors/nu" not in rec.scalars or "scenario" not in rec.properties:
         raise ValueError(f"{recording} holds no sensor telemetry (not a run recording of this testbed version); "
                          "record the run again with `testbed run`")
@@ -85,7 +86,7 @@ def export_run(recording, fmt: str = "parquet", out=None, *, force: bool = False
     layout = Layout(has_attitude=True, has_commands=True, has_lost=True)
     buffer = io.BytesIO()
     write_log(buffer, fmt, header, layout, [rows])
-    with AtomicFiles() as files:
+    with AtomicFiles(replace=force) as files:
         files.stage(log, buffer.getvalue())
         if side is not None:
             files.stage(side, sidecar_text(header, layout).encode())
@@ -284,7 +285,7 @@ def identify_log_file(log, *, estimator: str | None = None, truth=None, out=None
     text = format_log_report(report)
     data = identification_recording_bytes(report, np.array(times), history, P_diag,
                                           None if scored is None else scored.theta, text, command)
-    with AtomicFiles() as files:
+    with AtomicFiles(replace=force) as files:
         files.stage(rrd, data)
         files.stage(summary, (strict_json(report, indent=1) + "\n").encode())
         files.commit()

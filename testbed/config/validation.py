@@ -27,6 +27,7 @@ WHEEL_KEYS = {"axes": "spin_axes_B", "positions": "wheel_positions_B", "max_torq
 MAX_CONTROL_STEPS = 100_000  # duration / control_dt: the series of a run are held in memory
 MIN_WHEELS, MAX_WHEELS = 4, 8  # the unit-norm axes of a run summary cost 2^n Newton solves (n = 8: ~2 s)
 MAX_NAME_CHARS = 150  # a scenario or campaign name is a file stem (with room for "-seed<N>-<duration>s.rrd")
+MAX_NAME_BYTES = 150  # the same in UTF-8 bytes: file systems count names in bytes (255 on most)
 MAX_TEXT_CHARS = 2000  # descriptions and notes
 MAX_SEED = 2**63 - 1  # stored as a 64-bit integer (Parquet, JSON readers)
 
@@ -176,6 +177,16 @@ def require_in_range(value, name: str) -> float:
     return float(value)
 
 
+def require_option(value, option: str, name: str) -> float:
+    """A command-line number ``option`` (``--dt``) within the range of the file's key ``name``
+    (``physics_dt``): the command line takes no value the scenario file would refuse."""
+    if not _in_range(value, name):
+        low, high, unit = _range_text(name)
+        raise ValueError(f"{option} must be a number in [{low}, {high}]{unit}, got "
+                         f"{number_text(value) if _is_real(value) else shown(value)}")
+    return float(value)
+
+
 def require_limit(value, name: str) -> float:
     """A number within ``RANGES[name]``, or inf (no limit)."""
     if not (_is_real(value) and value == float("inf")) and not _in_range(value, name):
@@ -227,6 +238,10 @@ def require_file_stem(value, name: str) -> str:
     or control characters, not starting with ``.``, ``-`` or a space, not ending with ``.`` or a
     space (outputs named after it stay inside the folder they are written to)."""
     require_text(value, name, MAX_NAME_CHARS)
+    size = len(value.encode("utf-8", "surrogatepass"))
+    if size > MAX_NAME_BYTES:
+        raise ValueError(f"{file_key(name)} = {shown(value)} is {size} bytes in UTF-8; it becomes a file name, which "
+                         f"holds at most {MAX_NAME_BYTES} bytes here: give a shorter name")
     if (not value or _UNSAFE.search(value) or ".." in value or value[0] in ".- " or value[-1] in ". "):
         raise ValueError(f"{file_key(name)} = {shown(value)} is not a safe file name: no path separators or '..', "
                          "none of : * ? \" < > | or control characters, not starting with '.', '-' or a space")

@@ -8,6 +8,7 @@ import pathlib
 
 import pytest
 
+import testbed.api.runs
 import testbed.campaign.cluster
 import testbed.run
 from testbed.cli import main
@@ -20,6 +21,7 @@ def trap(*args, **kwargs):
 @pytest.fixture
 def traps(monkeypatch):
     monkeypatch.setattr(testbed.run, "run", trap)
+    monkeypatch.setattr(testbed.api.runs, "run", trap)  # bound when the workflow layer was imported
     monkeypatch.setattr(testbed.campaign.cluster, "dask_client", trap)
 
 
