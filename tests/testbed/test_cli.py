@@ -132,7 +132,8 @@ def test_crosscheck_text_output_is_a_table_with_units(capsys):
     assert lines[0] == "MuJoCo truth vs analytic twin over 2 s"
     assert lines[1].split() == ["quantity", "unit", "rest", "tumble", "target"]
     assert "{" not in "\n".join(lines)  # no Python dict
-    for (key, label, unit), line in zip(CROSSCHECK_ROWS, lines[2:], strict=True):
+    vacuum_rows = [row for row in CROSSCHECK_ROWS if row[0] != "momentum_balance_err"]  # a row only under a torque
+    for (key, label, unit), line in zip(vacuum_rows, lines[2:], strict=True):
         assert line.startswith(label) and line[30:39].strip() == unit, line
     assert "<= 1e-06" in lines[4] and lines[-1].split()[-2:] == ["True", "True"]
 

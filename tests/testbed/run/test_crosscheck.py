@@ -160,7 +160,7 @@ def test_cli_refuses_bad_duration(value):
 
 
 @pytest.mark.parametrize("args, match", [
-    (["--dt", "0.015", "--duration", "1"], "whole number of 0.015 s physics steps"),
+    (["--dt", "0.015", "--duration", "1"], "--dt 0.015 s must divide the 1 s between commands; give --dt"),
     (["--spacecraft", "nonsense"], "--spacecraft 'nonsense'"),
     (["--engine", "basilisk", "--out", "x.rrd"], "--out records the MuJoCo cross-check"),
     (["--dt", "0.01", "--dt-sweep"], "not allowed with"),
