@@ -26,14 +26,18 @@ _pending: int | None = None  # a signal that arrived while held
 _received: int | None = None  # the last signal that arrived, held or not
 
 
-REDELIVER_S = 0.05  # a signal that arrives while an extension module loads is delivered again after this long
+REDELIVER_S = 0.05  # a signal that arrives where it is unsafe (below) is delivered again after this long
 
 
-def _in_extension_init(frame) -> bool:
+def _unsafe_to_interrupt(frame) -> bool:
     """Whether ``frame`` runs inside the initialisation of a compiled extension module (NumPy's,
-    MuJoCo's): its loader is an ExtensionFileLoader somewhere up the stack."""
+    MuJoCo's: its loader is up the stack), or inside code ``exec``'d from a string (dataclasses and
+    namedtuples make their methods so): a KeyboardInterrupt there breaks the module ("ImportError:
+    initialization failed") or, passing through ``exec``, makes the interpreter exit by SIGINT
+    whatever the command returns."""
     while frame is not None:
-        if isinstance(frame.f_locals.get("self"), importlib.machinery.ExtensionFileLoader):
+        if frame.f_code.co_filename == "<string>" or isinstance(frame.f_locals.get("self"),
+                                                                 importlib.machinery.ExtensionFileLoader):
             return True
         frame = frame.f_back
     return False
@@ -45,10 +49,7 @@ def _on_signal(signum, frame) -> None:
     if _held:
         _pending = signum
         return
-    if _in_extension_init(frame):
-        # A KeyboardInterrupt there breaks the module ("ImportError: initialization failed") or
-        # lands in the extension's own Python calls (and the interpreter then exits by SIGINT
-        # whatever the command returns); the signal comes again once the extension is loaded.
+    if _unsafe_to_interrupt(frame):  # the signal comes again in a moment, where it is safe
         # To the main thread, so that a blocking call there (a sleep, a wait) is woken.
         threading.Timer(REDELIVER_S, signal.pthread_kill, (threading.main_thread().ident, signum)).start()
         return
