@@ -29,8 +29,10 @@ from dataclasses import dataclass
 from tests.support.chromium import HeadlessChromium, ViewerBrowserError
 from tests.support.png import PixelStats, pixel_stats
 
-# Rendered-check thresholds, set from screenshots at 1600x1000 (numbers in the docstrings).
-MIN_DISTINCT_COLOURS = 2000
+# Rendered-check thresholds, set from screenshots at 1600x1000 (numbers in the docstrings): the
+# colour count sits between the welcome page's 985 and the fewest a recording drew on a fresh
+# machine (1991, a compare recording); the viewer's own state is the stronger check.
+MIN_DISTINCT_COLOURS = 1400
 MIN_CHROMATIC_TILE_FRACTION = 0.10
 
 TIME_TYPES = {1: "sequence", 2: "duration", 3: "timestamp"}  # viewer_control.proto TimeType, as measured
@@ -291,8 +293,9 @@ def rendered_problems(page: PageFacts, state: ViewerState | None, pixels: PixelS
     must report an active recording whose timelines hold data, nothing still loading, views
     without error reports, and the screenshot must hold at least ``min_distinct_colours``
     colours with chromatic pixels in at least ``min_chromatic_tile_fraction`` of its tiles.
-    The defaults separate a run recording (about 13000 colours, 46 % of tiles) from the
-    welcome page (985 colours, 2 % of tiles) and the loading page (2 colours, no tiles).
+    The defaults separate a recording (about 13000 colours, 46 % of tiles for a run; 1991
+    colours seen for a compare) from the welcome page (985 colours, 2 % of tiles) and the
+    loading page (2 colours, no tiles).
     """
     problems = []
     if not page.app_started:
