@@ -54,16 +54,38 @@ class Environment:
         if orbit is not None and environment.gravity_gradient:
             self.orbit = orbit.circular_orbit
         self.J_B = np.array(J_B, dtype=float)
-        # A diagonal J's product J r has one nonzero term per row: exact in floats, the same bits
-        # as NumPy's (whose BLAS fuses multiply-adds for a full J, so that one stays NumPy's).
-        diagonal = not np.any(self.J_B - np.diag(np.diag(self.J_B)))
-        self._J_diagonal = tuple(np.diag(self.J_B).tolist()) if diagonal else None
+        self._J_rows = tuple(tuple(row) for row in self.J_B.tolist())
         self._tau_N = tuple(float(x) for x in environment.residual_torque_N)
         self._tau_B = tuple(float(x) for x in environment.residual_torque_B)
         self._walk = float(environment.residual_torque_walk)
         self._rng = np.random.default_rng([int(seed), _WALK_STREAM])
         self._knots = np.zeros((1, 3))  # w(0) = 0
         self._knot_rows = self._knots.tolist()
+
+    def _draw_knots(self, last: int) -> None:
+        """Draw the walk's knots, a block at a time and in order, until knot ``last`` exists."""
+        while last >= len(self._knots):
+            steps = self._rng.standard_normal((_WALK_BLOCK, 3)) * (self._walk * np.sqrt(WALK_KNOT_S))
+            self._knots = np.vstack([self._knots, self._knots[-1] + np.cumsum(steps, axis=0)])
+        self._knot_rows = self._knots.tolist()
+
+    def walk_knots_through(self, t: float) -> np.ndarray | None:
+        """The walk's knots (k, 3) [N m], C-contiguous, drawn at least one past ``t`` [s] (None
+        without a walk): what the compiled stage callback interpolates between."""
+        if self._walk == 0.0:
+            return None
+        last = int(max(t, 0.0) / WALK_KNOT_S) + 2
+        if last >= len(self._knots):
+            self._draw_knots(last)
+        return self._knots
+
+    def stage_constants(self) -> tuple:
+        """What the compiled stage callback (:mod:`testbed.physics.stage_kernel`) needs:
+        ``(orbit, J, tau_N, tau_B, has_orbit, walk, knot_s)``, ``orbit`` (8,) the orbit's
+        ``(r, u0, n, cos i, sin i, cos Omega, sin Omega, mu)`` (zeros without one), ``J`` (9,) row by row."""
+        orbit = np.zeros(8) if self.orbit is None else np.array([*self.orbit._constants, self.orbit.mu])
+        return (orbit, self.J_B.ravel().copy(), np.array(self._tau_N), np.array(self._tau_B), self.orbit is not None,
+                self._walk, WALK_KNOT_S)
 
     def _walk_xyz(self, t: float) -> Vector:
         if self._walk == 0.0:
@@ -72,10 +94,8 @@ class Environment:
         i = int(s)
         knots = self._knot_rows
         if i + 1 >= len(knots):
-            while i + 1 >= len(self._knots):
-                steps = self._rng.standard_normal((_WALK_BLOCK, 3)) * (self._walk * np.sqrt(WALK_KNOT_S))
-                self._knots = np.vstack([self._knots, self._knots[-1] + np.cumsum(steps, axis=0)])
-            knots = self._knot_rows = self._knots.tolist()
+            self._draw_knots(i + 1)
+            knots = self._knot_rows
         f = s - i
         g = 1.0 - f
         (a0, a1, a2), (b0, b1, b2) = knots[i], knots[i + 1]
@@ -90,11 +110,10 @@ class Environment:
             p0, p1, p2 = self.orbit.position_xyz(t)
             r0, r1, r2 = r_B = (c00 * p0 + c10 * p1 + c20 * p2, c01 * p0 + c11 * p1 + c21 * p2,
                                 c02 * p0 + c12 * p1 + c22 * p2)  # C^T r_N
-            if self._J_diagonal is None:
-                Jr_B = tuple((self.J_B @ np.array(r_B)).tolist())
-            else:
-                J0, J1, J2 = self._J_diagonal
-                Jr_B = (J0 * r0, J1 * r1, J2 * r2)
+            # J r term by term, left to right: the compiled stage callback's arithmetic (NumPy's BLAS
+            # may fuse multiply-adds); a diagonal J gives J_ii r_i exactly, as any product would.
+            (J00, J01, J02), (J10, J11, J12), (J20, J21, J22) = self._J_rows
+            Jr_B = (J00 * r0 + J01 * r1 + J02 * r2, J10 * r0 + J11 * r1 + J12 * r2, J20 * r0 + J21 * r1 + J22 * r2)
             gravity_gradient = gravity_gradient_xyz(r_B, Jr_B, self.orbit.mu)
         n0, n1, n2 = self._tau_N
         b0, b1, b2 = self._tau_B

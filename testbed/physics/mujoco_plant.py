@@ -55,6 +55,7 @@ from testbed.config.mjcf import build_model, spin_axes, wheel_layout
 from testbed.config.spacecraft import SpacecraftConfig
 from testbed.physics.environment import Environment
 from testbed.physics.plant import PlantInstability, PlantState, initial_state, steps_in
+from testbed.physics.stage_kernel import MAX_WHEELS, StageBinding, kernel
 from testbed.signals import raise_if_interrupted
 
 ZERO_MOMENTUM = 1e-12  # |H| [N m s] below which the hold-torque path is exact
@@ -132,11 +133,18 @@ class MujocoPlant:
         mujoco.mj_solveM(m, d, X, E)
         self._W = np.linalg.inv(X[:, self._dofs])
         self._W_ctrl = self._W / self._torque_per_ctrl[:, None]  # controls per wheel acceleration
+        self._W_ctrl_rows = self._W_ctrl.tolist()
+        self._act_list = self._act.tolist()
         # MjData's arrays stay where they are: views made once serve every stage.
         self._qfrc_passive, self._qfrc_bias, self._qvel, self._ctrl = d.qfrc_passive, d.qfrc_bias, d.qvel, d.ctrl
         self._nu_ref = nu.copy()
         self._hold = (not self._passive and self.environment is None
                       and np.linalg.norm(self._H_N()) <= ZERO_MOMENTUM)
+        # The per-stage callback in C where it is built and covers the drive (no limits to clip to).
+        compiled = kernel() if self._per_stage and not self._hold and not self._limited else None
+        self._stage = None if compiled is None or len(self._dofs) > MAX_WHEELS else StageBinding(
+            compiled, d, self._q_BN.start, self._omega.start, self._dofs, self._act, self._W_ctrl, self.dt,
+            self.environment)
         #: Largest |achieved - commanded| mean wheel acceleration over one command [rad/s^2].
         self.drive_error_max_ = 0.0
         #: The same for the last command [rad/s^2].
@@ -200,7 +208,13 @@ class MujocoPlant:
         a_des = [u + ((r + u * s) - v) / dt for u, r, v in zip(self._u_floats, self._nu_ref_floats,
                                                                 self._qvel[w].tolist())]
         if not self._limited:
-            self._ctrl[self._act] = self._W_ctrl @ np.array([a - xa for a, xa in zip(a_des, x[0, w].tolist())])
+            # W_ctrl (a_des - x_w) term by term, left to right: the compiled callback's arithmetic.
+            error, ctrl = [a - xa for a, xa in zip(a_des, x[0, w].tolist())], self._ctrl
+            for i, row in zip(self._act_list, self._W_ctrl_rows):
+                c = 0.0
+                for W_ij, e_j in zip(row, error):
+                    c += W_ij * e_j
+                ctrl[i] = c
             return
         a_des, nu = np.array(a_des), self._qvel[w]
         a = np.clip(a_des, (-cfg.max_wheel_speed - nu) / self.dt, (cfg.max_wheel_speed - nu) / self.dt)
@@ -222,11 +236,14 @@ class MujocoPlant:
             self._advance(nu_dot_cmd, duration)
             return self.state
         self._forwarded = False  # a forward pass without the torque holds stale accelerations
-        mujoco.set_mjcb_passive(self._external_torque)
-        try:
+        if self._stage is not None:  # the compiled stage callback adds the torque itself
             self._advance(nu_dot_cmd, duration)
-        finally:
-            mujoco.set_mjcb_passive(None)  # global, as the control callback
+        else:
+            mujoco.set_mjcb_passive(self._external_torque)
+            try:
+                self._advance(nu_dot_cmd, duration)
+            finally:
+                mujoco.set_mjcb_passive(None)  # global, as the control callback
         # The state is positions and velocities, which no force changes: its forward pass needs no
         # torque (and the next step, which reads accelerations, forwards again with it).
         state = self.state
@@ -246,12 +263,19 @@ class MujocoPlant:
             self._forwarded = False
         elif self._per_stage:
             self._t0, self._stage_clipped = d.time, False
-            self._u_floats, self._nu_ref_floats = u.tolist(), self._nu_ref.tolist()
-            mujoco.set_mjcb_control(self._stage_torque)
+            if self._stage is not None:
+                self._stage.command(d.time, u, self._nu_ref, d.time + duration)
+                callback = self._stage.kernel.callback
+            else:
+                self._u_floats, self._nu_ref_floats = u.tolist(), self._nu_ref.tolist()
+                callback = self._stage_torque
+            mujoco.set_mjcb_control(callback)
             try:
                 _step(m, d, nsteps)
             finally:
                 mujoco.set_mjcb_control(None)  # the callback is global: other models must not see it
+            if self._stage is not None:
+                self._stage.check()
             self._forwarded = False
             clipped = self._stage_clipped
         else:

@@ -31,12 +31,17 @@ class InOrbit:
         self.H_N_known = np.array(H_N0, dtype=float)
         self.residual_frame = scn.estimator.residual_frame  # the frame the filter estimates it in
         self.S = {f.name: np.full((samples, f.metadata["columns"]), np.nan) for f in IN_ORBIT}
+        # What the parts have, decided once (their properties copy arrays at every call); the
+        # momentum model's is asked of its class, since it has no momentum before it starts.
+        self._moves = hasattr(type(self.momentum), "H_N_")
+        self._offset = hasattr(parts.estimator, "momentum_offset_N_")
+        self._residual = hasattr(parts.estimator, "residual_torque_")
+        self._tells_planner = hasattr(parts.planner, "momentum_B")
 
     def predicted_momentum_N(self, estimator) -> np.ndarray:
         """The filter's total momentum: the modelled one plus its estimated offset, where it has one."""
-        H = getattr(self.momentum, "H_N_", self.H_N_known)  # the model's, where it moves
-        offset = getattr(estimator, "momentum_offset_N_", None)
-        return H if offset is None else H + offset
+        H = self.momentum.H_N_ if self._moves else self.H_N_known  # the model's, where it moves
+        return H + estimator.momentum_offset_N_ if self._offset else H
 
     def record(self, k: int, state, q_BN_meas: np.ndarray | None, estimator, planner) -> None:
         """Sample ``k``: the truth's torque and momentum, the filter's momentum and residual torque; the
@@ -49,10 +54,10 @@ class InOrbit:
             gravity_gradient_B, d_B = self.environment.parts_B(state.t, C)
             S["environment_torque_B"][k] = gravity_gradient_B + d_B  # torque_B's sum
             S["residual_torque_true"][k] = C @ d_B if self.residual_frame == "N" else d_B
-        if hasattr(estimator, "residual_torque_"):
+        if self._residual:
             S["residual_torque_hat"][k] = estimator.residual_torque_
-            S["residual_torque_sigma"][k] = np.sqrt(np.diag(estimator.P_residual_torque_))
-        if hasattr(planner, "momentum_B") and q_BN_meas is not None:
+            S["residual_torque_sigma"][k] = np.sqrt(estimator.P_residual_torque_.diagonal())
+        if self._tells_planner and q_BN_meas is not None:
             planner.momentum_B = quat_to_dcm(q_BN_meas).T @ H_pred
 
     def series(self, samples: int) -> dict:
@@ -64,7 +69,7 @@ class InOrbit:
         out = {"max_environment_torque": float(np.nanmax(np.linalg.norm(S["environment_torque_B"], axis=1),
                                                          initial=0.0)),
                "momentum_prediction_error_norm": float(np.linalg.norm(S["H_N_predicted"][-1] - S["H_N_true"][-1]))}
-        if hasattr(estimator, "residual_torque_"):
+        if self._residual:
             d_true = S["residual_torque_true"][-1]
             d_true = np.zeros(3) if np.any(np.isnan(d_true)) else d_true
             out["residual_torque_hat"] = [float(x) for x in estimator.residual_torque_]

@@ -8,7 +8,7 @@ import pytest
 
 from testbed.config.environment import EnvironmentConfig, OrbitConfig
 from testbed.config.spacecraft import REALIZABLE
-from estimators.gravity_gradient import gravity_gradient_torque_B
+from estimators.gravity_gradient import gravity_gradient_torque_B, gravity_gradient_xyz
 from testbed.geometry import quat_to_dcm
 from testbed.physics.environment import WALK_KNOT_S, Environment
 from testbed.run.crosscheck import STARTS, compare, drive_engines, momentum_balance_error
@@ -46,8 +46,9 @@ def test_walk_is_seeded_continuous_and_has_its_intensity():
                          ids=["diagonal", "full"])
 def test_the_stage_torque_on_floats_is_the_array_formula_bit_for_bit(J_B):
     """What MuJoCo's callback evaluates at every stage (Python floats, from an unnormalised stage
-    quaternion) equals the formula written on arrays (C^T r_N, numpy's J r, cross product;
-    C^T tau_N + tau_B + w), to the bit: the same truth as before the float form."""
+    quaternion) equals the formula written on arrays (C^T r_N, J r, cross product; C^T tau_N +
+    tau_B + w): to round-off against numpy's J r and cross product, to the bit with J r summed
+    term by term (the stage callback's order, which the compiled one repeats)."""
     env = Environment(ORBIT, EnvironmentConfig(residual_torque_N=RESIDUAL.residual_torque_N,
                                                residual_torque_B=RESIDUAL.residual_torque_B,
                                                residual_torque_walk=2e-8), J_B, seed=3)
@@ -61,7 +62,8 @@ def test_the_stage_torque_on_floats_is_the_array_formula_bit_for_bit(J_B):
         r_B = C.T @ env.orbit.position_N(t)
         gravity_gradient = 3.0 * env.orbit.mu / (r_B @ r_B) ** 2.5 * np.cross(r_B, J_B @ r_B)
         assert np.allclose(gravity_gradient_torque_B(r_B, J_B, env.orbit.mu), gravity_gradient, rtol=1e-15, atol=0)
-        gravity_gradient = gravity_gradient_torque_B(r_B, J_B, env.orbit.mu)  # its own rounding of 3 mu / r^5
+        Jr_B = J_B[:, 0] * r_B[0] + J_B[:, 1] * r_B[1] + J_B[:, 2] * r_B[2]
+        gravity_gradient = np.array(gravity_gradient_xyz(tuple(r_B.tolist()), tuple(Jr_B.tolist()), env.orbit.mu))
         reference = (gravity_gradient
                      + (C.T @ np.array(RESIDUAL.residual_torque_N) + np.array(RESIDUAL.residual_torque_B) + walk))
         assert np.array_equal(np.array(env.torque_at_quaternion(t, q)), reference)
