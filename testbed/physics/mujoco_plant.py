@@ -29,6 +29,13 @@ so the wheel rates are integrated exactly up to round-off. With dry hinge fricti
 (``frictionloss``, a constraint MuJoCo solves after the controls) the torque is instead
 recomputed once per physics step from the accelerations under the present torques.
 
+The per-stage callbacks run in C where the kernel is built (:mod:`testbed.physics.stage_kernel`,
+a C function pointer MuJoCo calls with no Python in between), for a drive without limits: one
+``mjcb_control`` that adds the environment's torque (below) to ``qfrc_passive`` and then sets
+the drive's torque. MuJoCo computes ``qfrc_passive`` before the control callback and reads it
+only after, so that is what the passive-force callback adds, and the kernel's arithmetic is the
+Python callbacks', operation for operation: the two give the same bits.
+
 External torque (beyond the paper, :mod:`testbed.physics.environment`): MuJoCo's gravity is
 uniform and produces no gravity-gradient torque, so the environment's torque in B is added to
 the free joint's rotational dofs (body-frame torques) in MuJoCo's passive-force callback
