@@ -53,13 +53,13 @@ def test_after_settling_the_bus_points_at_nadir_and_turns_at_the_orbit_rate(reco
     settled = S.t >= 600.0  # the slow pole, about -K / (4 P) = -0.0125 1/s, has taken the excursion below 1e-3
     nadir_error = [np.arccos(np.clip(-quat_to_dcm(q)[:, 0] @ nadir_N(scn, t), -1, 1)) for q, t in
                    zip(S.q_BN[settled], S.t[settled])]
-    # The steady error balances the residual torque d (|d| ~ 9e-7 N m): K sigma = d, angle 4 |d| / K ~ 1.5 arcsec.
+    # The steady error balances the residual torque d (|d| ~ 9e-7 N m): K sigma = d, angle 4 |d| / K ~ 1.5 arcsec (1.7 measured).
     d = np.linalg.norm(scn.environment.residual_torque_B)
     assert max(nadir_error) < 3 * 4 * d / scn.control.K
     assert S.pointing_error[settled].max() < 3 * 4 * d / scn.control.K
     assert S.pointing_error[0] == 0.0 and S.pointing_error.max() > 100 * ARCSEC  # it did have to recover
     # turning at n about the orbit normal, the bus's z axis on the reference; what is left of the recovery turns at
-    # about the slow pole times the angle left (0.0125 1/s x 1e-5 rad): 1.2e-7 rad/s measured
+    # about the slow pole times the angle left (0.0125 1/s x 1e-5 rad): 1.3e-7 rad/s measured
     assert np.allclose(S.omega_BN_B[settled], [0.0, 0.0, n], atol=3e-7, rtol=0)
 
 
@@ -77,4 +77,4 @@ def test_the_filters_momentum_model_holds_while_the_bus_turns_at_the_orbit_rate(
     H = np.array([model.advance(t, quat_to_dcm(q)) for t, q in zip(S.t, S.q_meas_BN)]) + residual_H
     error = np.linalg.norm(H - S.H_N_true, axis=1)
     assert error.max() < 2e-8  # against |H_N| ~ 0.17 N m s and an integrated residual of 6e-4 N m s
-    assert np.ptp(error[S.t >= 300.0]) < 1e-10  # on nadir (pointing error < 50 arcsec): 2.2e-11 N m s over 400 s
+    assert np.ptp(error[S.t >= 300.0]) < 1e-10  # on nadir (pointing error < 50 arcsec): 2.3e-11 N m s over 400 s
