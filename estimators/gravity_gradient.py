@@ -69,7 +69,7 @@ class CircularOrbit:
         return float(np.sqrt(self.mu / self.radius_m**3))
 
     @cached_property
-    def _constants(self) -> tuple[float, ...]:
+    def position_constants(self) -> tuple[float, ...]:
         """``(r, u0, n, cos i, sin i, cos Omega, sin Omega)`` as Python floats, computed once."""
         return (float(self.radius_m), float(self.arg_latitude0_rad), self.mean_motion,
                 *(float(f(a)) for a in (self.inclination_rad, self.raan_rad) for f in (np.cos, np.sin)))
@@ -77,7 +77,7 @@ class CircularOrbit:
     def position_xyz(self, t: float) -> tuple[float, float, float]:
         """``r_N(t)`` [m] (module docstring) as three Python floats: the arithmetic of
         :meth:`position_N`, for the truth's torque at every integrator stage."""
-        r, u0, n, ci, si, cO, sO = self._constants
+        r, u0, n, ci, si, cO, sO = self.position_constants
         u = u0 + n * t
         cu, su = math.cos(u), math.sin(u)
         return (r * (cO * cu - sO * ci * su), r * (sO * cu + cO * ci * su), r * (si * su))

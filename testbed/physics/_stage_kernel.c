@@ -5,8 +5,9 @@
  *
  *   callback_address() -> int             the address of the mjcb_control function
  *   bind(token, d_address, solveM, getState, time_sig, qpos, qvel, qfrc_passive, qfrc_bias, ctrl,
- *        scratch, quat, omega, dofs, acts, W_ctrl, dt, orbit, J, tau_N, tau_B, walk, knot_s)
- *                                         a plant's constants (once per reset)
+ *        scratch, quat, omega, dofs, acts, W_ctrl, dt, environment, orbit_c, J, tau_N, tau_B, orbit,
+ *        walk, knot_s)                    a plant's constants (testbed/physics/stage_kernel.py's
+ *                                         StageBinding: once per reset, again after another plant)
  *   command(token, t0, u, nu_ref, knots) -> bool
  *                                         one command's values; False: another plant is bound
  *   take_error() -> int                   1: a stage found another MjData, 2: a stage beyond the walk's
@@ -122,6 +123,15 @@ static PyObject *callback_address(PyObject *self, PyObject *args) {
     return PyLong_FromVoidPtr((void *)stage);
 }
 
+/* The number of `itemsize`-byte items of a contiguous buffer, or -1 with an exception. */
+static Py_ssize_t items_of(PyObject *obj, Py_ssize_t itemsize) {
+    Py_buffer view;
+    if (PyObject_GetBuffer(obj, &view, PyBUF_C_CONTIGUOUS) < 0) return -1;
+    Py_ssize_t count = view.len / itemsize;
+    PyBuffer_Release(&view);
+    return count;
+}
+
 /* A contiguous float64 (or int64) buffer of exactly `count` items, or NULL with an exception. */
 static void *buffer_of(PyObject *obj, Py_ssize_t count, int writable, const char *name) {
     Py_buffer view;
@@ -146,13 +156,8 @@ static PyObject *bind(PyObject *self, PyObject *args) {
                           &qvel, &qfrc_passive, &qfrc_bias, &ctrl, &scratch, &quat, &omega, &dofs, &acts, &W, &dt,
                           &environment, &orbit_c, &J, &tau_N, &tau_B, &orbit, &walk, &knot_s))
         return NULL;
-    Py_buffer view;
-    if (PyObject_GetBuffer(qfrc_bias, &view, PyBUF_C_CONTIGUOUS) < 0) return NULL;
-    Py_ssize_t nv = view.len / 8;
-    PyBuffer_Release(&view);
-    if (PyObject_GetBuffer(dofs, &view, PyBUF_C_CONTIGUOUS) < 0) return NULL;
-    Py_ssize_t n = view.len / 8;
-    PyBuffer_Release(&view);
+    Py_ssize_t nv = items_of(qfrc_bias, 8), n = items_of(dofs, 8);
+    if (nv < 0 || n < 0) return NULL;
     if (n < 1 || n > MAX_WHEELS) return PyErr_Format(PyExc_ValueError, "1 to %d wheels, got %zd", MAX_WHEELS, n);
     double *p_W, *p_orbit, *p_J, *p_N, *p_B, *p_scratch;
     long long *p_dofs, *p_acts;
@@ -213,7 +218,8 @@ static PyMethodDef methods[] = {
     {"callback_address", callback_address, METH_NOARGS, "The address of the mjcb_control function."},
     {"bind", bind, METH_VARARGS, "Bind a plant's constants (see the file's header)."},
     {"command", command, METH_VARARGS, "One command's values; False where another plant is bound."},
-    {"take_error", take_error, METH_NOARGS, "1 where a stage found another MjData since the last call."},
+    {"take_error", take_error, METH_NOARGS,
+     "Since the last call: 1 where a stage found another MjData, 2 where one ran past the walk's knots, else 0."},
     {NULL, NULL, 0, NULL}};
 
 static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_stage_kernel",

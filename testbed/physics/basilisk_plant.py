@@ -242,9 +242,9 @@ class BasiliskPlant:
         w = 0.5 * self.dt * self._omega()
         # The attitude half a step ahead, to first order: C (I + [w x]).
         C_mid = quat_to_dcm(self._q()) @ np.array([[1.0, -w[2], w[1]], [w[2], 1.0, -w[0]], [-w[1], w[0], 1.0]])
-        tau_B = self.environment.residual_B(t, C_mid)
+        gravity_gradient_B, tau_B = self.environment.parts_B(t, C_mid)
         self._ext.extTorquePntB_B = tau_B.reshape(3, 1).tolist()
-        self._tau_B = tau_B + self.environment.gravity_gradient_B(t, C_mid)  # what the drive's law balances
+        self._tau_B = tau_B + gravity_gradient_B  # what the drive's law balances
 
     def _omega(self) -> np.ndarray:
         return np.asarray(self._omega_state.getState(), dtype=float).ravel()

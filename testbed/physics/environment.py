@@ -83,7 +83,7 @@ class Environment:
         """What the compiled stage callback (:mod:`testbed.physics.stage_kernel`) needs:
         ``(orbit, J, tau_N, tau_B, has_orbit, walk, knot_s)``, ``orbit`` (8,) the orbit's
         ``(r, u0, n, cos i, sin i, cos Omega, sin Omega, mu)`` (zeros without one), ``J`` (9,) row by row."""
-        orbit = np.zeros(8) if self.orbit is None else np.array([*self.orbit._constants, self.orbit.mu])
+        orbit = np.zeros(8) if self.orbit is None else np.array([*self.orbit.position_constants, self.orbit.mu])
         return (orbit, self.J_B.ravel().copy(), np.array(self._tau_N), np.array(self._tau_B), self.orbit is not None,
                 self._walk, WALK_KNOT_S)
 
@@ -139,18 +139,11 @@ class Environment:
         return np.array(self._walk_xyz(t))
 
     def parts_B(self, t: float, C_BN: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``(gravity_gradient_B(t, C_BN), residual_B(t, C_BN))`` from one evaluation; their sum
-        is :meth:`torque_B`."""
+        """The gravity-gradient torque (3,) [N m] in B (zero without an orbit) and the residual
+        torque (3,) [N m] in B (constants and walk) at ``t`` [s], attitude ``C_BN``, from one
+        evaluation; their sum is :meth:`torque_B`."""
         gravity_gradient, residual = self._parts_xyz(t, C_BN.tolist())
         return np.array(gravity_gradient), np.array(residual)
-
-    def residual_B(self, t: float, C_BN: np.ndarray) -> np.ndarray:
-        """The residual torque (3,) [N m] in B: constants and walk, no gravity gradient."""
-        return np.array(self._parts_xyz(t, C_BN.tolist())[1])
-
-    def gravity_gradient_B(self, t: float, C_BN: np.ndarray) -> np.ndarray:
-        """The gravity-gradient torque (3,) [N m] in B (zero without an orbit)."""
-        return np.array(self._parts_xyz(t, C_BN.tolist())[0])
 
     def torque_B(self, t: float, C_BN: np.ndarray) -> np.ndarray:
         """The whole external torque (3,) [N m] in B at ``t`` [s], attitude ``C_BN`` (``v_N = C_BN v_B``)."""

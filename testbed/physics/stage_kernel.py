@@ -100,20 +100,19 @@ class StageBinding:
     def __init__(self, k: StageKernel, data: mujoco.MjData, quat: int, omega: int, dofs, acts, W_ctrl: np.ndarray,
                  dt: float, environment):
         self.kernel, self.token, self.environment = k, next(_tokens), environment
-        nv = data.qvel.size
-        self._scratch = np.zeros(2 * nv)  # f and M^-1 f of a stage
-        self._arrays = (np.ascontiguousarray(dofs, dtype=np.int64), np.ascontiguousarray(acts, dtype=np.int64),
-                        np.ascontiguousarray(W_ctrl, dtype=float))
+        scratch = np.zeros(2 * data.qvel.size)  # f and M^-1 f of a stage: the kernel writes it
         if environment is None:
             constants = (False, np.zeros(8), np.zeros(9), np.zeros(3), np.zeros(3), False, 0.0, 1.0)
         else:
             constants = (True, *environment.stage_constants())
         has_env, orbit_c, J, tau_N, tau_B, has_orbit, walk, knot_s = constants
-        self._constants = (orbit_c, J, tau_N, tau_B)
+        # What bind() is given, kept for binding again: the kernel copies the constants and keeps
+        # pointers to MjData's arrays and to the scratch, which this tuple keeps alive.
         self._bind = (self.token, data._address, k.solve_m, k.get_state, k.time_sig, data.qpos, data.qvel,
-                      data.qfrc_passive, data.qfrc_bias, data.ctrl, self._scratch, int(quat), int(omega),
-                      *self._arrays, float(dt), has_env, orbit_c, J, tau_N, tau_B, has_orbit, float(walk),
-                      float(knot_s))
+                      data.qfrc_passive, data.qfrc_bias, data.ctrl, scratch, int(quat), int(omega),
+                      np.ascontiguousarray(dofs, dtype=np.int64), np.ascontiguousarray(acts, dtype=np.int64),
+                      np.ascontiguousarray(W_ctrl, dtype=float), float(dt), has_env, orbit_c, J, tau_N, tau_B,
+                      has_orbit, float(walk), float(knot_s))
 
     def command(self, t0: float, u: np.ndarray, nu_ref: np.ndarray, t_end: float) -> None:
         """Hand the kernel one command: start time ``t0`` [s], commanded accelerations ``u``, the

@@ -115,7 +115,7 @@ def run(scenario: Scenario, parts: Parts | None = None, *, progress: Callable[[i
     except NUMERICAL_FAILURES as e:  # an estimator or plant that broke down numerically: keep what came before
         status = f"failed: {type(e).__name__} at t = {(k_done - 1) * dt:g} s: {e}"
     series = _series(parts, loop.buffer.finish(k_done), k_done, {} if orbit is None else orbit.series(k_done))
-    in_orbit = {} if orbit is None else orbit.summary(k_done, parts.estimator, series.theta_true)
+    in_orbit = {} if orbit is None else orbit.summary(k_done, series.theta_true)
     control = None if parts.controller.reference is None or status != "completed" else control_section(
         scenario, parts.controller, series, loop.inertia_scale, parts.estimator.P_)
     return RunResult(_summarise(scenario, parts, series, status, loop.faults, H_N_true, wall0, control, in_orbit),
@@ -177,7 +177,7 @@ class _ControlLoop:
         if P is not None:
             S.record_covariance(k, P)
         if self.orbit is not None:
-            self.orbit.record(k, state, None if self.last_valid is None else self.last_valid.q_BN, est, self.planner)
+            self.orbit.record(k, state, None if self.last_valid is None else self.last_valid.q_BN)
 
     def command(self, k: int) -> PlantState:
         """Plan n_k, hold ``nu_dot = D(t_k) - Gamma(theta_hat) n_k`` (eq. 5) until t_{k+1}; the state then."""
