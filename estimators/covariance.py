@@ -51,6 +51,12 @@ KRON_RTOL = 1e-6  # allowed |P (Lambda_fit - Lambda)|_F: relative error of the f
 CriterionHorizon = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
 
 
+def axis_block_traces(P: np.ndarray, n: int) -> np.ndarray:
+    """``T`` (n, n): ``T_ij = trace(P_ij)``, ``P_ij`` the 3x3 block of axes i and j of the
+    leading (3n, 3n) block of ``P`` (the axes' covariance; a filter's P may hold more states)."""
+    return np.trace(np.asarray(P, dtype=float)[: 3 * n, : 3 * n].reshape(n, 3, n, 3), axis1=1, axis2=3)
+
+
 def joseph_step(P: np.ndarray, Y1: np.ndarray, R: np.ndarray) -> np.ndarray:
     """One RLS covariance update in Joseph form (eq. 9).
 

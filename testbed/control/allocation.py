@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from estimators.covariance import axis_block_traces
+
 
 def estimated_directions(theta_hat: np.ndarray) -> np.ndarray:
     """The spin directions (3, n) an estimate ``theta_hat`` (3n,) allocates with: its columns made unit.
@@ -59,8 +61,5 @@ def predicted_allocation_error(G_B: np.ndarray, P: np.ndarray) -> float:
     (3n, 3n): ``M - I = (G - G_B) G_B^+`` (:func:`torque_map`, one I_w), whose mean square
     Frobenius norm is ``sum_ij trace(P_ij) (G_B^+ G_B^+T)_ij`` (``P_ij`` the 3x3 blocks of axes i
     and j), over sqrt(3): the RMS over torque directions."""
-    n = G_B.shape[1]
     pinv = np.linalg.pinv(G_B)
-    blocks = np.trace(np.asarray(P, dtype=float)[: 3 * n, : 3 * n].reshape(n, 3, n, 3), axis1=1, axis2=3)
-    return float(np.sqrt(max(np.sum(blocks * (pinv @ pinv.T)), 0.0) / 3.0))
-
+    return float(np.sqrt(max(np.sum(axis_block_traces(P, G_B.shape[1]) * (pinv @ pinv.T)), 0.0) / 3.0))

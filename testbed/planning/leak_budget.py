@@ -18,6 +18,7 @@ import math
 
 import numpy as np
 
+from estimators.covariance import axis_block_traces
 from estimators.regressor import as_spin_inertia, require_positive, spin_inertia_scale
 from testbed.geometry import axes_from_theta, nullspace_projector
 from testbed.planning.protocol import Planner
@@ -27,10 +28,8 @@ def predicted_leak_torque(m: np.ndarray, P: np.ndarray, I_w: float | np.ndarray)
     """The 1-sigma torque [N m] the null-space accelerations ``m`` (n,) [rad/s^2] exert on the bus
     through axis errors of covariance ``P`` (at least (3n, 3n); its leading block is the axes'):
     ``sqrt(trace(Y_1(m) P Y_1(m)^T))``, ``Y_1`` of eq. (4)."""
-    n = m.size
-    blocks = np.asarray(P, dtype=float)[: 3 * n, : 3 * n].reshape(n, 3, n, 3)
     w = m * I_w
-    return math.sqrt(max(float(w @ np.trace(blocks, axis1=1, axis2=3) @ w), 0.0))
+    return math.sqrt(max(float(w @ axis_block_traces(P, m.size) @ w), 0.0))
 
 
 class LeakBudget:
